@@ -1,0 +1,195 @@
+"""Slung-load controller of the seed paper (§4, eqs (9)–(16)), with the printed typos corrected.
+
+Symbol map (paper → code): x_L → x, v_L → v, q → q, ω_L → wL, F_c → Fc, q^d → qd,
+ω_L^d → wLd, e_x, e_v, e_q, e_ω → e_x, e_v, e_q, e_w, Δ̄ → delta_hat (FRD), R → R_ned_frd,
+m_Q ℓ → mql. World NED (gravity +g e3), body FRD, SI.
+
+Model (DESIGN.md §4): m_T(v̇_L − g e3) = −m_Qℓ‖ω_L‖² q + Π∥(F + RΔ)  (3),
+ω̇_L = −(1/(m_Qℓ)) q × Π⊥(F + RΔ)  (5).
+
+(9)  F_c = m_T(−k_x e_x − k_v e_v + v̇_L^d − g e3),  q^d = −F_c/‖F_c‖.
+(10) Deviation (the printed (10) has a stray 1/m_T and is dimensionally inconsistent):
+     Π∥(F) = m_Qℓ‖ω_L‖² q + Π∥(F_c − RΔ̄). Substituting into (3):
+     m_T(v̇_L − g e3) = Π∥(F_c) + Π∥(R(Δ − Δ̄)), so with q = q^d and Δ̄ = Δ the load obeys
+     ë_x = −k_x e_x − k_v e_v: the load along q is a double integrator driven by F_c.
+(12) Deviation (the printed (12) puts RΔ̄ inside m_Qℓ(·)): Π⊥(F) = m_Qℓ(F_pd + F_ff) − Π⊥(RΔ̄),
+     F_pd = −k_q q × e_q − k_ω q × e_ω,  F_ff = q × (−(q·ω_L^d) q̇ − q × (q × ω̇_L^d)).
+     Deviation (sign of the first F_ff term; the seed prints +(q·ω_L^d)q̇). Derivation: with
+     e_q = q^d × q and e_ω = ω_L + q̂²ω_L^d = ω_L − Π⊥ω_L^d, Ψ_q = 1 − q·q^d has
+     Ψ̇_q = e_q·e_ω, and the tangential part of ė_ω is
+         Π⊥ė_ω = ω̇_L + (q·ω_L^d) q̇ − Π⊥ω̇_L^d.
+     Substituting (12) into (5): ω̇_L = −q × (F_pd + F_ff) − (1/(m_Qℓ)) q × R(Δ − Δ̄) and
+     −q × F_pd = −k_q e_q − k_ω e_ω (e_q, e_ω ⊥ q), −q × F_ff = −(q·ω_L^d) q̇ + Π⊥ω̇_L^d,
+     so Π⊥ė_ω = −k_q e_q − k_ω e_ω exactly. The printed sign leaves 2(q·ω_L^d)q̇, which is of
+     second order in the error (q·ω_L^d → 0 as q → q^d), which is why it still converges.
+     Write u := −k_q e_q − k_ω e_ω − (q·ω_L^d) q̇ + Π⊥ω̇_L^d; then F_pd + F_ff = q × u and the
+     closed-loop cable acceleration is ω̇_L = u (u ⊥ q), with no disturbance error.
+(13) F = Π∥F + Π⊥F = m_Qℓ(‖ω_L‖² q + q × u) + q(q·F_c) − RΔ̄.
+(14) Δ̄̇ = g_I Rᵀ(Π∥_q(k_xI e_x + e_v) + q × (k_qI e_q + e_ω)), Euler-integrated with the
+     step's dt, norm-clamped to delta_max (anti-windup).
+(15), (16): desired attitude (companion.control.desired), thrust f = −F · R e3.
+
+Feedforward derivatives: the state is propagated as jets through the closed-loop model
+v̇_L = g e3 + q(q·F_c)/m_T (from (3)+(10)), q̇ = ω_L × q (4), ω̇_L = u (from (5)+(12)),
+with Δ̄ = Δ; each derivative of F_c, q^d, ω_L^d, F, R_d, ω_b^d then follows order by order
+(companion.control.jet). ω_b in Ṙ = R[ω_b]^ is the measured rate, held constant.
+The rate law needs F to order 1 (x_L^d to order 5); the torque law F to order 2 (order 6).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from companion.control import attitude, jet
+from companion.control.desired import desired_attitude, guarded
+from companion.control.types import ControlOutput, ControlState, SlungLoadGains, VehicleModel
+
+_ZERO3 = np.zeros(3)
+
+
+class SlungLoadController:
+    """The seed's slung-load controller. Pure: no I/O, no clock (dt is passed in)."""
+
+    def __init__(self, model: VehicleModel, gains: SlungLoadGains, *, law: str = "rate") -> None:
+        if law not in ("rate", "torque"):
+            raise ValueError(f"law must be 'rate' or 'torque', got {law!r}")
+        self.model = model
+        self.gains = gains
+        self.law = law
+        self._delta_hat = (0.0, 0.0, 0.0)
+
+    @property
+    def delta_hat_frd(self) -> np.ndarray:
+        return np.array(self._delta_hat)
+
+    def reset(self, delta_hat_frd=(0.0, 0.0, 0.0)) -> None:
+        self._delta_hat = tuple(float(v) for v in delta_hat_frd)
+
+    def update(self, s: ControlState, ref, dt: float) -> ControlOutput:
+        """One control step: state ``s``, reference jet ``ref`` (RefJet), step ``dt`` [s]."""
+        m, k = self.model, self.gains
+        R = tuple(tuple(r) for r in s.R_ned_frd.tolist())
+        om = tuple(s.omega_frd.tolist())
+        x0 = tuple(s.p_L_ned.tolist())
+        v0 = tuple(s.v_L_ned.tolist())
+        q0 = tuple(s.q.tolist())
+        wL0 = tuple(s.omega_L_ned.tolist())
+        dh = self._delta_hat
+
+        G = closed_loop_jets(m, k, x0, v0, q0, wL0, R, om, dh, ref.p_ned.tolist())
+        Xd, Vd, e_q, e_w, qd, F, floor_c = G.Xd, G.Vd, G.e_q, G.e_w, G.qd, G.F, G.floor_c
+        psi = jet.sconst_from_derivatives(ref.yaw.tolist())
+        torque_law = self.law == "torque"
+        des = desired_attitude(F, psi, k.force_floor, with_rate_derivative=torque_law)
+        Re, e_R, psi_att = attitude.attitude_error(R, des.R_d, k.lam)
+        if torque_law:
+            M = attitude.torque_law(
+                Re, e_R, om, des.omega_d, des.omegadot_d, m.inertia_diag, k.lam, k.k_R, k.p, k.k_omega_b
+            )
+            w_cmd = attitude.rate_law(Re, e_R, des.omega_d, k.k_R, k.p)
+        else:
+            M = (0.0, 0.0, 0.0)
+            w_cmd = attitude.rate_law(Re, e_R, des.omega_d, k.k_R, k.p)
+        F0 = F.get(0)
+        thrust = -(F0[0] * R[0][2] + F0[1] * R[1][2] + F0[2] * R[2][2])  # (16)
+
+        # (14) disturbance estimator, after using the previous Δ̄ in this step's force.
+        ex0 = _sub(x0, Xd.get(0))
+        ev0 = _sub(v0, Vd.get(0))
+        eq0 = e_q.get(0)
+        ew0 = e_w.get(0)
+        a_par = tuple(k.k_xI * ex0[i] + ev0[i] for i in range(3))
+        qa = q0[0] * a_par[0] + q0[1] * a_par[1] + q0[2] * a_par[2]
+        b = attitude.cross(q0, tuple(k.k_qI * eq0[i] + ew0[i] for i in range(3)))
+        inner = tuple(qa * q0[i] + b[i] for i in range(3))
+        rate = attitude.mat_t_vec(R, inner)
+        new = tuple(dh[i] + dt * k.g_I * rate[i] for i in range(3))
+        n = math.sqrt(new[0] ** 2 + new[1] ** 2 + new[2] ** 2)
+        if n > k.delta_max > 0.0:
+            new = tuple(v * k.delta_max / n for v in new)
+        elif k.delta_max == 0.0:
+            new = (0.0, 0.0, 0.0)
+        self._delta_hat = new
+
+        return ControlOutput(
+            thrust_n=thrust,
+            omega_cmd_frd=np.array(w_cmd),
+            torque_frd=np.array(M),
+            F_ned=np.array(F0),
+            q_d=np.array(qd.get(0)),
+            R_d_ned_frd=np.array(des.R_d),
+            omega_d_frd=np.array(des.omega_d),
+            psi_att=psi_att,
+            e_x=np.array(ex0),
+            e_v=np.array(ev0),
+            e_q=np.array(eq0),
+            e_omega=np.array(ew0),
+            delta_hat_frd=np.array(new),
+            force_floor_active=floor_c or des.floor_active,
+        )
+
+
+
+class _Jets:
+    """Named jets of one controller evaluation (for the controller and the derivative tests)."""
+
+    __slots__ = ("Xd", "Vd", "x", "v", "q", "wL", "Fc", "qd", "e_q", "wLd", "e_w", "u", "F", "floor_c")
+
+
+def closed_loop_jets(m: VehicleModel, k: SlungLoadGains, x0, v0, q0, wL0, R, om, dh, p_ref_derivs) -> _Jets:
+    """Build the jets of the closed-loop model about the current state (module docstring).
+
+    Inputs are plain tuples: load position/velocity, cable q and ω_L (NED), R_ned_frd rows, ω_b
+    (FRD), Δ̄ (FRD), and the reference derivatives x_L^d, ẋ_L^d, … (rows, NED).
+    """
+    m_T, g = m.m_T, m.g
+    mql = m.m_Q * m.cable_length
+    Xd = jet.vconst_from_derivatives(p_ref_derivs)
+    Vd = jet.Deriv(Xd, 1)
+    Ad = jet.Deriv(Xd, 2)
+    x = jet.Integral(x0)
+    v = jet.Integral(v0)
+    q = jet.Integral(q0)
+    wL = jet.Integral(wL0)
+    Fc = jet.VSum(  # (9)
+        [(-m_T * k.k_x, x), (m_T * k.k_x, Xd), (-m_T * k.k_v, v), (m_T * k.k_v, Vd), (m_T, Ad)],
+        const=(0.0, 0.0, -m_T * g),
+    )
+    qFc = jet.Dot(q, Fc)
+    x.d = v
+    v.d = jet.VSum([(1.0, jet.Scale(qFc, q, 1.0 / m_T))], const=(0.0, 0.0, g))  # (3)+(10)
+    Fc_g, floor_c = guarded(Fc, k.force_floor, (0.0, 0.0, -1.0))
+    qd = jet.normalize(Fc_g, -1.0)  # q^d = −F_c/‖F_c‖
+    e_q = jet.Cross(qd, q)
+    wLd = jet.Cross(qd, jet.Deriv(qd))  # ω_L^d = q^d × q̇^d
+    e_w = jet.VSum([(1.0, wL), (1.0, jet.Cross(q, jet.Cross(q, wLd)))])
+    u = jet.VSum(  # closed-loop ω̇_L, see (12) above
+        [
+            (-k.k_q, e_q),
+            (-k.k_omega, e_w),
+            (-1.0, jet.Scale(jet.Dot(q, wLd), jet.Deriv(q))),
+            (-1.0, jet.Cross(q, jet.Cross(q, jet.Deriv(wLd)))),
+        ]
+    )
+    wL.d = u  # (5)+(12)
+    q.d = jet.Cross(wL, q)  # (4)
+    w_ned = attitude.mat_vec(R, om)
+    RD = jet.Rotating(attitude.mat_vec(R, dh), w_ned)
+    F = jet.VSum(  # (13)
+        [
+            (mql, jet.Scale(jet.Dot(wL, wL), q)),
+            (mql, jet.Cross(q, u)),
+            (1.0, jet.Scale(qFc, q)),
+            (-1.0, RD),
+        ]
+    )
+    G = _Jets()
+    G.Xd, G.Vd, G.x, G.v, G.q, G.wL, G.Fc, G.qd = Xd, Vd, x, v, q, wL, Fc, qd
+    G.e_q, G.wLd, G.e_w, G.u, G.F, G.floor_c = e_q, wLd, e_w, u, F, floor_c
+    return G
+
+
+def _sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
