@@ -1,0 +1,295 @@
+"""In-process closed loop: plant ⟷ (mocap, estimation) ⟷ controller ⟷ (link) ⟷ autopilot.
+
+One stepped clock at the plant rate (≥ 1 kHz). Per plant step, in order:
+  1. mocap capture when due (true state + noise), delivered after its latency (may drop);
+  2. delivered frames go through the same estimator the companion uses (paper-lab), or the
+     controller reads the plant's true state (theory, ideal);
+  3. a control step runs at the control rate, or on each complete mocap frame when
+     ``sim.mocap_triggered``; with prediction on, the state is first predicted forward over
+     the known latencies with the setpoints already sent (companion.runtime.predictor);
+  4. the link sends the latest setpoint at ``link_rate`` (latest wins, never a queue), each
+     packet lost or delayed per the profile; the autopilot applies the newest that arrives;
+  5. the plant steps with the held setpoint (rates + thrust through the emulated rate loop,
+     or thrust + torque for the torque law).
+The controller never sees the plant's internals in paper-lab: only stamped, noisy, late mocap.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.config import Config
+from companion.control.quad_only import QuadOnlyController
+from companion.control.slungload import SlungLoadController
+from companion.control.types import ControlState, SlungLoadGains, VehicleModel
+from companion.estimation.estimator import StateEstimator
+from companion.estimation.types import BadSampleError, MocapFrame
+from companion.runtime.metrics import compute_metrics, window_start_for
+from companion.runtime.predictor import Predictor
+from companion.trajectory import make_trajectory
+from sim_bridge.impairments import DelayLine, MocapSampler
+from sim_bridge.plant.params import PlantParams
+from sim_bridge.plant.plant import Plant
+from sim_bridge.plant.state import PlantState
+
+G = 9.81
+
+
+@dataclass(frozen=True, slots=True)
+class SimResult:
+    metrics: dict
+    log: dict
+    exit: str
+
+
+def vehicle_model(cfg: Config) -> VehicleModel:
+    """The controller's model: nominal values from the config (not the plant's impairments)."""
+    return VehicleModel(
+        m_Q=cfg.vehicle.mass, m_L=cfg.load.mass, cable_length=cfg.cable.length,
+        inertia_diag=tuple(float(v) for v in cfg.vehicle.inertia), g=G,
+    )
+
+
+def slungload_gains(cfg: Config) -> SlungLoadGains:
+    k = cfg.gains
+    return SlungLoadGains(
+        k_x=k.k_x, k_v=k.k_v, k_q=k.k_q, k_omega=k.k_omega, k_R=k.k_R, k_omega_b=k.k_omega_b,
+        p=k.p, lam=tuple(float(v) for v in k.lambda_), g_I=k.g_I, k_xI=k.k_xI, k_qI=k.k_qI,
+        delta_max=k.delta_max, force_floor=k.force_floor,
+    )
+
+
+def make_controller(cfg: Config, kind: str):
+    model, gains = vehicle_model(cfg), slungload_gains(cfg)
+    if kind == "slungload":
+        return SlungLoadController(model, gains, law=cfg.sim.control_law)
+    if kind == "quad-only":
+        qo = cfg.quad_only
+        return QuadOnlyController(model, gains, k_x=qo.k_x, k_v=qo.k_v, k_R=qo.k_R,
+                                  k_omega_b=qo.k_omega_b, law=cfg.sim.control_law)
+    raise ValueError(f"controller must be 'slungload' or 'quad-only', got {kind!r}")
+
+
+def plant_params(cfg: Config) -> PlantParams:
+    v, imp, ap = cfg.vehicle, cfg.impairments, cfg.autopilot
+    return PlantParams(
+        m_Q=v.mass, m_L=cfg.load.mass, J=np.array(v.inertia), arm_length=v.arm_length,
+        max_thrust=v.max_thrust, thrust_curve=v.thrust_curve, motor_time_constant=v.motor_time_constant,
+        yaw_moment_coeff=v.yaw_moment_coeff, cable_length=cfg.cable.length,
+        attachment_offset_frd=np.array(imp.attachment_offset), disturbance_frd=np.array(imp.disturbance_body),
+        thrust_gain=imp.thrust_gain, battery_sag=imp.battery_sag, wind_ned=np.array(imp.wind),
+        drag_quad=v.drag_coeff, drag_load=cfg.load.drag_coeff, rate_kp=np.array(ap.rate_kp),
+        rate_ki=np.array(ap.rate_ki), rate_kd=np.array(ap.rate_kd), rate_i_limit=ap.rate_i_limit, g=G,
+    )
+
+
+def thrust_to_throttle(cfg: Config) -> Callable[[float], float]:
+    """Newtons → normalized throttle through the *configured* curve (the companion's belief).
+
+    With ``hover_throttle`` set, the curve is calibrated so that it holds the total mass;
+    otherwise it uses ``max_thrust``. Mismatch with the true vehicle is left to Δ̄_z.
+    """
+    v = cfg.vehicle
+    w = (v.mass + cfg.load.mass) * G
+    quad = v.thrust_curve == "quadratic"
+    if v.hover_throttle > 0:
+        f_max = w / (v.hover_throttle**2 if quad else v.hover_throttle)
+    else:
+        f_max = v.max_thrust
+    if quad:
+        return lambda f: min(1.0, math.sqrt(max(f, 0.0) / f_max))
+    return lambda f: min(1.0, max(f, 0.0) / f_max)
+
+
+def _rot(axis, angle):
+    a = np.asarray(axis, float)
+    a = a / np.linalg.norm(a)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
+
+
+def start_state(cfg: Config, params: PlantParams, p_ref0: np.ndarray, yaw0: float) -> PlantState:
+    """Hover at the reference start, or off it (load offset, vehicle tilt, cable angle)."""
+    if cfg.sim.start == "hover":
+        return Plant.hover_state(params, p_ref0, yaw=yaw0)
+    s = cfg.sim
+    off = s.start_load_offset * np.array([2.0, -1.0, 2.0]) / 3.0
+    p_L = np.asarray(p_ref0, float) + off
+    q = _rot([1.0, 1.0, 0.0], math.radians(s.start_cable_deg)) @ np.array([0.0, 0.0, 1.0])
+    p_Q = p_L - cfg.cable.length * q
+    R = _rot([0, 0, 1], yaw0) @ _rot([1.0, -0.5, 0.0], math.radians(s.start_tilt_deg))
+    hover = params.m_T * G / 4.0
+    return PlantState(
+        t=0.0, p_Q_ned=p_Q, v_Q_ned=np.zeros(3), R_ned_frd=R, omega_frd=np.zeros(3), p_L_ned=p_L,
+        v_L_ned=np.zeros(3), motor_thrust_n=np.full(4, hover), cable_taut=True, tension_n=cfg.load.mass * G,
+    )
+
+
+def _truth_control_state(ps: PlantState) -> ControlState:
+    q = ps.q
+    return ControlState(ps.t, ps.p_L_ned, ps.v_L_ned, q, np.cross(q, ps.q_dot), ps.R_ned_frd,
+                        ps.omega_frd, ps.p_Q_ned, ps.v_Q_ned)
+
+
+def _estimate_control_state(e) -> ControlState:
+    return ControlState(e.t, e.p_L_ned, e.v_L_ned, e.q, e.omega_L, e.R_ned_frd, e.omega_frd,
+                        e.p_Q_ned, e.v_Q_ned)
+
+
+_LOG_VEC = ("p_L", "p_L_ref", "a_L_ref", "p_Q", "q", "q_d", "delta_est_frd", "omega_frd", "omega_cmd_frd",
+            "omega_d_frd", "torque_frd")
+
+
+def run_sim(
+    cfg: Config, *, controller: str = "slungload", profile: str = "custom",
+    progress: Callable[[float, float], None] | None = None,
+) -> SimResult:
+    """Fly ``cfg`` in-process; returns DESIGN.md §8 metrics, the log and the exit reason."""
+    wall0 = time.perf_counter()
+    tc, sc, imp = cfg.trajectory, cfg.sim, cfg.impairments
+    rng = np.random.default_rng(sc.seed)
+    traj = make_trajectory(tc.kind, a=tc.a, b=tc.b, radius=tc.radius, omega=tc.omega,
+                           altitude=tc.altitude, heading=tc.heading, duration=tc.duration,
+                           blend_time=tc.blend_time)
+    duration = tc.duration
+    params = plant_params(cfg)
+    ref0 = traj.sample(0.0)
+    plant = Plant(params, start_state(cfg, params, ref0.p_ned[0], float(ref0.yaw[0])), integrator=sc.integrator)
+    ctrl = make_controller(cfg, controller)
+    torque = sc.control_law == "torque"
+    throttle = thrust_to_throttle(cfg)
+    use_mocap = cfg.estimation.source == "mocap"
+    est = StateEstimator(
+        cable_length=cfg.cable.length, vel_filter=cfg.estimation.vel_filter,
+        lowpass_cutoff_hz=cfg.estimation.lowpass_cutoff_hz, accel_sigma=cfg.estimation.accel_sigma,
+        pos_sigma=max(imp.mocap_pos_noise, 1e-4),
+    ) if use_mocap else None
+    mocap = MocapSampler(rate=imp.mocap_rate, pos_noise=imp.mocap_pos_noise, att_noise_deg=imp.mocap_att_noise_deg,
+                         latency=imp.mocap_latency, jitter=imp.mocap_latency_jitter, drop=imp.mocap_drop,
+                         rng=rng) if use_mocap else None
+    link = DelayLine(latency=imp.link_latency, jitter=imp.link_latency_jitter, loss=imp.link_loss, rng=rng)
+    predictor = Predictor(cfg) if cfg.prediction.enabled else None
+
+    dt = 1.0 / sc.plant_rate
+    n_steps = int(round(duration * sc.plant_rate))
+    ctrl_every = max(1, int(round(sc.plant_rate / sc.control_rate)))
+    link_every = int(round(sc.plant_rate / imp.link_rate)) if imp.link_rate > 0 else 0
+    dt_ctrl = 1.0 / sc.control_rate
+    hover_u = throttle(params.m_T * G)
+    applied = (0.0, 0.0, 0.0, hover_u) if not torque else (params.m_T * G, 0.0, 0.0, 0.0)
+    applied_seq = -1
+    latest = None  # (seq, setpoint, t_created)
+    seq = 0
+    est_state = None
+    new_frame = False
+    counters = {"bad_mocap": 0, "frames": 0, "control_steps": 0, "saturated_steps": 0, "floor_steps": 0}
+    cols: dict[str, list] = {k: [] for k in _LOG_VEC}
+    cols.update(t=[], psi_att=[], thrust_n=[], R_ned_frd=[], saturated=[], delta_true_frd=[])
+    exit_reason = "completed"
+    delta_true = np.array(imp.disturbance_body, float)
+    next_progress = 0.0
+    for i in range(n_steps):
+        t = i * dt
+        if mocap is not None:
+            if mocap.due(t):
+                ps = plant.state()
+                mocap.capture(t, ps.p_Q_ned, ps.quat_wxyz, ps.p_L_ned)
+            for smp in mocap.deliver(t):
+                try:
+                    est_state = est.update(MocapFrame(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned))
+                    new_frame = True
+                    counters["frames"] += 1
+                except BadSampleError:
+                    counters["bad_mocap"] += 1
+        run_ctrl = (new_frame and est_state is not None) if (use_mocap and sc.mocap_triggered) else (i % ctrl_every == 0)
+        if run_ctrl and (not use_mocap or est_state is not None):
+            new_frame = False
+            if use_mocap:
+                cs = _estimate_control_state(est_state)
+            else:
+                ps = plant.state()
+                cs = _truth_control_state(ps)
+            t_ref = t
+            if predictor is not None:
+                cs, t_ref = predictor.predict(cs, t)
+            ref = traj.sample(t_ref)
+            out = ctrl.update(cs, ref, dt_ctrl)
+            counters["control_steps"] += 1
+            counters["floor_steps"] += out.force_floor_active
+            if torque:
+                sp = (out.thrust_n, *out.torque_frd.tolist())
+            else:
+                w = out.omega_cmd_frd.tolist()
+                sp = (w[0], w[1], w[2], throttle(out.thrust_n))
+            seq += 1
+            latest = (seq, sp)
+            if predictor is not None:
+                predictor.record_command(t, out, sp)
+            if link_every == 0:
+                link.send(t, latest)
+            # log (truth)
+            ps = plant.state()
+            refn = traj.sample(t)
+            cols["t"].append(t)
+            cols["p_L"].append(ps.p_L_ned)
+            cols["p_L_ref"].append(refn.p_ned[0])
+            cols["a_L_ref"].append(refn.p_ned[2])
+            cols["p_Q"].append(ps.p_Q_ned)
+            cols["q"].append(ps.q)
+            cols["q_d"].append(out.q_d)
+            cols["delta_est_frd"].append(out.delta_hat_frd)
+            cols["delta_true_frd"].append(delta_true)
+            cols["omega_frd"].append(ps.omega_frd)
+            cols["omega_cmd_frd"].append(out.omega_cmd_frd)
+            cols["omega_d_frd"].append(out.omega_d_frd)
+            cols["torque_frd"].append(out.torque_frd)
+            cols["psi_att"].append(out.psi_att)
+            cols["thrust_n"].append(out.thrust_n)
+            cols["R_ned_frd"].append(ps.R_ned_frd)
+            cols["saturated"].append(bool(plant.saturated))
+            e = float(np.linalg.norm(ps.p_L_ned - refn.p_ned[0]))
+            if not math.isfinite(e):
+                exit_reason = "non-finite state"
+                break
+            if e > 5.0:
+                exit_reason = f"diverged: load error {e:.1f} m at t={t:.2f} s"
+                break
+            if ps.p_L_ned[2] > 0.0 or ps.p_Q_ned[2] > 0.0:
+                exit_reason = f"ground contact at t={t:.2f} s"
+                break
+            if progress is not None and t >= next_progress:
+                progress(t, duration)
+                next_progress += 5.0
+        if link_every and i % link_every == 0 and latest is not None:
+            link.send(t, latest)
+        for pkt in link.deliver(t):
+            if pkt[0] > applied_seq:
+                applied_seq, applied = pkt[0], pkt[1]
+        if torque:
+            plant.step_torque(dt, applied[0], applied[1:])
+        else:
+            plant.step_rates(dt, applied[:3], applied[3])
+        counters["saturated_steps"] += bool(plant.saturated)
+    wall = time.perf_counter() - wall0
+    log = {k: np.array(v) for k, v in cols.items()}
+    log["window_start"] = window_start_for(tc.kind)
+    sim_t = float(log["t"][-1]) if len(log["t"]) else 0.0
+    metrics = {
+        "trajectory": tc.kind, "controller": controller, "profile": profile, "seed": sc.seed,
+        "duration_s": sim_t, "window_start_s": window_start_for(tc.kind),
+    }
+    metrics.update(compute_metrics(log, window_start_s=window_start_for(tc.kind), cable_length=cfg.cable.length))
+    metrics["thrust_saturation_fraction"] = counters["saturated_steps"] / max(1, i + 1)
+    metrics["disturbance_true_n"] = delta_true.tolist()
+    metrics["disturbance_est_n"] = ctrl.delta_hat_frd.tolist()
+    metrics["exit"] = exit_reason
+    metrics["wall_s"] = wall
+    metrics["realtime_factor"] = sim_t / wall if wall > 0 else math.inf
+    metrics["counters"] = {**counters, "mocap_dropped": mocap.dropped if mocap else 0,
+                           "link_sent": link.sent, "link_lost": link.lost}
+    return SimResult(metrics=metrics, log=log, exit=exit_reason)

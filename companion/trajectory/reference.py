@@ -1,0 +1,61 @@
+"""The trajectory interface: a reference jet sample and the ``Trajectory`` protocol.
+
+Controllers need the reference and its derivatives up to order 6 (DESIGN.md §5: the
+feedforward of q_d, omega_L_d, omega_b_d and their derivatives is computed analytically),
+so a sample carries the whole jet, never a differenced signal.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+JET_ORDER = 6
+"""Highest time-derivative order in a :class:`RefJet` (rows 0..JET_ORDER)."""
+
+
+@dataclass(frozen=True, slots=True)
+class RefJet:
+    """Load reference and heading, with time derivatives 0..6, at one time.
+
+    t:     [s] the time that was sampled (as passed to ``Trajectory.sample``).
+    p_ned: shape (7, 3); row k = k-th time derivative of the load reference position
+           [m/s^k], NED.
+    yaw:   shape (7,); row k = k-th time derivative of the heading psi [rad/s^k]; the heading
+           direction is ``r1 = (cos psi, sin psi, 0)`` in NED (psi from North toward East).
+           psi is continuous in time, not wrapped to (-pi, pi].
+    """
+
+    t: float
+    p_ned: np.ndarray
+    yaw: np.ndarray
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.t):
+            raise ValueError(f"t: expected a finite time [s], got {self.t!r}")
+        for name, shape in (("p_ned", (JET_ORDER + 1, 3)), ("yaw", (JET_ORDER + 1,))):
+            value = getattr(self, name)
+            if not isinstance(value, np.ndarray) or value.dtype != np.float64:
+                value = np.asarray(value, dtype=np.float64)
+                object.__setattr__(self, name, value)
+            if value.shape != shape:
+                raise ValueError(f"{name}: expected shape {shape}, got {value.shape}")
+            if not np.isfinite(value).all():
+                raise ValueError(f"{name}: expected finite values, got {value.tolist()}")
+
+
+@runtime_checkable
+class Trajectory(Protocol):
+    """A load reference defined for all t; see :func:`make_trajectory`.
+
+    ``duration`` [s] is the total length including the start and stop blends.
+    ``sample(t)`` is defined for every finite t: before 0 it returns the t = 0 jet (hover,
+    derivatives zero); after ``duration`` it holds the final point with derivatives zero.
+    """
+
+    duration: float
+
+    def sample(self, t: float) -> RefJet: ...

@@ -1,0 +1,121 @@
+"""Impairment models between the plant and its users: a noisy, late, lossy mocap, and a lossy
+radio link with latency (DESIGN.md §7, paper-lab profile).
+
+Both are driven by the caller's stepped clock (no wall clock here) and a numpy Generator, so
+a flight is reproducible from its seed.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class DelayLine:
+    """Packets arrive ``latency ± jitter`` [s] after they are sent, or are lost with ``loss``.
+
+    Jitter is uniform in [−jitter, +jitter]; arrivals can overtake each other when the jitter
+    exceeds the send period, as on a real network: receivers must check stamps.
+    """
+
+    def __init__(self, *, latency: float, jitter: float, loss: float, rng: np.random.Generator) -> None:
+        if latency < 0 or jitter < 0 or jitter > latency + 1e-12 and latency > 0:
+            raise ValueError(f"need 0 <= jitter <= latency, got latency={latency}, jitter={jitter}")
+        if not 0.0 <= loss < 1.0:
+            raise ValueError(f"loss must be in [0, 1), got {loss}")
+        self.latency, self.jitter, self.loss = latency, jitter, loss
+        self._rng = rng
+        self._heap: list[tuple[float, int, object]] = []
+        self._n = 0
+        self.sent = 0
+        self.lost = 0
+
+    def send(self, t: float, payload: object) -> None:
+        self.sent += 1
+        if self.loss > 0.0 and self._rng.random() < self.loss:
+            self.lost += 1
+            return
+        lat = self.latency
+        if self.jitter > 0.0:
+            lat += self._rng.uniform(-self.jitter, self.jitter)
+        self._n += 1
+        heapq.heappush(self._heap, (t + lat, self._n, payload))
+
+    def deliver(self, t: float) -> list:
+        """Payloads whose arrival time is <= t, in arrival order."""
+        out = []
+        h = self._heap
+        while h and h[0][0] <= t + 1e-12:
+            out.append(heapq.heappop(h)[2])
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class MocapSample:
+    """What a mocap system reports for one frame, NED/FRD (the bridge publishes it as ENU/FLU).
+
+    t_capture [s]; p_quad_ned [m] (3,); quat_ned_frd (w, x, y, z); p_load_ned [m] (3,).
+    """
+
+    t_capture: float
+    p_quad_ned: np.ndarray
+    quat_ned_frd: np.ndarray
+    p_load_ned: np.ndarray
+
+
+class MocapSampler:
+    """Captures the plant at ``rate`` [Hz] with Gaussian noise, drops and latency.
+
+    Position noise ``pos_noise`` [m, 1σ] on both bodies; attitude noise ``att_noise_deg`` [deg,
+    1σ per axis] as a small body-frame rotation; each frame dropped with probability ``drop``;
+    frames reach the user ``latency ± jitter`` [s] after capture, stamped with the capture time.
+    """
+
+    def __init__(
+        self, *, rate: float, pos_noise: float, att_noise_deg: float, latency: float, jitter: float,
+        drop: float, rng: np.random.Generator,
+    ) -> None:
+        if rate <= 0:
+            raise ValueError(f"mocap rate must be > 0 Hz, got {rate}")
+        self.period = 1.0 / rate
+        self.pos_noise = pos_noise
+        self.att_noise = math.radians(att_noise_deg)
+        self._rng = rng
+        self._line = DelayLine(latency=latency, jitter=jitter, loss=drop, rng=rng)
+        self._next_k = 0
+        self.captured = 0
+
+    def due(self, t: float) -> bool:
+        return t + 1e-9 >= self._next_k * self.period
+
+    def capture(self, t: float, p_quad_ned, quat_ned_frd, p_load_ned) -> None:
+        """Capture the true state at ``t`` (call when ``due(t)``)."""
+        self._next_k += 1
+        self.captured += 1
+        rng = self._rng
+        pq = np.asarray(p_quad_ned, float)
+        pl = np.asarray(p_load_ned, float)
+        qw = np.asarray(quat_ned_frd, float)
+        if self.pos_noise > 0:
+            n = rng.normal(0.0, self.pos_noise, 6)
+            pq = pq + n[:3]
+            pl = pl + n[3:]
+        if self.att_noise > 0:
+            d = rng.normal(0.0, self.att_noise, 3) * 0.5
+            # q ⊗ (1, d): small body-frame rotation
+            w, x, y, z = qw
+            a, b, c = d
+            qw = np.array([w - x * a - y * b - z * c, x + w * a + y * c - z * b,
+                           y + w * b + z * a - x * c, z + w * c + x * b - y * a])
+            qw /= np.linalg.norm(qw)
+        self._line.send(t, MocapSample(t, pq, qw, pl))
+
+    def deliver(self, t: float) -> list[MocapSample]:
+        return self._line.deliver(t)
+
+    @property
+    def dropped(self) -> int:
+        return self._line.lost
