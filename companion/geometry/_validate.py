@@ -1,0 +1,18 @@
+"""Shape checks shared by the geometry modules (scipy-style messages)."""
+
+import numpy as np
+
+
+def as_float_array(x: object, name: str, shape: tuple[int, ...], *, batch: bool = False) -> np.ndarray:
+    """x as a float64 array whose trailing dims are shape.
+
+    batch=True also accepts leading dimensions, i.e. shape (..., *shape).
+    Raises ValueError "Expected `name` to have shape (3,), got (4,)."
+    """
+    arr = np.asarray(x, dtype=float)
+    n = len(shape)
+    ok = arr.shape[arr.ndim - n:] == shape and (arr.ndim >= n if batch else arr.ndim == n)
+    if not ok:
+        want = "(..., " + ", ".join(map(str, shape)) + ")" if batch else str(shape)
+        raise ValueError(f"Expected `{name}` to have shape {want}, got {arr.shape}.")
+    return arr

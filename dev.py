@@ -1,0 +1,115 @@
+#!/usr/bin/env python3
+"""Bootstrap for the two Quickstart commands; needs only python3 >= 3.11 and the package index.
+
+    python3 dev.py sim [companion sim args...]   # the paper-lab Lissajous flight -> out/
+    python3 dev.py test [pytest args...]         # the test suite
+
+Creates .venv/ at the repo root if it is missing, (re)installs the project editable with its
+test extra (``pip install -e .[test]``) when the venv is new, pyproject.toml changed since the
+last install (a sha256 stamp in .venv/) or a console script is missing, then runs the command
+from the repo root and exits with its exit code.  Progress lines go to stderr so that the
+command's stdout (e.g. ``--json`` metrics) stays clean.
+
+``sim`` always passes ``--profile paper-lab --trajectory lissajous --out out`` first; extra
+arguments follow, so ``python3 dev.py sim --profile ideal --json`` overrides the profile.
+"""
+
+import hashlib
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+MIN_PYTHON = (3, 11)
+ROOT = Path(__file__).resolve().parent
+VENV = ROOT / ".venv"
+STAMP = VENV / ".slungload-install-stamp"
+SIM_DEFAULTS = ["--profile", "paper-lab", "--trajectory", "lissajous", "--out", "out"]
+USAGE = "usage: python3 dev.py {sim,test} [args...]\n" \
+        "  sim   run the in-process closed-loop flight (companion sim); args are passed on\n" \
+        "  test  run the test suite (pytest); args are passed on\n"
+
+
+def say(message):
+    print("dev.py: " + message, file=sys.stderr, flush=True)
+
+
+def venv_bin(name):
+    folder = "Scripts" if os.name == "nt" else "bin"
+    suffix = ".exe" if os.name == "nt" else ""
+    return VENV / folder / (name + suffix)
+
+
+def pyproject_hash():
+    return hashlib.sha256((ROOT / "pyproject.toml").read_bytes()).hexdigest()
+
+
+def ensure_venv():
+    """Create .venv/ if needed; return True if it was created now."""
+    if venv_bin("python").exists():
+        return False
+    if VENV.exists():
+        sys.exit(f"dev.py: {VENV} exists but has no {venv_bin('python').relative_to(ROOT)}; "
+                 "remove it and run again")
+    say(f"creating virtual environment .venv/ (Python {sys.version.split()[0]})")
+    rc = subprocess.call([sys.executable, "-m", "venv", str(VENV)])
+    if rc != 0:
+        sys.exit(f"dev.py: 'python3 -m venv .venv' failed (exit {rc}); on Debian/Ubuntu "
+                 "install the python3-venv package")
+    return True
+
+
+def ensure_installed(new_venv):
+    """pip install -e .[test] when the venv is new, pyproject.toml changed or scripts vanished."""
+    digest = pyproject_hash()
+    stamp = STAMP.read_text().strip() if STAMP.exists() else None
+    missing = [s for s in ("companion", "sim-bridge") if not venv_bin(s).exists()]
+    if new_venv:
+        reason = "new venv"
+    elif stamp is None:
+        reason = "no install stamp"
+    elif stamp != digest:
+        reason = "pyproject.toml changed"
+    elif missing:
+        reason = "missing console script " + ", ".join(missing)
+    else:
+        return
+    say(f"installing slungload-companion editable with [test] into .venv/ ({reason}); "
+        "this takes a minute the first time")
+    cmd = [str(venv_bin("python")), "-m", "pip", "install", "--quiet",
+           "--disable-pip-version-check", "-e", ".[test]"]
+    rc = subprocess.call(cmd, cwd=ROOT)
+    if rc != 0:
+        sys.exit(f"dev.py: pip install failed (exit {rc}): {' '.join(cmd)}")
+    STAMP.write_text(digest + "\n")
+
+
+def run(cmd):
+    """Run cmd from the repo root and exit with its exit code."""
+    shown = [str(Path(cmd[0]).relative_to(ROOT))] + cmd[1:]
+    say("running: " + " ".join(shown))
+    if os.name == "posix":  # replace this process: signals and the exit code pass straight through
+        os.chdir(ROOT)
+        os.execv(cmd[0], cmd)
+    sys.exit(subprocess.call(cmd, cwd=ROOT))
+
+
+def main(argv):
+    if sys.version_info < MIN_PYTHON:
+        sys.exit("dev.py: Python %d.%d+ is required, this is %s (%s)"
+                 % (MIN_PYTHON + (sys.version.split()[0], sys.executable)))
+    if not argv or argv[0] in ("-h", "--help"):
+        sys.stderr.write(USAGE)
+        sys.exit(0 if argv else 2)
+    command, args = argv[0], argv[1:]
+    if command not in ("sim", "test"):
+        sys.stderr.write(f"dev.py: unknown command {command!r}\n" + USAGE)
+        sys.exit(2)
+    ensure_installed(ensure_venv())
+    if command == "sim":
+        run([str(venv_bin("companion")), "sim"] + SIM_DEFAULTS + args)
+    run([str(venv_bin("python")), "-m", "pytest"] + args)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
