@@ -263,7 +263,9 @@ class GainsConfig(_Section):
     delta_max: float = _num("N", _NONNEG)
     force_floor: float = _num("N", _POS)
     delta_gate_x: float = _num("m", _NONNEG)  # 0 = no gate
+    delta_gate_v: float = _num("m/s", _NONNEG)
     delta_gate_q: float = _num("rad", _NONNEG)  # 0 = no gate
+    delta_gate_omega: float = _num("rad/s", _NONNEG)
 
 
 @_section("quad_only")

@@ -27,11 +27,13 @@ Model (DESIGN.md §4): m_T(v̇_L − g e3) = −m_Qℓ‖ω_L‖² q + Π∥(F +
 (13) F = Π∥F + Π⊥F = m_Qℓ(‖ω_L‖² q + q × u) + q(q·F_c) − RΔ̄.
 (14) Δ̄̇ = g_I Rᵀ(Π∥_q(k_xI e_x + e_v) + q × (k_qI e_q + e_ω)), Euler-integrated with the
      step's dt, norm-clamped to delta_max (anti-windup).
-     Deviation (anti-windup dead zone): each part of (14) adapts only while its error is
-     inside a configured gate (‖e_x‖ < delta_gate_x for the Π∥ part, ‖e_q‖ < delta_gate_q for
-     the cable part; 0 = always). Large transients (a start 0.2 m and 15° off) otherwise wind
-     Δ̄ up to ten times the true Δ, and every newton of ‖Δ̄ − Δ‖ is a model error in the
-     feedforward jets below (which take the disturbance error as zero).
+     Deviation (anti-windup in transients): the Π∥ part of (14) adapts only while
+     ‖e_x‖ < delta_gate_x or ‖e_v‖ < delta_gate_v, the cable part only while
+     ‖e_q‖ < delta_gate_q or ‖e_ω‖ < delta_gate_omega (a zero position/direction gate disables
+     the gate). A fast transient (a start 0.2 m and 15° off) then does not adapt, while a
+     steady offset of any size (e_v, e_ω → 0) still does. Unscaled, such a
+     start winds Δ̄ up to ten times the true Δ, and every newton of ‖Δ̄ − Δ‖ is a model error in
+     the feedforward jets below (which take the disturbance error as zero).
 (15), (16): desired attitude (companion.control.desired), thrust f = −F · R e3.
 
 Feedforward derivatives: the state is propagated as jets through the closed-loop model
@@ -105,8 +107,8 @@ class SlungLoadController:
         ev0 = _sub(v0, Vd.get(0))
         eq0 = e_q.get(0)
         ew0 = e_w.get(0)
-        w_par = _gate(ex0, k.delta_gate_x)
-        w_perp = _gate(eq0, k.delta_gate_q)
+        w_par = _gate(ex0, k.delta_gate_x, ev0, k.delta_gate_v)
+        w_perp = _gate(eq0, k.delta_gate_q, ew0, k.delta_gate_omega)
         a_par = tuple(w_par * (k.k_xI * ex0[i] + ev0[i]) for i in range(3))
         qa = q0[0] * a_par[0] + q0[1] * a_par[1] + q0[2] * a_par[2]
         b = attitude.cross(q0, tuple(w_perp * (k.k_qI * eq0[i] + ew0[i]) for i in range(3)))
@@ -198,11 +200,13 @@ def closed_loop_jets(m: VehicleModel, k: SlungLoadGains, x0, v0, q0, wL0, R, om,
     return G
 
 
-def _gate(e, gate: float) -> float:
-    """1 while ‖e‖ < gate (or no gate), else 0: the estimator's anti-windup dead zone."""
-    if gate <= 0.0:
+def _gate(e, gate_e: float, de, gate_de: float) -> float:
+    """1 (adapt) while ‖e‖ < gate_e or ‖de‖ < gate_de, else 0; gate_e = 0 disables the gate."""
+    if gate_e <= 0.0:
         return 1.0
-    return 1.0 if e[0] * e[0] + e[1] * e[1] + e[2] * e[2] < gate * gate else 0.0
+    if e[0] * e[0] + e[1] * e[1] + e[2] * e[2] < gate_e * gate_e:
+        return 1.0
+    return 1.0 if de[0] * de[0] + de[1] * de[1] + de[2] * de[2] < gate_de * gate_de else 0.0
 
 
 def _sub(a, b):

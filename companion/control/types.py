@@ -51,8 +51,8 @@ class SlungLoadGains:
     k_omega_b [1/s]: angular-velocity error gain of the torque law (8).
     g_I [1/kg·…], k_xI [1/s], k_qI [1/s]: disturbance estimator (14); delta_max [N]: its bound.
     force_floor [N]: Assumption 2 floor on ‖F_c‖ and ‖F‖.
-    delta_gate_x [m], delta_gate_q [rad]: the estimator adapts its parallel / cable part only
-    while ‖e_x‖ / ‖e_q‖ is below the gate (0 = always); see SlungLoadController.
+    delta_gate_x [m], delta_gate_v [m/s], delta_gate_q [rad], delta_gate_omega [rad/s]: the
+    estimator's anti-windup gates (0 position/direction gate = off); see SlungLoadController.
     """
 
     k_x: float
@@ -69,7 +69,9 @@ class SlungLoadGains:
     delta_max: float
     force_floor: float
     delta_gate_x: float = 0.0
+    delta_gate_v: float = 0.0
     delta_gate_q: float = 0.0
+    delta_gate_omega: float = 0.0
 
     def __post_init__(self) -> None:
         if not (1.0 < self.p < 2.0):

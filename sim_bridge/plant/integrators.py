@@ -1,0 +1,49 @@
+"""Fixed-step integrators over the plant's float state list (see `dynamics.py` for the layout).
+
+Each stepper is ``step(deriv, s, h, f, mx, my, mz, taut) -> (s_new, T_start)``: inputs are
+held constant over the step (zero-order hold), ``T_start`` is the unclamped cable tension at
+the start of the step (the plant decides taut -> slack from its sign). Stage states are
+plain lists built by comprehension (~1 us per combination for 19 floats); `deriv` ignores the
+20th element (tension) of a derivative tuple because `zip` stops at the shorter operand.
+
+  * ``rk4``: classic 4-stage Runge-Kutta, 4 derivative evaluations, O(h^4); the reference
+    for the torque-level `theory` profile.
+  * ``rk2``: explicit midpoint, 2 evaluations, O(h^2); for the rate-loop profiles, where the
+    1 kHz step is short against every plant time constant and the per-step constraint
+    projection removes the drift a 2nd-order method would otherwise accumulate on |p_L - p_A|.
+
+Measured accuracy/speed: see `sim_bridge/plant/__init__.py`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from sim_bridge.plant.dynamics import I_TENSION, Deriv
+
+Stepper = Callable[[Deriv, list, float, float, float, float, float, bool], tuple[list, float]]
+
+
+def rk4(deriv: Deriv, s: list, h: float, f: float, mx: float, my: float, mz: float,
+        taut: bool) -> tuple[list, float]:
+    """One classic RK4 step of size h [s]."""
+    k1 = deriv(s, f, mx, my, mz, taut)
+    h2 = 0.5 * h
+    k2 = deriv([a + h2 * b for a, b in zip(s, k1)], f, mx, my, mz, taut)
+    k3 = deriv([a + h2 * b for a, b in zip(s, k2)], f, mx, my, mz, taut)
+    k4 = deriv([a + h * b for a, b in zip(s, k3)], f, mx, my, mz, taut)
+    h6 = h / 6.0
+    return ([a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)],
+            k1[I_TENSION])
+
+
+def rk2(deriv: Deriv, s: list, h: float, f: float, mx: float, my: float, mz: float,
+        taut: bool) -> tuple[list, float]:
+    """One explicit-midpoint RK2 step of size h [s]."""
+    k1 = deriv(s, f, mx, my, mz, taut)
+    h2 = 0.5 * h
+    k2 = deriv([a + h2 * b for a, b in zip(s, k1)], f, mx, my, mz, taut)
+    return [a + h * b for a, b in zip(s, k2)], k1[I_TENSION]
+
+
+INTEGRATORS: dict[str, Stepper] = {"rk4": rk4, "rk2": rk2}

@@ -1,0 +1,255 @@
+"""`Plant`: the stepped two-body simulator with its emulated autopilot inner loop.
+
+Each step (dt [s], inputs held over the step):
+
+  * ``step_torque(dt, thrust_n, torque_frd)``: ideal actuators. f [N] and M [N m, FRD] are
+    applied directly (times thrust_factor(t): thrust_gain and battery sag), no motors, no
+    mixer, no clipping; for the torque-level `theory` profile.
+  * ``step_rates(dt, omega_cmd_frd, thrust_norm)``: rate PID -> desired torque, collective
+    f_cmd = max_thrust u (linear) or max_thrust u² (quadratic), u = clamp(thrust_norm, 0, 1),
+    X-quad mixer with per-motor saturation, first-order motors, then times thrust_factor(t)
+    (see `autopilot.py`). The mixer works in thrust units: the autopilot knows the curve
+    (PX4 THR_MDL_FAC calibrated); thrust_gain and battery sag are what it does not know.
+
+Then the rigid-body + cable ODE (`dynamics.py`) is integrated by RK4 or RK2, the quaternion
+renormalized, and the cable handled:
+
+  * taut: if the tension at the start of the step was negative the cable goes slack (T is
+    clamped to 0 inside the step); otherwise the state is projected back onto the constraint
+    (position and radial velocity, momentum-conserving, `dynamics.make_constraint`);
+  * slack: free bodies; once |p_L - p_A| reaches l the same projection acts as a perfectly
+    inelastic re-taut impulse (conserves linear and angular momentum) and the cable is taut.
+
+Deviation / left for issue #3: no hysteresis on the slack <-> taut switch and no event
+location inside the step (a switch is resolved at step boundaries, error O(dt)).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim_bridge.plant.autopilot import Motors, RateLoop, XMixer
+from sim_bridge.plant.dynamics import I_TENSION, make_constraint, make_derivative, normalize_quat
+from sim_bridge.plant.equilibrium import hover_state as _hover_state
+from sim_bridge.plant.integrators import INTEGRATORS
+from sim_bridge.plant.params import PlantParams
+from sim_bridge.plant.state import PlantState, quat_from_rotation, rotation_from_quat
+
+DT_MAX = 0.05          # [s] largest accepted step; the plant is meant for <= 1 ms
+_GAP_TOL = 1e-6        # [m] a taut initial state must be on the constraint to this
+
+
+class Plant:
+    """Quadrotor + cable + point load simulator (see module docstring).
+
+    Args:
+        params: vehicle and impairment parameters.
+        state: initial state; ``motor_thrust_n`` are actual thrusts and also initialize the
+            rate-loop integrator so that the autopilot keeps producing the state's torque
+            (bumpless start from e.g. `hover_state`).
+        integrator: ``"rk4"`` or ``"rk2"`` (`integrators.py`).
+
+    Raises:
+        ValueError: unknown integrator, or a taut state off the cable constraint by more than
+            1e-6 m, or a slack state with the cable stretched beyond its length.
+    """
+
+    __slots__ = ("_params", "_integrator", "_step", "_deriv", "_gap", "_project", "_s", "_t",
+                 "_taut", "_u", "_rate", "_mixer", "_motors", "_torque_path", "_fmax_total",
+                 "_quadratic", "_gain", "_sag_rate", "_thrust_applied", "_saturated")
+
+    def __init__(self, params: PlantParams, state: PlantState, *, integrator: str = "rk4") -> None:
+        if not isinstance(params, PlantParams) or not isinstance(state, PlantState):
+            raise TypeError(f"Plant: expected (PlantParams, PlantState), got "
+                            f"({type(params).__name__}, {type(state).__name__})")
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"Plant: integrator expected one of {sorted(INTEGRATORS)}, "
+                             f"got {integrator!r}")
+        self._params = params
+        self._integrator = integrator
+        self._step = INTEGRATORS[integrator]
+        self._deriv = make_derivative(params)
+        self._gap, self._project = make_constraint(params)
+        self._s = (state.p_Q_ned.tolist() + state.v_Q_ned.tolist()
+                   + quat_from_rotation(state.R_ned_frd).tolist() + state.omega_frd.tolist()
+                   + state.p_L_ned.tolist() + state.v_L_ned.tolist())
+        self._t = float(state.t)
+        self._taut = state.cable_taut
+        gap = self._gap(self._s)
+        if self._taut:
+            if abs(gap) > _GAP_TOL:
+                raise ValueError(f"Plant: taut state expected |p_L - p_A| = l within "
+                                 f"{_GAP_TOL} m, got gap {gap:.3g} m")
+            self._project(self._s)
+        elif gap > 0.0:
+            raise ValueError(f"Plant: slack state expected |p_L - p_A| <= l, got gap {gap:.3g} m")
+        self._fmax_total = float(params.max_thrust)
+        self._quadratic = params.thrust_curve == "quadratic"
+        self._gain = float(params.thrust_gain)
+        self._sag_rate = params.thrust_gain * params.battery_sag / 120.0
+        self._rate = RateLoop(params)
+        self._mixer = XMixer(params)
+        k = params.thrust_factor(self._t)
+        nominal = state.motor_thrust_n / k if k > 0.0 else np.zeros(4)
+        self._motors = Motors(params, tuple(nominal.tolist()))
+        f, mx, my, mz = self._mixer.allocate(*state.motor_thrust_n.tolist())
+        self._u = (f, mx, my, mz)
+        self._thrust_applied = f
+        self._saturated = False
+        self._torque_path = False
+        self._sync_rate_loop()
+
+    # ------------------------------------------------------------------ hot path (1 kHz)
+
+    def step_torque(self, dt: float, thrust_n: float, torque_frd) -> None:
+        """Advance dt [s] with total thrust [N] and body torque [N m, FRD, 3 floats] applied."""
+        try:
+            tx, ty, tz = torque_frd
+            tx = float(tx)
+            ty = float(ty)
+            tz = float(tz)
+            thrust_n = float(thrust_n)
+        except (TypeError, ValueError):
+            raise ValueError(f"Plant.step_torque: expected thrust_n a number and torque_frd 3 "
+                             f"numbers, got {thrust_n!r}, {torque_frd!r}") from None
+        chk = thrust_n + tx + ty + tz
+        if not 0.0 < dt <= DT_MAX or chk - chk != 0.0:      # x - x != 0 <=> x is nan/inf
+            self._reject("step_torque", dt, thrust_n=thrust_n, torque_frd=(tx, ty, tz))
+        k = self._gain - self._sag_rate * (self._t + 0.5 * dt)
+        if k < 0.0:
+            k = 0.0
+        self._torque_path = True
+        self._saturated = False
+        self._advance(dt, k * thrust_n, k * tx, k * ty, k * tz)
+
+    def step_rates(self, dt: float, omega_cmd_frd, thrust_norm: float) -> None:
+        """Advance dt [s] with body-rate command [rad/s, FRD, 3 floats] and throttle [0..1]
+        (clamped; `PlantParams.throttle_for` inverts the curve)."""
+        try:
+            wcx, wcy, wcz = omega_cmd_frd
+            wcx = float(wcx)
+            wcy = float(wcy)
+            wcz = float(wcz)
+            u = float(thrust_norm)
+        except (TypeError, ValueError):
+            raise ValueError(f"Plant.step_rates: expected omega_cmd_frd 3 numbers and "
+                             f"thrust_norm a number, got {omega_cmd_frd!r}, "
+                             f"{thrust_norm!r}") from None
+        chk = u + wcx + wcy + wcz
+        if not 0.0 < dt <= DT_MAX or chk - chk != 0.0:
+            self._reject("step_rates", dt, thrust_norm=u, omega_cmd_frd=(wcx, wcy, wcz))
+        if self._torque_path:
+            self._torque_path = False
+            self._motors = Motors(self._params, self._mixer.unmix(*self._nominal_u()))
+            self._sync_rate_loop()
+        s = self._s
+        tx, ty, tz = self._rate.update(dt, wcx, wcy, wcz, s[10], s[11], s[12])
+        u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+        fc = self._fmax_total * (u * u if self._quadratic else u)
+        mixer = self._mixer
+        c1, c2, c3, c4, self._saturated = mixer.mix(fc, tx, ty, tz)
+        m1, m2, m3, m4 = self._motors.update(dt, c1, c2, c3, c4)
+        f, mx, my, mz = mixer.allocate(m1, m2, m3, m4)
+        k = self._gain - self._sag_rate * (self._t + 0.5 * dt)
+        if k < 0.0:
+            k = 0.0
+        self._advance(dt, k * f, k * mx, k * my, k * mz)
+
+    def _advance(self, dt: float, f: float, mx: float, my: float, mz: float) -> None:
+        s, T_start = self._step(self._deriv, self._s, dt, f, mx, my, mz, self._taut)
+        normalize_quat(s)
+        if self._taut:
+            if T_start < 0.0:
+                self._taut = False
+            else:
+                self._project(s)
+        elif self._gap(s) >= 0.0:
+            self._project(s)
+            self._taut = True
+        self._s = s
+        self._t += dt
+        self._u = (f, mx, my, mz)
+        self._thrust_applied = f
+
+    # ------------------------------------------------------------------ slow path
+
+    def state(self) -> PlantState:
+        """Snapshot (numpy arrays); tension evaluated at this state with the last inputs."""
+        s = self._s
+        T = 0.0
+        if self._taut:
+            T = max(0.0, self._deriv(s, *self._u, True)[I_TENSION])
+        if self._torque_path:
+            motors = self._mixer.unmix(*self._u)
+        else:
+            k = self._params.thrust_factor(self._t)
+            mo = self._motors
+            motors = (k * mo.m1, k * mo.m2, k * mo.m3, k * mo.m4)
+        if not all(map(math.isfinite, s)):            # only a diverged simulation gets here
+            raise FloatingPointError(f"Plant.state: non-finite state at t = {self._t} s: {s}")
+        return PlantState._trusted(
+            self._t, np.array(s[0:3]), np.array(s[3:6]), rotation_from_quat(s[6:10]),
+            np.array(s[10:13]), np.array(s[13:16]), np.array(s[16:19]), np.array(motors),
+            self._taut, float(T))
+
+    @staticmethod
+    def hover_state(params: PlantParams, p_L_ned, yaw: float = 0.0) -> PlantState:
+        """Equilibrium with the load at p_L_ned [m, NED], heading yaw [rad] (`equilibrium.py`)."""
+        return _hover_state(params, p_L_ned, yaw)
+
+    @property
+    def params(self) -> PlantParams:
+        return self._params
+
+    @property
+    def integrator(self) -> str:
+        return self._integrator
+
+    @property
+    def t(self) -> float:
+        """Plant time [s]."""
+        return self._t
+
+    @property
+    def cable_taut(self) -> bool:
+        return self._taut
+
+    @property
+    def thrust_applied_n(self) -> float:
+        """Total thrust actually applied during the last step [N] (after gain, sag, motors)."""
+        return self._thrust_applied
+
+    @property
+    def saturated(self) -> bool:
+        """True if the mixer clipped or desaturated the last step_rates command."""
+        return self._saturated
+
+    @property
+    def rate_integrator(self) -> tuple[float, float, float]:
+        """Rate-loop integrator [rad/s^2], FRD."""
+        return self._rate.integrator
+
+    def _nominal_u(self) -> tuple[float, float, float, float]:
+        """Last applied (f, M) divided by the thrust factor: what the motors were asked for."""
+        k = self._params.thrust_factor(self._t)
+        return tuple(v / k for v in self._u) if k > 0.0 else (0.0, 0.0, 0.0, 0.0)
+
+    def _sync_rate_loop(self) -> None:
+        """Preload the rate integrator with the angular acceleration the motors now produce."""
+        mo = self._motors
+        _, tx, ty, tz = self._mixer.allocate(mo.m1, mo.m2, mo.m3, mo.m4)
+        w = np.array(self._s[10:13])
+        J = self._params.J
+        alpha = np.linalg.solve(J, np.array([tx, ty, tz]) - np.cross(w, J @ w))
+        self._rate.reset(tuple(w.tolist()), tuple(alpha.tolist()))
+
+    def _reject(self, where: str, dt: float, **inputs) -> None:
+        if not (isinstance(dt, (int, float)) and 0.0 < dt <= DT_MAX):
+            raise ValueError(f"Plant.{where}: dt expected in (0, {DT_MAX}] s, got {dt!r}")
+        for name, value in inputs.items():
+            values = value if isinstance(value, tuple) else (value,)
+            if not all(math.isfinite(v) for v in values):
+                raise ValueError(f"Plant.{where}: {name} expected finite, got {value!r}")
+        raise ValueError(f"Plant.{where}: inputs {inputs!r} overflow")

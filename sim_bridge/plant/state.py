@@ -1,0 +1,145 @@
+"""Plant state snapshot (`PlantState`) and the plant's quaternion <-> rotation conversions.
+
+Quaternions are Hamilton (w, x, y, z) and rotate FRD vectors into NED:
+``v_ned = R_ned_frd @ v_frd``, ``R_ned_frd = R(quat_wxyz)``. These helpers are the plant's
+own (the sim bridge must not import companion code); they are not in the 1 kHz path.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim_bridge.plant.params import _frozen_array
+
+_ORTHO_TOL = 1e-6
+
+
+def rotation_from_quat(quat_wxyz: np.ndarray | tuple[float, ...]) -> np.ndarray:
+    """R_ned_frd (3, 3) from a Hamilton quaternion (w, x, y, z); need not be unit (non-zero)."""
+    w, x, y, z = (float(v) for v in quat_wxyz)
+    c = 2.0 / (w * w + x * x + y * y + z * z)
+    return np.array([
+        [1.0 - c * (y * y + z * z), c * (x * y - w * z), c * (x * z + w * y)],
+        [c * (x * y + w * z), 1.0 - c * (x * x + z * z), c * (y * z - w * x)],
+        [c * (x * z - w * y), c * (y * z + w * x), 1.0 - c * (x * x + y * y)],
+    ])
+
+
+def quat_from_rotation(R: np.ndarray) -> np.ndarray:
+    """Unit Hamilton quaternion (w, x, y, z), w >= 0, of a rotation matrix (Shepperd's method)."""
+    R = np.asarray(R, dtype=float)
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    i = int(np.argmax([tr, R[0, 0], R[1, 1], R[2, 2]]))
+    if i == 0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
+    elif i == 1:
+        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = [(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
+    elif i == 2:
+        s = 2.0 * math.sqrt(1.0 - R[0, 0] + R[1, 1] - R[2, 2])
+        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 - R[0, 0] - R[1, 1] + R[2, 2])
+        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s]
+    quat = np.array(q)
+    quat /= np.linalg.norm(quat)
+    return -quat if quat[0] < 0.0 else quat
+
+
+@dataclass(frozen=True, slots=True)
+class PlantState:
+    """Snapshot of the two-body plant at time t (SI; arrays copied read-only, validated).
+
+    Attributes:
+        t: plant time [s].
+        p_Q_ned, v_Q_ned: quadrotor CoM position [m] and velocity [m/s], NED, (3,).
+        R_ned_frd: attitude, rotates FRD into NED, (3, 3) orthonormal, det +1 (tol 1e-6).
+        omega_frd: body angular velocity [rad/s], FRD, (3,).
+        p_L_ned, v_L_ned: load position [m] and velocity [m/s], NED, (3,).
+        motor_thrust_n: actual thrust of motors 1..4 [N], (4,) (PX4 quad-X order, see
+            `autopilot.py`), after thrust_gain and battery sag.
+        cable_taut: True while the cable constraint is active; False = slack (free bodies).
+        tension_n: cable tension T [N], >= 0 (0 when slack).
+    """
+
+    t: float
+    p_Q_ned: np.ndarray
+    v_Q_ned: np.ndarray
+    R_ned_frd: np.ndarray
+    omega_frd: np.ndarray
+    p_L_ned: np.ndarray
+    v_L_ned: np.ndarray
+    motor_thrust_n: np.ndarray
+    cable_taut: bool
+    tension_n: float
+
+    def __post_init__(self) -> None:
+        own = "PlantState"
+        if not (isinstance(self.t, (int, float)) and math.isfinite(self.t)):
+            raise ValueError(f"{own}.t: expected a finite number, got {self.t!r}")
+        for name in ("p_Q_ned", "v_Q_ned", "omega_frd", "p_L_ned", "v_L_ned"):
+            object.__setattr__(self, name, _frozen_array(own, name, getattr(self, name), (3,)))
+        R = _frozen_array(own, "R_ned_frd", self.R_ned_frd, (3, 3))
+        ortho_err = float(np.abs(R.T @ R - np.eye(3)).max())
+        if ortho_err > _ORTHO_TOL or np.linalg.det(R) <= 0.0:
+            raise ValueError(f"{own}.R_ned_frd: expected a rotation (|R^T R - I| <= {_ORTHO_TOL}, "
+                             f"det +1), got |R^T R - I| = {ortho_err:.3g}, "
+                             f"det {np.linalg.det(R):.6g}")
+        object.__setattr__(self, "R_ned_frd", R)
+        object.__setattr__(self, "motor_thrust_n",
+                           _frozen_array(own, "motor_thrust_n", self.motor_thrust_n, (4,)))
+        if not isinstance(self.cable_taut, (bool, np.bool_)):
+            raise ValueError(f"{own}.cable_taut: expected bool, got {self.cable_taut!r}")
+        object.__setattr__(self, "cable_taut", bool(self.cable_taut))
+        if not (isinstance(self.tension_n, (int, float)) and math.isfinite(self.tension_n)
+                and self.tension_n >= 0.0):
+            raise ValueError(f"{own}.tension_n: expected a finite number >= 0, "
+                             f"got {self.tension_n!r}")
+        if np.linalg.norm(self.p_L_ned - self.p_Q_ned) <= 0.0:
+            raise ValueError(f"{own}: load and quadrotor coincide at {self.p_Q_ned.tolist()}")
+
+    @classmethod
+    def _trusted(cls, t: float, p_Q_ned: np.ndarray, v_Q_ned: np.ndarray, R_ned_frd: np.ndarray,
+                 omega_frd: np.ndarray, p_L_ned: np.ndarray, v_L_ned: np.ndarray,
+                 motor_thrust_n: np.ndarray, cable_taut: bool, tension_n: float) -> PlantState:
+        """Build without validation, for the plant's own output (its invariants hold by
+        construction: unit quaternion, finite state). Arrays are made read-only, not copied."""
+        self = object.__new__(cls)
+        for name, value in (("p_Q_ned", p_Q_ned), ("v_Q_ned", v_Q_ned), ("R_ned_frd", R_ned_frd),
+                            ("omega_frd", omega_frd), ("p_L_ned", p_L_ned), ("v_L_ned", v_L_ned),
+                            ("motor_thrust_n", motor_thrust_n)):
+            value.flags.writeable = False
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "cable_taut", cable_taut)
+        object.__setattr__(self, "tension_n", tension_n)
+        return self
+
+    @property
+    def q(self) -> np.ndarray:
+        """Cable direction, unit vector from the quad CoM to the load, NED (3,) (DESIGN §5)."""
+        d = self.p_L_ned - self.p_Q_ned
+        return d / np.linalg.norm(d)
+
+    @property
+    def q_dot(self) -> np.ndarray:
+        """d/dt q [1/s], NED (3,): Π⊥_q (v_L - v_Q) / |p_L - p_Q|."""
+        d = self.p_L_ned - self.p_Q_ned
+        dist = np.linalg.norm(d)
+        q = d / dist
+        dv = self.v_L_ned - self.v_Q_ned
+        return (dv - q * (q @ dv)) / dist
+
+    @property
+    def omega_L(self) -> np.ndarray:
+        """Cable angular velocity ω_L = q × q̇ [rad/s], NED (3,) (DESIGN eq. (4))."""
+        return np.cross(self.q, self.q_dot)
+
+    @property
+    def quat_wxyz(self) -> np.ndarray:
+        """Attitude as a unit Hamilton quaternion (w, x, y, z), w >= 0, (4,)."""
+        return quat_from_rotation(self.R_ned_frd)
