@@ -350,6 +350,11 @@ class PredictionConfig(_Section):
     """Forward prediction over the known latencies."""
     enabled: bool = _spec("bool")
     horizon_extra: float = _num("s", _NONNEG)
+    tau_omega: float = _num("s", _NONNEG)  # rate-loop stand-in
+    alpha: float = _num("", "(0, 1]")
+    beta: float = _num("", "[0, 1)")
+    gamma: float = _num("", "[0, 1)")
+    substep: float = _num("s", "(0, 0.02]")
 
 
 @dataclass(frozen=True, slots=True, eq=False)

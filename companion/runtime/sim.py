@@ -30,7 +30,7 @@ from companion.control.types import ControlState, SlungLoadGains, VehicleModel
 from companion.estimation.estimator import StateEstimator
 from companion.estimation.types import BadSampleError, MocapFrame
 from companion.runtime.metrics import compute_metrics, window_start_for
-from companion.runtime.predictor import Predictor
+from companion.estimation.observer import ModelObserver, ObserverParams
 from companion.trajectory import make_trajectory
 from sim_bridge.impairments import DelayLine, MocapSampler
 from sim_bridge.plant.params import PlantParams
@@ -143,6 +143,11 @@ def _estimate_control_state(e) -> ControlState:
                         e.p_Q_ned, e.v_Q_ned)
 
 
+def _predicted_control_state(p) -> ControlState:
+    return ControlState(p.t, p.p_L_ned, p.v_L_ned, p.q, p.omega_L_ned, p.R_ned_frd(), p.omega_frd,
+                        p.p_Q_ned, p.v_Q_ned)
+
+
 _LOG_VEC = ("p_L", "p_L_ref", "a_L_ref", "p_Q", "q", "q_d", "delta_est_frd", "omega_frd", "omega_cmd_frd",
             "omega_d_frd", "torque_frd")
 
@@ -175,9 +180,19 @@ def run_sim(
                          latency=imp.mocap_latency, jitter=imp.mocap_latency_jitter, drop=imp.mocap_drop,
                          rng=rng) if use_mocap else None
     link = DelayLine(latency=imp.link_latency, jitter=imp.link_latency_jitter, loss=imp.link_loss, rng=rng)
-    predictor = Predictor(cfg) if cfg.prediction.enabled else None
+    pc = cfg.prediction
+    observer = ModelObserver(ObserverParams(
+        m_Q=cfg.vehicle.mass, m_L=cfg.load.mass, cable_length=cfg.cable.length,
+        tau_f=cfg.vehicle.motor_time_constant, tau_omega=pc.tau_omega, alpha=pc.alpha, beta=pc.beta, gamma=pc.gamma,
+        substep=pc.substep)) if pc.enabled else None
 
     dt = 1.0 / sc.plant_rate
+
+    def next_tx(t: float) -> float:
+        """When the link next transmits (the setpoint computed now goes out then)."""
+        if imp.link_rate <= 0:
+            return t
+        return math.ceil(t * imp.link_rate - 1e-9) / imp.link_rate
     n_steps = int(round(duration * sc.plant_rate))
     ctrl_every = max(1, int(round(sc.plant_rate / sc.control_rate)))
     link_every = int(round(sc.plant_rate / imp.link_rate)) if imp.link_rate > 0 else 0
@@ -208,17 +223,25 @@ def run_sim(
                     counters["frames"] += 1
                 except BadSampleError:
                     counters["bad_mocap"] += 1
+                    continue
+                if observer is not None:
+                    observer.correct(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned)
         run_ctrl = (new_frame and est_state is not None) if (use_mocap and sc.mocap_triggered) else (i % ctrl_every == 0)
         if run_ctrl and (not use_mocap or est_state is not None):
             new_frame = False
-            if use_mocap:
+            t_ref = t
+            if observer is not None:
+                if not use_mocap:
+                    ps = plant.state()
+                    observer.reset(t, ps.p_L_ned, ps.v_L_ned, ps.q, np.cross(ps.q, ps.q_dot), ps.quat_wxyz,
+                                   ps.omega_frd, plant.thrust_applied_n)
+                t_cmd = next_tx(t) + imp.link_latency
+                t_ref = t_cmd + pc.horizon_extra
+                cs = _predicted_control_state(observer.predict(t_ref))
+            elif use_mocap:
                 cs = _estimate_control_state(est_state)
             else:
-                ps = plant.state()
-                cs = _truth_control_state(ps)
-            t_ref = t
-            if predictor is not None:
-                cs, t_ref = predictor.predict(cs, t)
+                cs = _truth_control_state(plant.state())
             ref = traj.sample(t_ref)
             out = ctrl.update(cs, ref, dt_ctrl)
             counters["control_steps"] += 1
@@ -230,8 +253,8 @@ def run_sim(
                 sp = (w[0], w[1], w[2], throttle(out.thrust_n))
             seq += 1
             latest = (seq, sp)
-            if predictor is not None:
-                predictor.record_command(t, out, sp)
+            if observer is not None:
+                observer.command(t_cmd, out.thrust_n, out.omega_cmd_frd.tolist(), out.delta_hat_frd.tolist())
             if link_every == 0:
                 link.send(t, latest)
             # log (truth)

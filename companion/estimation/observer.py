@@ -1,0 +1,283 @@
+"""Model-based observer and latency predictor for the slung-load vehicle (pure: no clocks).
+
+Why: the control step must act on the state at the time its setpoint takes effect, not at
+the mocap capture stamp. Mocap age (~5 ms), the 45 Hz link hold (0–22 ms) and the link
+latency (~10 ms) add up to tens of milliseconds, and gains that are stable without them are
+not with them (DESIGN.md §5). The same model that predicts also filters: velocities come from
+the dynamics driven by the setpoints already sent, corrected by mocap positions, instead of
+from differentiating noisy positions alone (which the feedforward jets amplify).
+
+Model (taut cable, attachment at the CoM; DESIGN.md §4 eqs (2)–(6)):
+  F = −f R e3 + R Δ̄,  v̇_L = g e3 + (q·F − m_Qℓ‖ω_L‖²) q / m_T,  ω̇_L = −q × F / (m_Qℓ),
+  q̇ = ω_L × q,  Ṙ = R[ω]^,  ḟ = (f_cmd − f)/τ_f,  ω̇ = (ω_cmd − ω)/τ_ω,
+with the commands (f_cmd, ω_cmd) each taking effect when it reaches the vehicle, Δ̄ the
+controller's disturbance estimate, and τ_f, τ_ω first-order stand-ins for the motors and the
+autopilot's rate loop. Semi-implicit Euler at ``substep`` [s], pure Python floats.
+
+Correction at each mocap frame (a fixed-gain α–β filter on the model's prediction): with the
+innovation of the load position e = x_L,meas − x_L and of the cable direction
+d = q_meas − q (tangent), the attitude r = log(Rᵀ R_meas), and T the time since the last frame:
+  x_L += α e,  v_L += (β/T) e,  q ← normalize(q + α d),  ω_L += (β/T) q × d,
+  R ← R exp(α r),  ω += (β/T) r,
+and model-error biases (α–β–γ): an acceleration bias b_L of the load and an angular-acceleration
+bias b_ω of the cable, added to v̇_L and ω̇_L in the model, with b_L += (γ/T²) e and
+b_ω += (γ/T²) q × d. Without them a model error (a thrust 10 % weaker than believed, an
+unconverged Δ̄) leaves a steady velocity bias of (model error)·T/β in the estimate.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+G = 9.81
+
+
+@dataclass(frozen=True, slots=True)
+class ObserverParams:
+    """m_Q, m_L [kg], cable_length [m]; tau_f, tau_omega [s] actuator stand-ins; alpha, beta
+    beta, gamma the correction gains (0 < alpha ≤ 1, 0 ≤ beta, gamma < 1); substep [s] of the
+    model integration."""
+
+    m_Q: float
+    m_L: float
+    cable_length: float
+    tau_f: float = 0.03
+    tau_omega: float = 0.03
+    alpha: float = 0.3
+    beta: float = 0.05
+    gamma: float = 0.005
+    substep: float = 0.002
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.alpha <= 1.0 and 0.0 <= self.beta < 1.0):
+            raise ValueError(f"observer gains need 0 < alpha <= 1, 0 <= beta < 1, got {self.alpha}, {self.beta}")
+        for name in ("m_Q", "m_L", "cable_length", "substep"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"ObserverParams.{name} must be > 0, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True, slots=True)
+class PredictedState:
+    """Observer state at t [s]: load x_L, v_L, cable q, ω_L (NED), attitude quaternion
+    (w, x, y, z) NED←FRD, modelled body rate ω [rad/s, FRD], vehicle position / velocity."""
+
+    t: float
+    p_L_ned: tuple
+    v_L_ned: tuple
+    q: tuple
+    omega_L_ned: tuple
+    quat_ned_frd: tuple
+    omega_frd: tuple
+    p_Q_ned: tuple
+    v_Q_ned: tuple
+
+    def R_ned_frd(self) -> np.ndarray:
+        return np.array(_quat_to_R(self.quat_ned_frd))
+
+
+class ModelObserver:
+    """See the module docstring. Feed ``command`` with every setpoint when it is created
+    (with the time it takes effect at the vehicle), ``correct`` with every mocap frame, and
+    call ``predict(t)`` for the state at the time the next setpoint takes effect."""
+
+    def __init__(self, p: ObserverParams) -> None:
+        self.p = p
+        self._cmds: deque = deque(maxlen=128)  # (t_effective, f_cmd, wx, wy, wz), increasing t
+        self._s: list | None = None  # [t, x(3), v(3), q(3), wL(3), quat(4), w(3), f, bL(3), bw(3)]
+        self._delta = (0.0, 0.0, 0.0)
+        self.frames = 0
+
+    @property
+    def initialised(self) -> bool:
+        return self._s is not None
+
+    def command(self, t_effective: float, thrust_n: float, omega_cmd_frd, delta_hat_frd) -> None:
+        """A setpoint that reaches the vehicle at ``t_effective`` [s]."""
+        w = omega_cmd_frd
+        c = self._cmds
+        while c and c[-1][0] >= t_effective:  # a later-computed setpoint supersedes queued ones
+            c.pop()
+        c.append((t_effective, float(thrust_n), float(w[0]), float(w[1]), float(w[2])))
+        self._delta = (float(delta_hat_frd[0]), float(delta_hat_frd[1]), float(delta_hat_frd[2]))
+
+    def reset(self, t: float, p_L_ned, v_L_ned, q, omega_L_ned, quat_ned_frd, omega_frd, thrust_n: float) -> None:
+        """Set the state directly (first frame, or the plant's truth in a truth-fed sim)."""
+        self._s = [float(t), *map(float, p_L_ned), *map(float, v_L_ned), *map(float, q),
+                   *map(float, omega_L_ned), *map(float, quat_ned_frd), *map(float, omega_frd), float(thrust_n),
+                   0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+
+    def correct(self, t_capture: float, p_quad_ned, quat_ned_frd, p_load_ned) -> None:
+        """Propagate to ``t_capture`` and blend in one mocap frame (module docstring)."""
+        self.frames += 1
+        pl = [float(v) for v in p_load_ned]
+        pq = [float(v) for v in p_quad_ned]
+        qm = [pl[i] - pq[i] for i in range(3)]
+        n = math.sqrt(qm[0] ** 2 + qm[1] ** 2 + qm[2] ** 2)
+        qm = [v / n for v in qm]
+        qw = [float(v) for v in quat_ned_frd]
+        s = self._s
+        if s is None or t_capture <= s[0]:
+            if s is None:
+                m_T = self.p.m_Q + self.p.m_L
+                self.reset(t_capture, pl, (0.0, 0.0, 0.0), qm, (0.0, 0.0, 0.0), qw, (0.0, 0.0, 0.0), m_T * G)
+            return
+        T = t_capture - s[0]
+        s = self._propagate(s, t_capture)
+        a, b = self.p.alpha, self.p.beta
+        kb = b / T
+        kg = self.p.gamma / (T * T)
+        for i in range(3):
+            e = pl[i] - s[1 + i]
+            s[1 + i] += a * e
+            s[4 + i] += kb * e
+            s[21 + i] += kg * e
+        q = s[7:10]
+        d = [qm[i] - q[i] for i in range(3)]
+        c = d[0] * q[0] + d[1] * q[1] + d[2] * q[2]
+        d = [d[i] - c * q[i] for i in range(3)]
+        qn = [q[i] + a * d[i] for i in range(3)]
+        nn = math.sqrt(qn[0] ** 2 + qn[1] ** 2 + qn[2] ** 2)
+        s[7:10] = [v / nn for v in qn]
+        qd = (q[1] * d[2] - q[2] * d[1], q[2] * d[0] - q[0] * d[2], q[0] * d[1] - q[1] * d[0])
+        for i in range(3):
+            s[10 + i] += kb * qd[i]
+            s[24 + i] += kg * qd[i]
+        q = s[7:10]
+        c = s[10] * q[0] + s[11] * q[1] + s[12] * q[2]
+        s[10] -= c * q[0]
+        s[11] -= c * q[1]
+        s[12] -= c * q[2]
+        # attitude: r = log(quat⁻¹ ⊗ quat_meas) (small), R ← R exp(α r), ω += (β/T) r
+        w0, x0, y0, z0 = s[13:17]
+        if w0 * qw[0] + x0 * qw[1] + y0 * qw[2] + z0 * qw[3] < 0.0:
+            qw = [-v for v in qw]
+        ew = w0 * qw[0] + x0 * qw[1] + y0 * qw[2] + z0 * qw[3]
+        ex = w0 * qw[1] - x0 * qw[0] - y0 * qw[3] + z0 * qw[2]
+        ey = w0 * qw[2] + x0 * qw[3] - y0 * qw[0] - z0 * qw[1]
+        ez = w0 * qw[3] - x0 * qw[2] + y0 * qw[1] - z0 * qw[0]
+        sv = math.sqrt(ex * ex + ey * ey + ez * ez)
+        ang = 2.0 * math.atan2(sv, ew)
+        k = ang / sv if sv > 1e-12 else 2.0
+        r = (k * ex, k * ey, k * ez)
+        s[13:17] = _quat_step(s[13:17], (a * r[0], a * r[1], a * r[2]))
+        for i in range(3):
+            s[17 + i] += kb * r[i]
+        self._s = s
+
+    def predict(self, t: float) -> PredictedState:
+        """The observer state propagated to ``t`` with the commands known so far."""
+        if self._s is None:
+            raise RuntimeError("ModelObserver.predict before any frame or reset")
+        s = self._propagate(list(self._s), t) if t > self._s[0] else list(self._s)
+        ell = self.p.cable_length
+        x, v, q, wL = s[1:4], s[4:7], s[7:10], s[10:13]
+        qdot = (wL[1] * q[2] - wL[2] * q[1], wL[2] * q[0] - wL[0] * q[2], wL[0] * q[1] - wL[1] * q[0])
+        return PredictedState(
+            t=t, p_L_ned=tuple(x), v_L_ned=tuple(v), q=tuple(q), omega_L_ned=tuple(wL),
+            quat_ned_frd=tuple(s[13:17]), omega_frd=tuple(s[17:20]),
+            p_Q_ned=tuple(x[i] - ell * q[i] for i in range(3)),
+            v_Q_ned=tuple(v[i] - ell * qdot[i] for i in range(3)),
+        )
+
+    def _propagate(self, s: list, t_end: float) -> list:
+        """Semi-implicit Euler of the model from s[0] to t_end (commands switch on time)."""
+        p = self.p
+        m_Q, m_T, ell = p.m_Q, p.m_Q + p.m_L, p.cable_length
+        mql = m_Q * ell
+        t = s[0]
+        n = max(1, int(math.ceil((t_end - t) / p.substep - 1e-9)))
+        h = (t_end - t) / n
+        af = min(1.0, h / p.tau_f) if p.tau_f > 0 else 1.0
+        aw = min(1.0, h / p.tau_omega) if p.tau_omega > 0 else 1.0
+        dx, dy, dz = self._delta
+        x0, x1, x2, v0, v1, v2, q0, q1, q2, l0, l1, l2 = s[1:13]
+        qw, qx, qy, qz, w0, w1, w2, f = s[13:21]
+        b0, b1, b2, c0, c1, c2 = s[21:27]
+        cmds = self._cmds
+        ci = 0
+        nc = len(cmds)
+        cur = None
+        while ci < nc and cmds[ci][0] <= t + 1e-12:
+            cur = cmds[ci]
+            ci += 1
+        for _ in range(n):
+            if cur is not None:
+                f += (cur[1] - f) * af
+                w0 += (cur[2] - w0) * aw
+                w1 += (cur[3] - w1) * aw
+                w2 += (cur[4] - w2) * aw
+            # rotation matrix columns from the quaternion
+            r02 = 2.0 * (qx * qz + qw * qy)
+            r12 = 2.0 * (qy * qz - qw * qx)
+            r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+            r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+            r10 = 2.0 * (qx * qy + qw * qz)
+            r20 = 2.0 * (qx * qz - qw * qy)
+            r01 = 2.0 * (qx * qy - qw * qz)
+            r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
+            r21 = 2.0 * (qy * qz + qw * qx)
+            Fx = -f * r02 + r00 * dx + r01 * dy + r02 * dz
+            Fy = -f * r12 + r10 * dx + r11 * dy + r12 * dz
+            Fz = -f * r22 + r20 * dx + r21 * dy + r22 * dz
+            sc = ((q0 * Fx + q1 * Fy + q2 * Fz) - mql * (l0 * l0 + l1 * l1 + l2 * l2)) / m_T
+            v0 += h * (sc * q0 + b0)
+            v1 += h * (sc * q1 + b1)
+            v2 += h * (G + sc * q2 + b2)
+            x0 += h * v0
+            x1 += h * v1
+            x2 += h * v2
+            l0 += h * (c0 - (q1 * Fz - q2 * Fy) / mql)
+            l1 += h * (c1 - (q2 * Fx - q0 * Fz) / mql)
+            l2 += h * (c2 - (q0 * Fy - q1 * Fx) / mql)
+            d0, d1, d2 = l1 * q2 - l2 * q1, l2 * q0 - l0 * q2, l0 * q1 - l1 * q0
+            q0 += h * d0
+            q1 += h * d1
+            q2 += h * d2
+            nq = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+            q0 *= nq
+            q1 *= nq
+            q2 *= nq
+            c = l0 * q0 + l1 * q1 + l2 * q2
+            l0 -= c * q0
+            l1 -= c * q1
+            l2 -= c * q2
+            # quaternion: q ← q ⊗ (1, ½ h ω), renormalised
+            hx, hy, hz = 0.5 * h * w0, 0.5 * h * w1, 0.5 * h * w2
+            qw, qx, qy, qz = (qw - qx * hx - qy * hy - qz * hz, qx + qw * hx + qy * hz - qz * hy,
+                              qy + qw * hy + qz * hx - qx * hz, qz + qw * hz + qx * hy - qy * hx)
+            nn = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            qw, qx, qy, qz = qw * nn, qx * nn, qy * nn, qz * nn
+            t += h
+            while ci < nc and cmds[ci][0] <= t + 1e-12:
+                cur = cmds[ci]
+                ci += 1
+        return [t_end, x0, x1, x2, v0, v1, v2, q0, q1, q2, l0, l1, l2, qw, qx, qy, qz, w0, w1, w2, f,
+                b0, b1, b2, c0, c1, c2]
+
+
+def _quat_step(qv, r):
+    """q ⊗ exp(r/2) for a small rotation vector r (FRD)."""
+    w, x, y, z = qv
+    ang = math.sqrt(r[0] ** 2 + r[1] ** 2 + r[2] ** 2)
+    if ang < 1e-12:
+        return [w, x, y, z]
+    s = math.sin(0.5 * ang) / ang
+    c = math.cos(0.5 * ang)
+    a, b, d = r[0] * s, r[1] * s, r[2] * s
+    out = [w * c - x * a - y * b - z * d, x * c + w * a + y * d - z * b,
+           y * c + w * b + z * a - x * d, z * c + w * d + x * b - y * a]
+    n = math.sqrt(sum(v * v for v in out))
+    return [v / n for v in out]
+
+
+def _quat_to_R(qv):
+    w, x, y, z = qv
+    return [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
