@@ -275,6 +275,8 @@ class QuadOnlyConfig(_Section):
     k_v: float = _num("1/s", _POS)
     k_R: float = _num("1/s", _POS)
     k_omega_b: float = _num("1/s", _POS)
+    k_i: float = _num("1/s^3", _NONNEG)
+    i_max: float = _num("m s", _NONNEG)
 
 
 @_section("trajectory")

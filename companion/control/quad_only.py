@@ -3,8 +3,10 @@
 What users compare against: the vehicle tracks x_Q^d = x_L^d − ℓ e3 (where the vehicle would
 be if the load hung still at its reference) with
   F = m_T(−k_x e_x − k_v e_v + ẍ_Q^d − g e3),  e_x = x_Q − x_Q^d, e_v = v_Q − v_Q^d,
-using the total mass so hover thrust is right, but no cable model and no disturbance estimate:
-the swing of the load is rejected only by feedback. Attitude: the same desired attitude (15)
+using the total mass so hover thrust is right, plus an integral −k_i ∫e_x (bounded by i_max,
+like the velocity integrator of PX4's position controller) so a thrust mismatch does not leave
+a steady offset, but no cable model and no disturbance estimate: the swing of the load is
+rejected only by feedback. Attitude: the same desired attitude (15)
 and finite-time laws as the slung-load controller, so the comparison isolates the outer loop.
 Feedforward: jets of the closed-loop model ẍ_Q = ẍ_Q^d − k_x e_x − k_v e_v give Ḟ, F̈.
 """
@@ -23,19 +25,21 @@ class QuadOnlyController:
 
     def __init__(
         self, model: VehicleModel, gains: SlungLoadGains, *, k_x: float, k_v: float, k_R: float,
-        k_omega_b: float, law: str = "rate",
+        k_omega_b: float, k_i: float = 0.0, i_max: float = 0.0, law: str = "rate",
     ) -> None:
         if law not in ("rate", "torque"):
             raise ValueError(f"law must be 'rate' or 'torque', got {law!r}")
         self.model, self.gains, self.law = model, gains, law
         self.k_x, self.k_v, self.k_R, self.k_omega_b = k_x, k_v, k_R, k_omega_b
+        self.k_i, self.i_max = k_i, i_max
+        self._int = (0.0, 0.0, 0.0)
 
     @property
     def delta_hat_frd(self) -> np.ndarray:
         return np.zeros(3)
 
     def reset(self, delta_hat_frd=(0.0, 0.0, 0.0)) -> None:
-        pass
+        self._int = (0.0, 0.0, 0.0)
 
     def update(self, s: ControlState, ref, dt: float) -> ControlOutput:
         m, k = self.model, self.gains
@@ -49,7 +53,10 @@ class QuadOnlyController:
         Ad = jet.Deriv(Xd, 2)
         x = jet.Integral(tuple(s.p_Q_ned.tolist()))
         v = jet.Integral(tuple(s.v_Q_ned.tolist()))
-        a = jet.VSum([(1.0, Ad), (-self.k_x, x), (self.k_x, Xd), (-self.k_v, v), (self.k_v, Vd)])
+        ki = self.k_i
+        I = jet.Integral(self._int)  # ∫e_x, with d/dt = e_x
+        I.d = jet.VSum([(1.0, x), (-1.0, Xd)])
+        a = jet.VSum([(1.0, Ad), (-self.k_x, x), (self.k_x, Xd), (-self.k_v, v), (self.k_v, Vd), (-ki, I)])
         x.d, v.d = v, a
         F = jet.VSum([(m_T, a)], const=(0.0, 0.0, -m_T * g))
         psi = jet.sconst_from_derivatives(ref.yaw.tolist())
@@ -65,6 +72,13 @@ class QuadOnlyController:
             M = (0.0, 0.0, 0.0)
         F0 = F.get(0)
         thrust = -(F0[0] * R[0][2] + F0[1] * R[1][2] + F0[2] * R[2][2])
+        if ki > 0.0:
+            eQ = I.d.get(0)
+            acc = [self._int[i] + dt * eQ[i] for i in range(3)]
+            n = float(np.sqrt(sum(v * v for v in acc)))
+            if self.i_max > 0.0 and n > self.i_max:
+                acc = [v * self.i_max / n for v in acc]
+            self._int = tuple(acc)
         e_x = np.array(s.p_L_ned) - np.array(ref.p_ned[0])
         e_v = np.array(s.v_L_ned) - np.array(ref.p_ned[1])
         return ControlOutput(

@@ -73,7 +73,7 @@ def make_controller(cfg: Config, kind: str):
     if kind == "quad-only":
         qo = cfg.quad_only
         return QuadOnlyController(model, gains, k_x=qo.k_x, k_v=qo.k_v, k_R=qo.k_R,
-                                  k_omega_b=qo.k_omega_b, law=cfg.sim.control_law)
+                                  k_omega_b=qo.k_omega_b, k_i=qo.k_i, i_max=qo.i_max, law=cfg.sim.control_law)
     raise ValueError(f"controller must be 'slungload' or 'quad-only', got {kind!r}")
 
 
