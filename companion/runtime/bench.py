@@ -1,29 +1,27 @@
 """`companion bench`: the measurements behind the issue's timing claims (a benchmark, not a test).
 
-What is timed, on this machine, with ``time.perf_counter_ns`` around each single call:
-  * controller steps: the ``ControlState``/``RefJet``/dt inputs a real flight fed to
-    ``SlungLoadController.update`` are recorded (a paper-lab Lissajous ``run_sim`` flight:
-    defaults + configs/sim/paper-lab.toml + configs/trajectory/lissajous.toml), then replayed,
-    in order, through fresh controllers: the rate law (the flown one), the torque law (8) and
-    the quad-only baseline. The torque law and the baseline see the rate-law flight's states;
-    their arithmetic does not depend on who flew them. If the flight recorded fewer steps than
-    asked for, the recording is replayed again (controller reset at each pass).
-  * the same flight, timed in place: controller, estimator and ``Predictor.predict`` calls as
-    they happened inside the loop (caches shared with the plant; closer to deployment).
-  * estimator: the flight's ``MocapFrame`` stream replayed through a fresh ``StateEstimator``
-    built with the flight's arguments (synthetic Lissajous frames if the flight had none).
-  * plant: ``Plant.step_rates`` (paper-lab impairments, rk2) and ``Plant.step_torque`` (rk4)
-    at 1 kHz from hover, with a small sinusoidal rate / torque command.
-  * trajectory: ``sample(t)`` of the paper-lab Lissajous at 100 Hz over its duration.
-  * real-time factor: whole ``run_sim`` flights (60 s requested), flown duration / wall time
-    as ``run_sim`` reports it; median, min, max and each run (the machines are shared).
-Recording works by swapping ``make_controller``, ``StateEstimator`` and ``Predictor`` in
-``companion.runtime.sim`` for timing wrappers for the duration of one flight (restored after).
-Every helper returns plain floats in microseconds unless the key says otherwise.
+Timed on this machine with ``time.perf_counter_ns`` around each single call:
+  * controllers: the (ControlState, RefJet, dt) inputs a real paper-lab Lissajous ``run_sim``
+    flight (defaults + configs/sim/paper-lab.toml + configs/trajectory/lissajous.toml) fed to
+    ``SlungLoadController.update`` are recorded, then replayed in order through fresh
+    controllers: the rate law (the flown one), the torque law (8) and the quad-only baseline
+    (the latter two see the rate-law flight's states; their arithmetic does not depend on who
+    flew them). A recording shorter than asked for is replayed again, reset at each pass.
+  * in flight: controller, estimator and predictor calls timed inside the loop (caches shared
+    with the plant). The predictor is what the loop builds: ``ModelObserver`` (predict, and
+    correct per frame) or the older ``Predictor``.
+  * estimator: the flight's MocapFrames replayed through a fresh ``StateEstimator`` built with
+    the flight's arguments; plant: ``step_rates`` (paper-lab, rk2) and ``step_torque`` (rk4) at
+    1 kHz from hover; trajectory: ``sample(t)`` at 100 Hz over the flight.
+  * real-time factor: whole 60 s ``run_sim`` flights, flown s / wall s as ``run_sim`` reports
+    it; median, min, max and each run (the machines are shared and noisy).
+Recording swaps ``make_controller``, ``StateEstimator`` and the predictor class in
+``companion.runtime.sim`` for timing wrappers during one flight (always restored).
 """
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import platform
@@ -32,7 +30,7 @@ import subprocess
 import sys
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -61,7 +59,6 @@ def percentiles_us(ns) -> dict:
     return {"p50": p50, "p90": p90, "p99": p99, "max": float(arr.max()), "n": int(arr.size)}
 
 
-# --------------------------------------------------------------------------- recording a flight
 @dataclass(frozen=True, slots=True)
 class FlightRecording:
     """Inputs and in-loop call times [ns] of one paper-lab flight; see ``record_flight``."""
@@ -77,84 +74,67 @@ class FlightRecording:
 
 @dataclass
 class _Recorder:
-    steps: list = field(default_factory=list)
-    frames: list = field(default_factory=list)
-    estimator_kwargs: dict = field(default_factory=dict)
+    args: dict = field(default_factory=dict)  # label -> [call args], for _KEEP_ARGS labels
     ns: dict = field(default_factory=dict)  # label -> [ns per call]
-
-    def timed(self, label: str, fn, *args):
-        t0 = _clock()
-        try:
-            return fn(*args)
-        finally:
-            self.ns.setdefault(label, []).append(_clock() - t0)
+    estimator_kwargs: dict = field(default_factory=dict)
 
 
-class _Wrapper:
-    """Delegates everything to ``inner``; subclasses time some methods."""
+_KEEP_ARGS = ("controller", "estimator")
+_WRAPPED = {  # sim-module name -> {method: label}
+    "make_controller": {"update": "controller"},
+    "StateEstimator": {"update": "estimator"},
+    "Predictor": {"predict": "predictor"},
+    "ModelObserver": {"predict": "predictor", "correct": "observer_correct"},
+}
 
-    def __init__(self, inner, rec: _Recorder) -> None:
-        self._inner, self._rec = inner, rec
+
+class _Timed:
+    """Delegates to ``inner``; the methods in ``labels`` are timed (args kept if asked)."""
+
+    def __init__(self, inner, rec: _Recorder, labels: dict) -> None:
+        self._inner, self._rec, self._labels = inner, rec, labels
 
     def __getattr__(self, name):
-        return getattr(self._inner, name)
+        attr = getattr(self._inner, name)
+        label = self._labels.get(name)
+        if label is None:
+            return attr
+        rec = self._rec
+        ns = rec.ns.setdefault(label, [])
+        kept = rec.args.setdefault(label, []) if label in _KEEP_ARGS else None
 
+        def timed(*args):
+            if kept is not None:
+                kept.append(args)
+            t0 = _clock()
+            try:
+                return attr(*args)
+            finally:
+                ns.append(_clock() - t0)
 
-class _TimedController(_Wrapper):
-    def update(self, s, ref, dt):
-        self._rec.steps.append((s, ref, dt))
-        return self._rec.timed("controller", self._inner.update, s, ref, dt)
-
-
-class _TimedEstimator(_Wrapper):
-    def update(self, frame):
-        self._rec.frames.append(frame)
-        return self._rec.timed("estimator", self._inner.update, frame)
-
-
-class _TimedPredictor(_Wrapper):
-    """``runtime.predictor.Predictor`` (predict) or ``estimation.observer.ModelObserver``
-    (predict, and correct on each frame): whichever the sim loop builds."""
-
-    def predict(self, *args):
-        return self._rec.timed("predictor", self._inner.predict, *args)
-
-    def correct(self, *args):
-        return self._rec.timed("observer_correct", self._inner.correct, *args)
+        return timed
 
 
 @contextmanager
 def _instrumented_sim():
-    """Swap the sim loop's factories for timing wrappers; always restores them.
-
-    ``make_controller`` must exist; ``StateEstimator`` and ``Predictor`` / ``ModelObserver``
-    are wrapped when the loop has them (their timings are then reported).
-    """
+    """Swap the sim loop's factories (those of ``_WRAPPED`` it has) for timing wrappers."""
     from companion.runtime import sim
 
     if not hasattr(sim, "make_controller"):
         raise RuntimeError("bench: companion.runtime.sim no longer defines make_controller; "
                            "expected it (update companion/runtime/bench.py)")
     rec = _Recorder()
-    orig = {n: getattr(sim, n) for n in ("make_controller", "StateEstimator", "Predictor",
-                                         "ModelObserver") if hasattr(sim, n)}
+    orig = {n: getattr(sim, n) for n in _WRAPPED if hasattr(sim, n)}
 
-    def make_controller(cfg, kind):
-        return _TimedController(orig["make_controller"](cfg, kind), rec)
+    def wrapped(name):
+        def factory(*args, **kwargs):
+            if name == "StateEstimator":
+                rec.estimator_kwargs = dict(kwargs)
+            return _Timed(orig[name](*args, **kwargs), rec, _WRAPPED[name])
+        return factory
 
-    def estimator(**kwargs):
-        rec.estimator_kwargs = dict(kwargs)
-        return _TimedEstimator(orig["StateEstimator"](**kwargs), rec)
-
-    def predictor_factory(name):
-        return lambda *args, **kwargs: _TimedPredictor(orig[name](*args, **kwargs), rec)
-
-    sim.make_controller = make_controller
-    if "StateEstimator" in orig:
-        sim.StateEstimator = estimator
-    for name in ("Predictor", "ModelObserver"):
-        if name in orig:
-            setattr(sim, name, predictor_factory(name))
+    for n in orig:
+        setattr(sim, n, wrapped(n))
     try:
         yield rec
     finally:
@@ -163,74 +143,82 @@ def _instrumented_sim():
 
 
 def record_flight(duration_s: float = 60.0) -> FlightRecording:
-    """Fly the paper-lab Lissajous for ``duration_s`` [s] and keep every controller input.
-
-    The duration is raised to ``2 * trajectory.blend_time`` (the shortest valid flight) if less.
-    """
+    """Fly the paper-lab Lissajous for ``duration_s`` [s] (at least ``2 * blend_time``, the
+    shortest valid flight) and keep every controller and estimator input."""
     from companion.runtime.sim import run_sim
 
     cfg = bench_config(max(duration_s, 2.0 * bench_config().trajectory.blend_time))
     with _instrumented_sim() as rec:
         res = run_sim(cfg, controller="slungload", profile=PROFILE)
-    if not rec.steps:
+    steps = tuple(rec.args.get("controller", ()))
+    if not steps:
         raise RuntimeError("bench: the flight made no controller.update calls through "
                            "sim.make_controller; expected at least one (was sim.py restructured?)")
     return FlightRecording(
-        cfg=cfg, steps=tuple(rec.steps), frames=tuple(rec.frames),
+        cfg=cfg, steps=steps, frames=tuple(a[0] for a in rec.args.get("estimator", ())),
         estimator_kwargs=rec.estimator_kwargs,
         inflight_ns={k: tuple(v) for k, v in rec.ns.items()},
         exit=res.exit, flown_s=float(res.metrics["duration_s"]),
     )
 
 
-# --------------------------------------------------------------------------- replayed timings
 def _controller(cfg: Config, kind: str, law: str):
-    from companion.control.slungload import SlungLoadController
-    from companion.runtime.sim import make_controller, slungload_gains, vehicle_model
+    """``sim.make_controller`` for ``kind`` with the attitude law ``law`` ("rate" | "torque")."""
+    from companion.runtime.sim import make_controller
 
-    if kind == "slungload":
-        return SlungLoadController(vehicle_model(cfg), slungload_gains(cfg), law=law)
-    if kind == "quad-only":
-        if law != cfg.sim.control_law:
-            raise ValueError(f"bench: quad-only timing uses the flight's law "
-                             f"{cfg.sim.control_law!r}, got {law!r}")
-        return make_controller(cfg, "quad-only")
-    raise ValueError(f"bench: controller kind must be 'slungload' or 'quad-only', got {kind!r}")
+    return make_controller(replace(cfg, sim=replace(cfg.sim, control_law=law)), kind)
+
+
+def _per_call_ns(fn, args_seq) -> list[int]:
+    """``fn(*args)`` for each args, timed one call at a time [ns]."""
+    ns: list[int] = []
+    append = ns.append
+    for args in args_seq:
+        t0 = _clock()
+        fn(*args)
+        append(_clock() - t0)
+    return ns
+
+
+def _replayed_ns(obj, fn, items: tuple, n: int) -> tuple[list[int], int]:
+    """``n`` timed calls over ``items`` in order, ``obj.reset()`` before each further pass."""
+    ns: list[int] = []
+    passes = 0
+    while len(ns) < n:
+        if passes:
+            obj.reset()
+        ns += _per_call_ns(fn, items[: n - len(ns)])
+        passes += 1
+    return ns, passes
 
 
 def time_controller(n: int = 6000, *, recording: FlightRecording | None = None,
-                    kind: str = "slungload", law: str = "rate", warmup: int = 100) -> dict:
+                    kind: str = "slungload", law: str = "rate", warmup: int = 100,
+                    gc_off: bool = False) -> dict:
     """Per-call ``update`` time [us] over ``n`` recorded flight steps (see module docstring).
 
     Without ``recording``, a flight just long enough for ``n`` steps is recorded first.
-    Returns ``percentiles_us`` plus ``recorded_steps`` and ``passes`` over the recording.
+    ``gc_off``: with Python's cyclic garbage collector paused (shows how much of the tail is
+    collection pauses). Returns ``percentiles_us`` plus ``recorded_steps`` and ``passes``.
     """
     if n < 1:
         raise ValueError(f"time_controller: n must be >= 1, got {n}")
     if recording is None:
-        recording = record_flight(min(60.0, n / recording_rate_hz() + 1.0))
-    steps = recording.steps
+        cfg = bench_config()
+        rate = cfg.impairments.mocap_rate if cfg.sim.mocap_triggered else cfg.sim.control_rate
+        recording = record_flight(min(60.0, n / rate + 1.0))
     warm = _controller(recording.cfg, kind, law)
-    for s, ref, dt in steps[:warmup]:
-        warm.update(s, ref, dt)
+    _per_call_ns(warm.update, recording.steps[:warmup])
     ctrl = _controller(recording.cfg, kind, law)
-    ns = [0] * n
-    m = len(steps)
-    for i in range(n):
-        j = i % m
-        if j == 0 and i:
-            ctrl.reset()
-        s, ref, dt = steps[j]
-        t0 = _clock()
-        ctrl.update(s, ref, dt)
-        ns[i] = _clock() - t0
-    return {**percentiles_us(ns), "recorded_steps": m, "passes": math.ceil(n / m)}
-
-
-def recording_rate_hz() -> float:
-    """Controller calls per second of the paper-lab flight (its control / mocap rate)."""
-    cfg = bench_config()
-    return cfg.impairments.mocap_rate if cfg.sim.mocap_triggered else cfg.sim.control_rate
+    was_enabled = gc.isenabled()
+    if gc_off:
+        gc.disable()
+    try:
+        ns, passes = _replayed_ns(ctrl, ctrl.update, recording.steps, n)
+    finally:
+        if was_enabled:
+            gc.enable()
+    return {**percentiles_us(ns), "recorded_steps": len(recording.steps), "passes": passes}
 
 
 def time_estimator(recording: FlightRecording | None = None, n: int | None = None) -> dict:
@@ -249,19 +237,15 @@ def time_estimator(recording: FlightRecording | None = None, n: int | None = Non
 
         frames, _ = lissajous_stream(duration_s=(n or 6000) / 100.0)
         kwargs = {"cable_length": 1.0}
-    n = len(frames) if n is None else n
     est = StateEstimator(**kwargs)
-    ns = [0] * n
-    for i in range(n):
-        j = i % len(frames)
-        if j == 0 and i:
-            est.reset()
-        t0 = _clock()
+
+    def update(frame):
         try:
-            est.update(frames[j])
+            est.update(frame)
         except BadSampleError:
             pass
-        ns[i] = _clock() - t0
+
+    ns, _ = _replayed_ns(est, update, tuple((f,) for f in frames), len(frames) if n is None else n)
     return percentiles_us(ns)
 
 
@@ -273,13 +257,7 @@ def time_trajectory(n: int = 6000, cfg: Config | None = None) -> dict:
     traj = make_trajectory(tc.kind, a=tc.a, b=tc.b, radius=tc.radius, omega=tc.omega,
                            altitude=tc.altitude, heading=tc.heading, duration=tc.duration,
                            blend_time=tc.blend_time)
-    ts = [tc.duration * i / n for i in range(n)]
-    ns = [0] * n
-    for i, t in enumerate(ts):
-        t0 = _clock()
-        traj.sample(t)
-        ns[i] = _clock() - t0
-    return percentiles_us(ns)
+    return percentiles_us(_per_call_ns(traj.sample, [(tc.duration * i / n,) for i in range(n)]))
 
 
 def time_plant(n: int = 20000, *, path: str = "rates", integrator: str | None = None,
@@ -302,22 +280,11 @@ def time_plant(n: int = 20000, *, path: str = "rates", integrator: str | None = 
     f_hover = params.m_T * params.g / params.thrust_gain
     amp = 0.3 if path == "rates" else 1e-5
     cmds = [(amp * math.sin(math.pi * i * dt), amp * math.cos(math.pi * i * dt), 0.0) for i in range(n)]
-    ns = [0] * n
     if path == "rates":
         u = params.throttle_for(f_hover)
-        step = plant.step_rates
-        for i in range(n):
-            c = cmds[i]
-            t0 = _clock()
-            step(dt, c, u)
-            ns[i] = _clock() - t0
+        ns = _per_call_ns(plant.step_rates, [(dt, c, u) for c in cmds])
     else:
-        step = plant.step_torque
-        for i in range(n):
-            c = cmds[i]
-            t0 = _clock()
-            step(dt, f_hover, c)
-            ns[i] = _clock() - t0
+        ns = _per_call_ns(plant.step_torque, [(dt, f_hover, c) for c in cmds])
     if not plant.cable_taut:
         raise RuntimeError(f"time_plant: the cable went slack during the {path} benchmark; "
                            f"expected a taut hover (commands too large?)")
@@ -325,11 +292,8 @@ def time_plant(n: int = 20000, *, path: str = "rates", integrator: str | None = 
 
 
 def time_sim(duration_s: float = 60.0, runs: int = 3) -> dict:
-    """Whole paper-lab Lissajous ``run_sim`` flights: real-time factor per run and summary.
-
-    Returns ``median``, ``min``, ``max`` (flown s / wall s) and per-run lists ``runs``,
-    ``wall_s``, ``flown_s``, ``exits``.
-    """
+    """Whole paper-lab Lissajous ``run_sim`` flights: real-time factor (flown s / wall s)
+    ``median``, ``min``, ``max``, and per-run lists ``runs``, ``wall_s``, ``flown_s``, ``exits``."""
     from companion.runtime.sim import run_sim
 
     cfg = bench_config(duration_s)
@@ -344,7 +308,6 @@ def time_sim(duration_s: float = 60.0, runs: int = 3) -> dict:
             "wall_s": wall, "flown_s": flown, "exits": exits, "requested_s": float(duration_s)}
 
 
-# --------------------------------------------------------------------------- machine and report
 def _git(*args: str) -> str | None:
     try:
         out = subprocess.run(["git", "--no-optional-locks", *args], cwd=REPO, capture_output=True,
@@ -356,40 +319,38 @@ def _git(*args: str) -> str | None:
 
 def _cpu_model() -> str:
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
     except OSError:
-        pass
-    return platform.processor() or "unknown"
+        lines = []
+    names = [ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("model name")]
+    return names[0] if names else (platform.processor() or "unknown")
 
 
 def machine_info() -> dict:
     """Where and when: platform, Python, numpy, CPU, core counts, load, UTC date, git commit."""
-    commit = _git("rev-parse", "--short", "HEAD")
-    status = _git("status", "--porcelain")
+    commit, status = _git("rev-parse", "--short", "HEAD"), _git("status", "--porcelain")
     return {
         "date_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "git_commit": commit.strip() if commit else "unknown",
         "git_changed_files": len(status.splitlines()) if status is not None else -1,
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "cpu_model": _cpu_model(),
-        "nproc": os.cpu_count() or 0,
+        "platform": platform.platform(), "python": platform.python_version(),
+        "numpy": np.__version__, "cpu_model": _cpu_model(), "nproc": os.cpu_count() or 0,
         "cpus_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 0,
         "loadavg": [float(v) for v in os.getloadavg()],
     }
 
 
 def _flat(prefix: str, stats: dict) -> dict:
-    out = {f"{prefix}_us_{k}": float(stats[k]) for k in ("p50", "p90", "p99", "max")}
-    out[f"{prefix}_calls"] = int(stats["n"])
-    return out
+    return {**{f"{prefix}_us_{k}": float(stats[k]) for k in ("p50", "p90", "p99", "max")},
+            f"{prefix}_calls": int(stats["n"])}
 
 
-def run_bench(progress: bool = False) -> dict:
-    """Every measurement above on this machine (~30-60 s); progress lines to stderr if asked."""
+def run_bench(progress: bool = False, *, flight_s: float = 60.0, sim_runs: int = 3,
+              controller_steps: int = 6000, plant_steps: int = 20000) -> dict:
+    """Every measurement above (~30-60 s); progress lines to stderr if asked. Keys:
+    ``<what>_us_{p50,p90,p99,max}`` [us], ``<what>_calls``, ``sim_realtime_factor`` (median;
+    ``_min``, ``_max``, ``_runs``) and ``machine_info()``. The keywords shrink the run (tests);
+    the defaults are what BENCHMARKS.md quotes."""
 
     def say(msg: str) -> None:
         if progress:
@@ -399,8 +360,8 @@ def run_bench(progress: bool = False) -> dict:
     wall0 = time.perf_counter()
     out = machine_info()
     say(f"{out['cpu_model']}, {out['nproc']} cores, load {out['loadavg']}, commit {out['git_commit']}")
-    say("recording a 60 s paper-lab Lissajous flight (controller / estimator / predictor inputs)")
-    rec = record_flight(60.0)
+    say(f"recording a {flight_s:g} s paper-lab Lissajous flight (controller / estimator / predictor inputs)")
+    rec = record_flight(flight_s)
     out.update(record_flight_exit=rec.exit, record_flight_flown_s=rec.flown_s,
                controller_recorded_steps=len(rec.steps))
     if rec.exit != "completed":
@@ -410,25 +371,27 @@ def run_bench(progress: bool = False) -> dict:
                        ("estimator", "estimator_update_inflight")):
         if rec.inflight_ns.get(label):
             out.update(_flat(key, percentiles_us(rec.inflight_ns[label])))
-    n_ctrl = max(6000, len(rec.steps))
+    n_ctrl = max(controller_steps, len(rec.steps))
     for label, kind, law in (("controller_step", "slungload", "rate"),
                              ("controller_torque_step", "slungload", "torque"),
                              ("controller_quad_only_step", "quad-only", rec.cfg.sim.control_law)):
         say(f"timing {kind} {law} law over {n_ctrl} recorded steps")
         out.update(_flat(label, time_controller(n_ctrl, recording=rec, kind=kind, law=law)))
+    out.update(_flat("controller_step_gc_off", time_controller(n_ctrl, recording=rec, gc_off=True)))
     say("timing estimator, trajectory sample")
-    out.update(_flat("estimator_update", time_estimator(rec, n=max(6000, len(rec.frames)))))
-    out.update(_flat("trajectory_sample", time_trajectory(6000, rec.cfg)))
-    say("timing plant steps (20000 x step_rates rk2, 20000 x step_torque rk4)")
-    out.update(_flat("plant_step", time_plant(20000, path="rates", integrator="rk2", cfg=rec.cfg)))
-    out.update(_flat("plant_step_torque_rk4", time_plant(20000, path="torque", integrator="rk4",
+    out.update(_flat("estimator_update", time_estimator(rec, n=max(controller_steps, len(rec.frames)))))
+    out.update(_flat("trajectory_sample", time_trajectory(controller_steps, rec.cfg)))
+    say(f"timing plant steps ({plant_steps} x step_rates rk2, {plant_steps} x step_torque rk4)")
+    out.update(_flat("plant_step", time_plant(plant_steps, path="rates", integrator="rk2", cfg=rec.cfg)))
+    out.update(_flat("plant_step_torque_rk4", time_plant(plant_steps, path="torque", integrator="rk4",
                                                          cfg=rec.cfg)))
-    say("3 x 60 s paper-lab Lissajous flights for the real-time factor")
-    sim = time_sim(60.0, runs=3)
-    out.update(sim_realtime_factor=sim["median"], sim_realtime_factor_min=sim["min"],
-               sim_realtime_factor_max=sim["max"], sim_realtime_factor_runs=sim["runs"],
-               sim_wall_s_runs=sim["wall_s"], sim_flown_s_runs=sim["flown_s"],
-               sim_exit_runs=sim["exits"], sim_requested_s=sim["requested_s"])
+    say(f"{sim_runs} x {flight_s:g} s paper-lab Lissajous flights for the real-time factor")
+    sim = time_sim(flight_s, runs=sim_runs)
+    out["sim_realtime_factor"] = sim["median"]
+    for k, key in (("min", "realtime_factor_min"), ("max", "realtime_factor_max"), ("runs", "realtime_factor_runs"),
+                   ("wall_s", "wall_s_runs"), ("flown_s", "flown_s_runs"), ("exits", "exit_runs"),
+                   ("requested_s", "requested_s")):
+        out[f"sim_{key}"] = sim[k]
     out["loadavg_end"] = [float(v) for v in os.getloadavg()]
     out["bench_wall_s"] = time.perf_counter() - wall0
     say(f"done in {out['bench_wall_s']:.1f} s")

@@ -188,14 +188,23 @@ def run_sim(
 
     dt = 1.0 / sc.plant_rate
 
+    def tx_step(k: int) -> int:
+        """Plant step of the k-th link transmission (k / link_rate, on the plant's clock)."""
+        return math.ceil(k * sc.plant_rate / imp.link_rate - 1e-9)
+
     def next_tx(t: float) -> float:
         """When the link next transmits (the setpoint computed now goes out then)."""
         if imp.link_rate <= 0:
             return t
-        return math.ceil(t * imp.link_rate - 1e-9) / imp.link_rate
+        i = int(round(t * sc.plant_rate))
+        k = math.ceil(i * imp.link_rate / sc.plant_rate - 1e-9)
+        while tx_step(k) < i:
+            k += 1
+        return tx_step(k) * dt
     n_steps = int(round(duration * sc.plant_rate))
     ctrl_every = max(1, int(round(sc.plant_rate / sc.control_rate)))
-    link_every = int(round(sc.plant_rate / imp.link_rate)) if imp.link_rate > 0 else 0
+    link_every = imp.link_rate > 0
+    link_k = 0
     dt_ctrl = 1.0 / sc.control_rate
     hover_u = throttle(params.m_T * G)
     applied = (0.0, 0.0, 0.0, hover_u) if not torque else (params.m_T * G, 0.0, 0.0, 0.0)
@@ -255,7 +264,7 @@ def run_sim(
             latest = (seq, sp)
             if observer is not None:
                 observer.command(t_cmd, out.thrust_n, out.omega_cmd_frd.tolist(), out.delta_hat_frd.tolist())
-            if link_every == 0:
+            if not link_every:
                 link.send(t, latest)
             # log (truth)
             ps = plant.state()
@@ -290,8 +299,10 @@ def run_sim(
             if progress is not None and t >= next_progress:
                 progress(t, duration)
                 next_progress += 5.0
-        if link_every and i % link_every == 0 and latest is not None:
-            link.send(t, latest)
+        if link_every and i >= tx_step(link_k):
+            link_k += 1
+            if latest is not None:
+                link.send(t, latest)
         for pkt in link.deliver(t):
             if pkt[0] > applied_seq:
                 applied_seq, applied = pkt[0], pkt[1]
