@@ -12,7 +12,6 @@ coefficient 1 (ω̇_b^d, torque law) needs F up to order 2.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from companion.control import jet
@@ -27,49 +26,47 @@ class DesiredAttitude:
     floor_active: bool
 
 
-def guarded(v: Node, floor: float, fallback: Vec) -> tuple[Node, bool]:
-    """Assumption 2 guard: a jet whose value has norm ≥ ``floor``.
+def guarded(v: Node, floor: float, fallback: Vec) -> jet.Guard:
+    """Assumption 2 guard: a jet whose value has norm ≥ ``floor`` (see ``jet.Guard``)."""
+    return jet.Guard(v, floor, fallback)
 
-    If ‖v(t0)‖ < floor the order-0 value is pushed out to ``floor`` along its own direction (or
-    ``fallback`` if it has none); higher orders are kept. Returns (jet, engaged).
-    """
-    x, y, z = v.get(0)
-    n = math.sqrt(x * x + y * y + z * z)
-    if n >= floor:
-        return v, False
-    if n > 1e-12:
-        d = (x / n, y / n, z / n)
-    else:
-        d = fallback
-    shift = (d[0] * floor - x, d[1] * floor - y, d[2] * floor - z)
-    return jet.VSum([(1.0, v)], const=shift), True
+
+@dataclass(slots=True)
+class AttitudeJets:
+    """The jets of (15): columns b1, b2, r3 of R_d, ω_b^d components, and the guards."""
+
+    b1: Node
+    b2: Node
+    r3: Node
+    w: tuple[Node, Node, Node]
+    force_guard: jet.Guard
+    heading_guard: jet.HeadingFallback
+
+
+def attitude_jets(F: Node, psi: Node, force_floor: float) -> AttitudeJets:
+    """Build (not evaluate) the jets of R_d and ω_b^d from those of F (NED) and ψ."""
+    Fg = guarded(F, force_floor, (0.0, 0.0, -1.0))
+    r3 = jet.normalize(Fg, -1.0)
+    r1 = jet.HeadingFallback(r3, jet.Heading(psi))
+    b2 = jet.normalize(jet.Cross(r3, r1))
+    b1 = jet.Cross(b2, r3)
+    w = (jet.Dot(r3, jet.Deriv(b2)), jet.Dot(b1, jet.Deriv(r3)), jet.Dot(b2, jet.Deriv(b1)))
+    return AttitudeJets(b1, b2, r3, w, Fg, r1)
 
 
 def desired_attitude(F: Node, psi: Node, force_floor: float, *, with_rate_derivative: bool) -> DesiredAttitude:
     """R_d, ω_b^d (and ω̇_b^d if asked) from jets of F (NED) and ψ (module docstring)."""
-    Fg, engaged = guarded(F, force_floor, (0.0, 0.0, -1.0))
-    r3 = jet.normalize(Fg, -1.0)
-    r1 = jet.Heading(psi)
-    c = jet.Cross(r3, r1)
-    cx, cy, cz = c.get(0)
-    if cx * cx + cy * cy + cz * cz < 1e-12:  # thrust along the heading: keep any valid frame
-        engaged = True
-        r1 = jet.VConst([(0.0, 0.0, 1.0) if abs(r3.get(0)[2]) < 0.9 else (1.0, 0.0, 0.0)])
-        c = jet.Cross(r3, r1)
-    b2 = jet.normalize(c)
-    b1 = jet.Cross(b2, r3)
-    w1 = jet.Dot(r3, jet.Deriv(b2))
-    w2 = jet.Dot(b1, jet.Deriv(r3))
-    w3 = jet.Dot(b2, jet.Deriv(b1))
-    B1, B2, B3 = b1.get(0), b2.get(0), r3.get(0)
+    A = attitude_jets(F, psi, force_floor)
+    B1, B2, B3 = A.b1.get(0), A.b2.get(0), A.r3.get(0)
     R_d = (
         (B1[0], B2[0], B3[0]),
         (B1[1], B2[1], B3[1]),
         (B1[2], B2[2], B3[2]),
     )
+    w1, w2, w3 = A.w
     omega_d = (w1.get(0), w2.get(0), w3.get(0))
     if with_rate_derivative:
         omegadot_d = (w1.get(1), w2.get(1), w3.get(1))
     else:
         omegadot_d = (0.0, 0.0, 0.0)
-    return DesiredAttitude(R_d, omega_d, omegadot_d, engaged)
+    return DesiredAttitude(R_d, omega_d, omegadot_d, A.force_guard.engaged or A.heading_guard.engaged)

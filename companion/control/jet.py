@@ -37,8 +37,10 @@ class Node:
     def get(self, k: int):
         """Coefficient ``k`` (ensuring ``0..k`` are computed)."""
         c = self.c
-        while len(c) <= k:
-            c.append(self._coef(len(c)))
+        n = len(c)
+        while n <= k:
+            c.append(self._coef(n))
+            n += 1
         return c[k]
 
     def derivative(self, k: int):
@@ -59,12 +61,11 @@ class Node:
 class VConst(Node):
     """Given coefficients; zero beyond the given ones (a polynomial in t)."""
 
-    __slots__ = ("_n",)
+    __slots__ = ()
 
     def __init__(self, coeffs: Sequence[Vec]) -> None:
         super().__init__()
-        self.c = [tuple(map(float, v)) for v in coeffs]
-        self._n = len(self.c)
+        self.c = [tuple(v) for v in coeffs]  # floats, or names for companion.control.jetcode
 
     def _coef(self, k: int) -> Vec:
         return ZERO
@@ -75,7 +76,7 @@ class SConst(Node):
 
     def __init__(self, coeffs: Sequence[float]) -> None:
         super().__init__()
-        self.c = [float(v) for v in coeffs]
+        self.c = list(coeffs)  # floats, or names for companion.control.jetcode
 
     def _coef(self, k: int) -> float:
         return 0.0
@@ -121,7 +122,8 @@ class VSum(Node):
         else:
             sx = sy = sz = 0.0
         for w, n in self._terms:
-            x, y, z = n.get(k)
+            c = n.c
+            x, y, z = c[k] if len(c) > k else n.get(k)
             sx += w * x
             sy += w * y
             sz += w * z
@@ -182,10 +184,12 @@ class Cross(Node):
         self._b = b
 
     def _coef(self, k: int) -> Vec:
-        self._a.get(k)
-        self._b.get(k)
         A = self._a.c
+        if len(A) <= k:
+            self._a.get(k)
         B = self._b.c
+        if len(B) <= k:
+            self._b.get(k)
         sx = sy = sz = 0.0
         for i in range(k + 1):
             ax, ay, az = A[i]
@@ -207,10 +211,12 @@ class Dot(Node):
         self._b = b
 
     def _coef(self, k: int) -> float:
-        self._a.get(k)
-        self._b.get(k)
         A = self._a.c
+        if len(A) <= k:
+            self._a.get(k)
         B = self._b.c
+        if len(B) <= k:
+            self._b.get(k)
         s = 0.0
         for i in range(k + 1):
             ax, ay, az = A[i]
@@ -231,10 +237,12 @@ class Scale(Node):
         self._w = w
 
     def _coef(self, k: int) -> Vec:
-        self._s.get(k)
-        self._v.get(k)
         S = self._s.c
+        if len(S) <= k:
+            self._s.get(k)
         V = self._v.c
+        if len(V) <= k:
+            self._v.get(k)
         sx = sy = sz = 0.0
         for i in range(k + 1):
             s = S[i]
@@ -261,8 +269,9 @@ class Power(Node):
 
     def _coef(self, k: int) -> float:
         s = self._s
-        s.get(k)
         S = s.c
+        if len(S) <= k:
+            s.get(k)
         if k == 0:
             return S[0] ** self._alpha
         Y = self.c
@@ -330,3 +339,68 @@ class Rotating(Node):
         wx, wy, wz = self._w
         ux, uy, uz = self.c[k - 1]
         return ((wy * uz - wz * uy) / k, (wz * ux - wx * uz) / k, (wx * uy - wy * ux) / k)
+
+
+class Guard(Node):
+    """Assumption 2 guard: ``v`` with its value pushed out to norm ≥ ``floor``.
+
+    If ‖v(t0)‖ < floor the order-0 coefficient is moved to ``floor`` along its own direction
+    (or along ``fallback`` when it has none); higher orders are ``v``'s. ``engaged`` tells
+    whether it acted (known once coefficient 0 is computed).
+    """
+
+    __slots__ = ("_v", "floor", "fallback", "engaged")
+
+    def __init__(self, v: Node, floor: float, fallback: Vec) -> None:
+        super().__init__()
+        self._v = v
+        self.floor = floor
+        self.fallback = fallback
+        self.engaged = False
+
+    def _coef(self, k: int) -> Vec:
+        v = self._v.get(k)
+        if k > 0:
+            return v
+        x, y, z = v
+        n = math.sqrt(x * x + y * y + z * z)
+        if n >= self.floor:
+            return v
+        self.engaged = True
+        f = self.floor
+        if n > 1e-12:
+            return (x / n * f, y / n * f, z / n * f)
+        d = self.fallback
+        return (d[0] * f, d[1] * f, d[2] * f)
+
+
+class HeadingFallback(Node):
+    """The heading direction ``r1``, or a fixed valid one when ``r3 × r1`` vanishes.
+
+    When the thrust direction r3 lies along the heading (‖r3 × r1‖² < 1e-12 at t0) the frame of
+    (15) is undefined; any direction not along r3 keeps it valid: e3 if r3 is far from
+    vertical, else e1, held constant (higher orders zero). ``engaged`` tells.
+    """
+
+    __slots__ = ("_r3", "_r1", "engaged")
+
+    def __init__(self, r3: Node, r1: Node) -> None:
+        super().__init__()
+        self._r3 = r3
+        self._r1 = r1
+        self.engaged = False
+
+    def _coef(self, k: int) -> Vec:
+        if k == 0:
+            a = self._r3.get(0)
+            b = self._r1.get(0)
+            cx = a[1] * b[2] - a[2] * b[1]
+            cy = a[2] * b[0] - a[0] * b[2]
+            cz = a[0] * b[1] - a[1] * b[0]
+            if cx * cx + cy * cy + cz * cz < 1e-12:
+                self.engaged = True
+                return (0.0, 0.0, 1.0) if abs(a[2]) < 0.9 else (1.0, 0.0, 0.0)
+            return b
+        if self.engaged:
+            return ZERO
+        return self._r1.get(k)

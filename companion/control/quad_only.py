@@ -71,9 +71,10 @@ class QuadOnlyController:
         else:
             M = (0.0, 0.0, 0.0)
         F0 = F.get(0)
+        eQ = I.d.get(0)  # vehicle position error e_x
+        x.d = v.d = I.d = None  # break reference cycles: freed by refcount, not the cyclic GC
         thrust = -(F0[0] * R[0][2] + F0[1] * R[1][2] + F0[2] * R[2][2])
         if ki > 0.0:
-            eQ = I.d.get(0)
             acc = [self._int[i] + dt * eQ[i] for i in range(3)]
             n = float(np.sqrt(sum(v * v for v in acc)))
             if self.i_max > 0.0 and n > self.i_max:

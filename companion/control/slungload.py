@@ -50,7 +50,7 @@ import math
 import numpy as np
 
 from companion.control import attitude, jet
-from companion.control.desired import desired_attitude, guarded
+from companion.control.desired import DesiredAttitude, desired_attitude, guarded
 from companion.control.types import ControlOutput, ControlState, SlungLoadGains, VehicleModel
 
 _ZERO3 = np.zeros(3)
@@ -59,13 +59,18 @@ _ZERO3 = np.zeros(3)
 class SlungLoadController:
     """The seed's slung-load controller. Pure: no I/O, no clock (dt is passed in)."""
 
-    def __init__(self, model: VehicleModel, gains: SlungLoadGains, *, law: str = "rate") -> None:
+    def __init__(
+        self, model: VehicleModel, gains: SlungLoadGains, *, law: str = "rate", compiled: bool = True,
+    ) -> None:
+        """``compiled``: evaluate the jets through generated straight-line code (the same
+        arithmetic, about 4x faster; companion.control.jetcode) instead of the node graph."""
         if law not in ("rate", "torque"):
             raise ValueError(f"law must be 'rate' or 'torque', got {law!r}")
         self.model = model
         self.gains = gains
         self.law = law
         self._delta_hat = (0.0, 0.0, 0.0)
+        self._fn = compile_law(model, gains, with_rate_derivative=law == "torque") if compiled else None
 
     @property
     def delta_hat_frd(self) -> np.ndarray:
@@ -85,11 +90,21 @@ class SlungLoadController:
         wL0 = tuple(s.omega_L_ned.tolist())
         dh = self._delta_hat
 
-        G = closed_loop_jets(m, k, x0, v0, q0, wL0, R, om, dh, ref.p_ned.tolist())
-        Xd, Vd, e_q, e_w, qd, F, floor_c = G.Xd, G.Vd, G.e_q, G.e_w, G.qd, G.F, G.floor_c
-        psi = jet.sconst_from_derivatives(ref.yaw.tolist())
+        P = ref.p_ned.tolist()
         torque_law = self.law == "torque"
-        des = desired_attitude(F, psi, k.force_floor, with_rate_derivative=torque_law)
+        if self._fn is not None:
+            F0, qd0, eq0, ew0, b1, b2, r3, wd, wdd, flags = self._fn(
+                P, ref.yaw.tolist(), x0, v0, q0, wL0, attitude.mat_vec(R, dh), attitude.mat_vec(R, om))
+            R_d = ((b1[0], b2[0], r3[0]), (b1[1], b2[1], r3[1]), (b1[2], b2[2], r3[2]))
+            des = DesiredAttitude(R_d, wd, wdd, flags[1] or flags[2])
+            floor_c = flags[0]
+        else:
+            G = closed_loop_jets(m, k, x0, v0, q0, wL0, R, om, dh, P)
+            des = desired_attitude(G.F, jet.sconst_from_derivatives(ref.yaw.tolist()), k.force_floor,
+                                   with_rate_derivative=torque_law)
+            F0, qd0, eq0, ew0 = G.F.get(0), G.qd.get(0), G.e_q.get(0), G.e_w.get(0)
+            floor_c = G.floor_c.engaged
+            G.release()
         Re, e_R, psi_att = attitude.attitude_error(R, des.R_d, k.lam)
         if torque_law:
             M = attitude.torque_law(
@@ -99,14 +114,11 @@ class SlungLoadController:
         else:
             M = (0.0, 0.0, 0.0)
             w_cmd = attitude.rate_law(Re, e_R, des.omega_d, k.k_R, k.p)
-        F0 = F.get(0)
         thrust = -(F0[0] * R[0][2] + F0[1] * R[1][2] + F0[2] * R[2][2])  # (16)
 
         # (14) disturbance estimator, after using the previous Δ̄ in this step's force.
-        ex0 = _sub(x0, Xd.get(0))
-        ev0 = _sub(v0, Vd.get(0))
-        eq0 = e_q.get(0)
-        ew0 = e_w.get(0)
+        ex0 = _sub(x0, P[0])
+        ev0 = _sub(v0, P[1])
         w_par = _gate(ex0, k.delta_gate_x, ev0, k.delta_gate_v)
         w_perp = _gate(eq0, k.delta_gate_q, ew0, k.delta_gate_omega)
         a_par = tuple(w_par * (k.k_xI * ex0[i] + ev0[i]) for i in range(3))
@@ -127,7 +139,7 @@ class SlungLoadController:
             omega_cmd_frd=np.array(w_cmd),
             torque_frd=np.array(M),
             F_ned=np.array(F0),
-            q_d=np.array(qd.get(0)),
+            q_d=np.array(qd0),
             R_d_ned_frd=np.array(des.R_d),
             omega_d_frd=np.array(des.omega_d),
             psi_att=psi_att,
@@ -146,6 +158,12 @@ class _Jets:
 
     __slots__ = ("Xd", "Vd", "x", "v", "q", "wL", "Fc", "qd", "e_q", "wLd", "e_w", "u", "F", "floor_c")
 
+    def release(self) -> None:
+        """Break the state ↔ derivative reference cycles so the graph is freed at once
+        (by reference counting, without waking the cyclic garbage collector)."""
+        for n in (self.x, self.v, self.q, self.wL):
+            n.d = None
+
 
 def closed_loop_jets(m: VehicleModel, k: SlungLoadGains, x0, v0, q0, wL0, R, om, dh, p_ref_derivs) -> _Jets:
     """Build the jets of the closed-loop model about the current state (module docstring).
@@ -153,9 +171,17 @@ def closed_loop_jets(m: VehicleModel, k: SlungLoadGains, x0, v0, q0, wL0, R, om,
     Inputs are plain tuples: load position/velocity, cable q and ω_L (NED), R_ned_frd rows, ω_b
     (FRD), Δ̄ (FRD), and the reference derivatives x_L^d, ẋ_L^d, … (rows, NED).
     """
+    Xd = jet.vconst_from_derivatives(p_ref_derivs)
+    RD = jet.Rotating(attitude.mat_vec(R, dh), attitude.mat_vec(R, om))
+    return closed_loop_graph(m, k, Xd, x0, v0, q0, wL0, RD)
+
+
+def closed_loop_graph(m: VehicleModel, k: SlungLoadGains, Xd: jet.Node, x0, v0, q0, wL0, RD: jet.Node) -> _Jets:
+    """The graph of ``closed_loop_jets`` from its leaves: the reference jet ``Xd``, the state's
+    values (order 0 of the Integral nodes) and the jet ``RD`` of R Δ̄ (NED). Leaves may hold
+    numbers (evaluate) or names (companion.control.jetcode generates code from the graph)."""
     m_T, g = m.m_T, m.g
     mql = m.m_Q * m.cable_length
-    Xd = jet.vconst_from_derivatives(p_ref_derivs)
     Vd = jet.Deriv(Xd, 1)
     Ad = jet.Deriv(Xd, 2)
     x = jet.Integral(x0)
@@ -169,7 +195,7 @@ def closed_loop_jets(m: VehicleModel, k: SlungLoadGains, x0, v0, q0, wL0, R, om,
     qFc = jet.Dot(q, Fc)
     x.d = v
     v.d = jet.VSum([(1.0, jet.Scale(qFc, q, 1.0 / m_T))], const=(0.0, 0.0, g))  # (3)+(10)
-    Fc_g, floor_c = guarded(Fc, k.force_floor, (0.0, 0.0, -1.0))
+    Fc_g = guarded(Fc, k.force_floor, (0.0, 0.0, -1.0))
     qd = jet.normalize(Fc_g, -1.0)  # q^d = −F_c/‖F_c‖
     e_q = jet.Cross(qd, q)
     wLd = jet.Cross(qd, jet.Deriv(qd))  # ω_L^d = q^d × q̇^d
@@ -184,8 +210,6 @@ def closed_loop_jets(m: VehicleModel, k: SlungLoadGains, x0, v0, q0, wL0, R, om,
     )
     wL.d = u  # (5)+(12)
     q.d = jet.Cross(wL, q)  # (4)
-    w_ned = attitude.mat_vec(R, om)
-    RD = jet.Rotating(attitude.mat_vec(R, dh), w_ned)
     F = jet.VSum(  # (13)
         [
             (mql, jet.Scale(jet.Dot(wL, wL), q)),
@@ -196,7 +220,7 @@ def closed_loop_jets(m: VehicleModel, k: SlungLoadGains, x0, v0, q0, wL0, R, om,
     )
     G = _Jets()
     G.Xd, G.Vd, G.x, G.v, G.q, G.wL, G.Fc, G.qd = Xd, Vd, x, v, q, wL, Fc, qd
-    G.e_q, G.wLd, G.e_w, G.u, G.F, G.floor_c = e_q, wLd, e_w, u, F, floor_c
+    G.e_q, G.wLd, G.e_w, G.u, G.F, G.floor_c = e_q, wLd, e_w, u, F, Fc_g
     return G
 
 
@@ -211,3 +235,37 @@ def _gate(e, gate_e: float, de, gate_de: float) -> float:
 
 def _sub(a, b):
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def compile_law(m: VehicleModel, k: SlungLoadGains, *, with_rate_derivative: bool):
+    """Generate the straight-line function of one controller evaluation (jetcode).
+
+    ``fn(P, Y, x0, v0, q0, wL0, u0, w) -> (F0, qd0, e_q0, e_w0, b1, b2, r3, wd, wd_dot, flags)``
+    with P the reference derivatives (rows 0..6, NED), Y the heading derivatives, the state
+    tuples, u0 = R Δ̄ and w = R ω_b (NED); each returned vector a 3-tuple; flags =
+    (F_c floor, F floor, heading fallback). Same arithmetic as the interpreted jets.
+    """
+    from companion.control import jetcode
+    from companion.control.desired import attitude_jets
+
+    fact = [float(math.factorial(i)) for i in range(7)]
+    X = jet.VConst([tuple(f"X{i}_{j}" for j in range(3)) for i in range(7)])
+    psi = jet.SConst([f"Y{i}" for i in range(7)])
+    names = lambda p: tuple(f"{p}{j}" for j in range(3))  # noqa: E731
+    RD = jet.Rotating(names("u"), names("w"))
+    G = closed_loop_graph(m, k, X, names("x"), names("v"), names("q"), names("l"), RD)
+    A = attitude_jets(G.F, psi, k.force_floor)
+    em = jetcode.Emitter()
+    out = [em.coef(G.F, 0), em.coef(G.qd, 0), em.coef(G.e_q, 0), em.coef(G.e_w, 0),
+           em.coef(A.b1, 0), em.coef(A.b2, 0), em.coef(A.r3, 0), tuple(em.coef(w, 0) for w in A.w)]
+    out.append(tuple(em.coef(w, 1) for w in A.w) if with_rate_derivative else ("0.0", "0.0", "0.0"))
+    flags = "(" + ", ".join(em.flag(n) for n in (G.floor_c, A.force_guard, A.heading_guard)) + ")"
+    prologue = [f"X{i}_0, X{i}_1, X{i}_2 = P[{i}][0] / {fact[i]!r}, P[{i}][1] / {fact[i]!r}, P[{i}][2] / {fact[i]!r}"
+                for i in range(7)]
+    prologue += [f"Y{i} = Y[{i}] / {fact[i]!r}" for i in range(7)]
+    prologue += [f"{p}0, {p}1, {p}2 = {a}" for p, a in (("x", "x0"), ("v", "v0"), ("q", "q0"), ("l", "wL0"),
+                                                       ("u", "u0"), ("w", "w"))]
+    ret = "(" + ", ".join("(" + ", ".join(v) + ")" for v in out) + ", " + flags + ")"
+    G.release()
+    return jetcode.compile_function("slungload_law", ["P", "Y", "x0", "v0", "q0", "wL0", "u0", "w"],
+                                    prologue, em, ret)

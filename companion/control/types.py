@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -11,7 +12,8 @@ def _vec(name: str, value, shape=(3,)) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != shape:
         raise ValueError(f"expected `{name}` to have shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    # sum() of finite floats is finite unless it overflows; NaN/inf always propagate.
+    if not math.isfinite(sum(arr.ravel().tolist())) and not np.all(np.isfinite(arr)):
         raise ValueError(f"`{name}` must be finite, got {arr.tolist()}")
     return arr
 

@@ -4,15 +4,16 @@ Timed on this machine with ``time.perf_counter_ns`` around each single call:
   * controllers: the (ControlState, RefJet, dt) inputs a real paper-lab Lissajous ``run_sim``
     flight (defaults + configs/sim/paper-lab.toml + configs/trajectory/lissajous.toml) fed to
     ``SlungLoadController.update`` are recorded, then replayed in order through fresh
-    controllers: the rate law (the flown one), the torque law (8) and the quad-only baseline
-    (the latter two see the rate-law flight's states; their arithmetic does not depend on who
-    flew them). A recording shorter than asked for is replayed again, reset at each pass.
-  * in flight: controller, estimator and predictor calls timed inside the loop (caches shared
-    with the plant). The predictor is what the loop builds: ``ModelObserver`` (predict, and
-    correct per frame) or the older ``Predictor``.
-  * estimator: the flight's MocapFrames replayed through a fresh ``StateEstimator`` built with
-    the flight's arguments; plant: ``step_rates`` (paper-lab, rk2) and ``step_torque`` (rk4) at
-    1 kHz from hover; trajectory: ``sample(t)`` at 100 Hz over the flight.
+    controllers: the rate law (flown), the torque law (8) and the quad-only baseline (same
+    states: their arithmetic does not depend on who flew them), under the interpreter's
+    default GC settings; a recording shorter than asked for is replayed again (reset first).
+  * in flight: controller, estimator and predictor calls timed inside the loop (shared caches,
+    the loop's own GC settings). The predictor is what the loop builds: ``ModelObserver``
+    (predict; correct per frame) or the older ``Predictor``.
+  * estimator: the flight's MocapFrames (as the estimator, or with prediction on the observer,
+    received them) through a fresh ``StateEstimator`` built as sim.py builds it; plant:
+    ``step_rates`` (paper-lab, rk2) and ``step_torque`` (rk4) at 1 kHz from hover;
+    trajectory: ``sample(t)`` at 100 Hz over the flight.
   * real-time factor: whole 60 s ``run_sim`` flights, flown s / wall s as ``run_sim`` reports
     it; median, min, max and each run (the machines are shared and noisy).
 Recording swaps ``make_controller``, ``StateEstimator`` and the predictor class in
@@ -66,6 +67,7 @@ class FlightRecording:
     cfg: Config
     steps: tuple  # ((ControlState, RefJet, dt [s]), ...) in call order
     frames: tuple  # (MocapFrame, ...) in delivery order
+    frames_from: str  # "estimator" | "observer" (frames the ModelObserver corrected on) | "none"
     estimator_kwargs: dict
     inflight_ns: dict  # label -> (ns per call, ...): controller, estimator, predictor, ...
     exit: str
@@ -79,7 +81,7 @@ class _Recorder:
     estimator_kwargs: dict = field(default_factory=dict)
 
 
-_KEEP_ARGS = ("controller", "estimator")
+_KEEP_ARGS = ("controller", "estimator", "observer_correct")
 _WRAPPED = {  # sim-module name -> {method: label}
     "make_controller": {"update": "controller"},
     "StateEstimator": {"update": "estimator"},
@@ -154,12 +156,17 @@ def record_flight(duration_s: float = 60.0) -> FlightRecording:
     if not steps:
         raise RuntimeError("bench: the flight made no controller.update calls through "
                            "sim.make_controller; expected at least one (was sim.py restructured?)")
-    return FlightRecording(
-        cfg=cfg, steps=steps, frames=tuple(a[0] for a in rec.args.get("estimator", ())),
-        estimator_kwargs=rec.estimator_kwargs,
-        inflight_ns={k: tuple(v) for k, v in rec.ns.items()},
-        exit=res.exit, flown_s=float(res.metrics["duration_s"]),
-    )
+    frames, kwargs, source = tuple(a[0] for a in rec.args.get("estimator", ())), rec.estimator_kwargs, "estimator"
+    if not frames and rec.args.get("observer_correct"):  # prediction on: the observer had the frames
+        from companion.estimation.types import MocapFrame
+
+        frames, source = tuple(MocapFrame(*a[:4]) for a in rec.args["observer_correct"]), "observer"
+        c, imp = cfg.estimation, cfg.impairments
+        kwargs = dict(cable_length=cfg.cable.length, vel_filter=c.vel_filter, lowpass_cutoff_hz=c.lowpass_cutoff_hz,
+                      accel_sigma=c.accel_sigma, pos_sigma=max(imp.mocap_pos_noise, 1e-4))  # as sim.py builds it
+    return FlightRecording(cfg=cfg, steps=steps, frames=frames, frames_from=source if frames else "none",
+                           estimator_kwargs=kwargs, inflight_ns={k: tuple(v) for k, v in rec.ns.items()},
+                           exit=res.exit, flown_s=float(res.metrics["duration_s"]))
 
 
 def _controller(cfg: Config, kind: str, law: str):
@@ -195,12 +202,9 @@ def _replayed_ns(obj, fn, items: tuple, n: int) -> tuple[list[int], int]:
 def time_controller(n: int = 6000, *, recording: FlightRecording | None = None,
                     kind: str = "slungload", law: str = "rate", warmup: int = 100,
                     gc_off: bool = False) -> dict:
-    """Per-call ``update`` time [us] over ``n`` recorded flight steps (see module docstring).
-
-    Without ``recording``, a flight just long enough for ``n`` steps is recorded first.
-    ``gc_off``: with Python's cyclic garbage collector paused (shows how much of the tail is
-    collection pauses). Returns ``percentiles_us`` plus ``recorded_steps`` and ``passes``.
-    """
+    """Per-call ``update`` time [us] over ``n`` recorded flight steps (see module docstring);
+    without ``recording`` a flight long enough is recorded first. ``gc_off`` pauses the cyclic
+    GC (how much of the tail is collection). ``percentiles_us`` + ``recorded_steps``, ``passes``."""
     if n < 1:
         raise ValueError(f"time_controller: n must be >= 1, got {n}")
     if recording is None:
@@ -222,11 +226,8 @@ def time_controller(n: int = 6000, *, recording: FlightRecording | None = None,
 
 
 def time_estimator(recording: FlightRecording | None = None, n: int | None = None) -> dict:
-    """Per-call ``StateEstimator.update`` [us] on the flight's frames (or synthetic ones).
-
-    ``n`` defaults to the number of frames; a longer ``n`` replays them again (estimator reset
-    at each pass, since stamps must increase). Rejected frames are timed too.
-    """
+    """Per-call ``StateEstimator.update`` [us] on the flight's frames (or synthetic ones); ``n``
+    (default: all frames) beyond the frames replays them, reset first. Rejections are timed too."""
     from companion.estimation.estimator import StateEstimator
     from companion.estimation.types import BadSampleError
 
@@ -262,12 +263,9 @@ def time_trajectory(n: int = 6000, cfg: Config | None = None) -> dict:
 
 def time_plant(n: int = 20000, *, path: str = "rates", integrator: str | None = None,
                cfg: Config | None = None) -> dict:
-    """Per-call plant step [us] at 1 kHz with the paper-lab plant parameters, from hover.
-
-    path ``"rates"`` (emulated rate loop + motors; default integrator rk2, the profile's) or
-    ``"torque"`` (default rk4). Commands: 0.3 rad/s (rates) or 1e-5 N m (torque) sinusoids at
-    0.5 Hz around hover thrust, so the attitude moves but the cable stays taut.
-    """
+    """Per-call plant step [us] at 1 kHz with the paper-lab plant parameters, from hover: path
+    ``"rates"`` (rate loop + motors; default rk2, the profile's) or ``"torque"`` (default rk4),
+    0.3 rad/s or 1e-5 N m sinusoids at 0.5 Hz around hover thrust (the cable stays taut)."""
     from companion.runtime.sim import plant_params
     from sim_bridge.plant.plant import Plant
 
@@ -380,6 +378,7 @@ def run_bench(progress: bool = False, *, flight_s: float = 60.0, sim_runs: int =
     out.update(_flat("controller_step_gc_off", time_controller(n_ctrl, recording=rec, gc_off=True)))
     say("timing estimator, trajectory sample")
     out.update(_flat("estimator_update", time_estimator(rec, n=max(controller_steps, len(rec.frames)))))
+    out["estimator_frames"] = f"flight ({rec.frames_from})" if rec.frames else "synthetic Lissajous"
     out.update(_flat("trajectory_sample", time_trajectory(controller_steps, rec.cfg)))
     say(f"timing plant steps ({plant_steps} x step_rates rk2, {plant_steps} x step_torque rk4)")
     out.update(_flat("plant_step", time_plant(plant_steps, path="rates", integrator="rk2", cfg=rec.cfg)))

@@ -29,6 +29,7 @@ from companion.control.slungload import SlungLoadController
 from companion.control.types import ControlState, SlungLoadGains, VehicleModel
 from companion.estimation.estimator import StateEstimator
 from companion.estimation.types import BadSampleError, MocapFrame
+from companion.runtime.gcmode import loop_gc
 from companion.runtime.metrics import compute_metrics, window_start_for
 from companion.estimation.observer import ModelObserver, ObserverParams
 from companion.trajectory import make_trajectory
@@ -157,6 +158,11 @@ def run_sim(
     progress: Callable[[float, float], None] | None = None,
 ) -> SimResult:
     """Fly ``cfg`` in-process; returns DESIGN.md §8 metrics, the log and the exit reason."""
+    with loop_gc():
+        return _run_sim(cfg, controller=controller, profile=profile, progress=progress)
+
+
+def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResult:
     wall0 = time.perf_counter()
     tc, sc, imp = cfg.trajectory, cfg.sim, cfg.impairments
     rng = np.random.default_rng(sc.seed)
@@ -171,16 +177,16 @@ def run_sim(
     torque = sc.control_law == "torque"
     throttle = thrust_to_throttle(cfg)
     use_mocap = cfg.estimation.source == "mocap"
-    est = StateEstimator(
+    pc = cfg.prediction
+    est = None if pc.enabled or not use_mocap else StateEstimator(
         cable_length=cfg.cable.length, vel_filter=cfg.estimation.vel_filter,
         lowpass_cutoff_hz=cfg.estimation.lowpass_cutoff_hz, accel_sigma=cfg.estimation.accel_sigma,
         pos_sigma=max(imp.mocap_pos_noise, 1e-4),
-    ) if use_mocap else None
+    )
     mocap = MocapSampler(rate=imp.mocap_rate, pos_noise=imp.mocap_pos_noise, att_noise_deg=imp.mocap_att_noise_deg,
                          latency=imp.mocap_latency, jitter=imp.mocap_latency_jitter, drop=imp.mocap_drop,
                          rng=rng) if use_mocap else None
     link = DelayLine(latency=imp.link_latency, jitter=imp.link_latency_jitter, loss=imp.link_loss, rng=rng)
-    pc = cfg.prediction
     observer = ModelObserver(ObserverParams(
         m_Q=cfg.vehicle.mass, m_L=cfg.load.mass, cable_length=cfg.cable.length,
         tau_f=cfg.vehicle.motor_time_constant, tau_omega=pc.tau_omega, alpha=pc.alpha, beta=pc.beta, gamma=pc.gamma,
@@ -219,30 +225,39 @@ def run_sim(
     exit_reason = "completed"
     delta_true = np.array(imp.disturbance_body, float)
     next_progress = 0.0
+    last_stamp = -math.inf
     for i in range(n_steps):
         t = i * dt
+        ps = None
         if mocap is not None:
             if mocap.due(t):
                 ps = plant.state()
-                mocap.capture(t, ps.p_Q_ned, ps.quat_wxyz, ps.p_L_ned)
+                mocap.capture(t, ps.p_Q_ned, plant.quat_ned_frd, ps.p_L_ned)
             for smp in mocap.deliver(t):
                 try:
-                    est_state = est.update(MocapFrame(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned))
-                    new_frame = True
-                    counters["frames"] += 1
+                    frame = MocapFrame(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned)
+                    if observer is None:
+                        est_state = est.update(frame)
+                    elif frame.t_capture <= last_stamp:
+                        raise BadSampleError(f"stamp {frame.t_capture:.4f} s not after {last_stamp:.4f} s")
                 except BadSampleError:
                     counters["bad_mocap"] += 1
                     continue
+                last_stamp = smp.t_capture
+                new_frame = True
+                counters["frames"] += 1
                 if observer is not None:
                     observer.correct(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned)
-        run_ctrl = (new_frame and est_state is not None) if (use_mocap and sc.mocap_triggered) else (i % ctrl_every == 0)
-        if run_ctrl and (not use_mocap or est_state is not None):
+        have_state = not use_mocap or (observer.initialised if observer is not None else est_state is not None)
+        run_ctrl = new_frame if (use_mocap and sc.mocap_triggered) else (i % ctrl_every == 0)
+        if run_ctrl and have_state:
             new_frame = False
             t_ref = t
+            if ps is None:
+                ps = plant.state()
             if observer is not None:
                 if not use_mocap:
-                    ps = plant.state()
-                    observer.reset(t, ps.p_L_ned, ps.v_L_ned, ps.q, np.cross(ps.q, ps.q_dot), ps.quat_wxyz,
+                    observer.reset(t, ps.p_L_ned, ps.v_L_ned, ps.q, np.cross(ps.q, ps.q_dot), plant.quat_ned_frd,
                                    ps.omega_frd, plant.thrust_applied_n)
                 t_cmd = next_tx(t) + imp.link_latency
                 t_ref = t_cmd + pc.horizon_extra
@@ -250,7 +265,7 @@ def run_sim(
             elif use_mocap:
                 cs = _estimate_control_state(est_state)
             else:
-                cs = _truth_control_state(plant.state())
+                cs = _truth_control_state(ps)
             ref = traj.sample(t_ref)
             out = ctrl.update(cs, ref, dt_ctrl)
             counters["control_steps"] += 1
@@ -266,8 +281,7 @@ def run_sim(
                 observer.command(t_cmd, out.thrust_n, out.omega_cmd_frd.tolist(), out.delta_hat_frd.tolist())
             if not link_every:
                 link.send(t, latest)
-            # log (truth)
-            ps = plant.state()
+            # log (truth, at the control step's time)
             refn = traj.sample(t)
             cols["t"].append(t)
             cols["p_L"].append(ps.p_L_ned)

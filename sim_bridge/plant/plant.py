@@ -217,6 +217,12 @@ class Plant:
         return self._taut
 
     @property
+    def quat_ned_frd(self) -> tuple[float, float, float, float]:
+        """Attitude quaternion (w, x, y, z), NED←FRD, as integrated (no conversion)."""
+        s = self._s
+        return (s[6], s[7], s[8], s[9])
+
+    @property
     def thrust_applied_n(self) -> float:
         """Total thrust actually applied during the last step [N] (after gain, sag, motors)."""
         return self._thrust_applied
