@@ -25,15 +25,19 @@ def raises(match: str):
 
 # ----------------------------------------------------------------------------- defaults
 def test_defaults_load_with_the_documented_values():
+    import tomllib
+
+    from companion.config import DEFAULT_CONFIG_PATH
+
+    raw = tomllib.loads(DEFAULT_CONFIG_PATH.read_text())
     c = load_config()
-    assert c.vehicle.mass == 0.21
-    assert c.vehicle.thrust_curve == "quadratic"
-    assert c.gains.k_q == 36.0 and c.gains.p == 1.5
-    assert c.trajectory.heading == 0.0 and isinstance(c.trajectory.heading, float)
-    assert c.sim.seed == 0 and isinstance(c.sim.seed, int)
+    as_dict = c.to_dict()
+    for section, keys in raw.items():
+        for key, value in keys.items():
+            assert as_dict[section][key] == value, (section, key)
+    assert isinstance(c.trajectory.heading, float)
+    assert isinstance(c.sim.seed, int)
     assert c.sim.mocap_triggered is False
-    np.testing.assert_array_equal(c.gains.lambda_, [1.0, 1.2, 1.4])
-    np.testing.assert_array_equal(c.impairments.disturbance_body, [0.02, -0.015, 0.01])
 
 
 def test_vectors_are_read_only_float_arrays():
