@@ -86,32 +86,34 @@ class MocapSampler:
         self._rng = rng
         self._line = DelayLine(latency=latency, jitter=jitter, loss=drop, rng=rng)
         self._next_k = 0
+        self._next_t = 0.0
         self.captured = 0
 
     def due(self, t: float) -> bool:
-        return t + 1e-9 >= self._next_k * self.period
+        return t + 1e-9 >= self._next_t
 
     def capture(self, t: float, p_quad_ned, quat_ned_frd, p_load_ned) -> None:
         """Capture the true state at ``t`` (call when ``due(t)``)."""
         self._next_k += 1
+        self._next_t = self._next_k * self.period
         self.captured += 1
-        rng = self._rng
-        pq = np.asarray(p_quad_ned, float)
-        pl = np.asarray(p_load_ned, float)
-        qw = np.asarray(quat_ned_frd, float)
-        if self.pos_noise > 0:
-            n = rng.normal(0.0, self.pos_noise, 6)
-            pq = pq + n[:3]
-            pl = pl + n[3:]
-        if self.att_noise > 0:
-            d = rng.normal(0.0, self.att_noise, 3) * 0.5
-            # q ⊗ (1, d): small body-frame rotation
-            w, x, y, z = qw
-            a, b, c = d
-            qw = np.array([w - x * a - y * b - z * c, x + w * a + y * c - z * b,
-                           y + w * b + z * a - x * c, z + w * c + x * b - y * a])
-            qw /= np.linalg.norm(qw)
-        self._line.send(t, MocapSample(t, pq, qw, pl))
+        pq = [float(v) for v in p_quad_ned]
+        pl = [float(v) for v in p_load_ned]
+        w, x, y, z = (float(v) for v in quat_ned_frd)
+        if self.pos_noise > 0 or self.att_noise > 0:
+            n = self._rng.normal(0.0, 1.0, 9).tolist()
+            sp = self.pos_noise
+            pq = [pq[i] + sp * n[i] for i in range(3)]
+            pl = [pl[i] + sp * n[3 + i] for i in range(3)]
+            if self.att_noise > 0:
+                # q ⊗ (1, d/2): a small body-frame rotation d ~ N(0, att_noise²) per axis
+                h = 0.5 * self.att_noise
+                a, b, c = h * n[6], h * n[7], h * n[8]
+                w, x, y, z = (w - x * a - y * b - z * c, x + w * a + y * c - z * b,
+                              y + w * b + z * a - x * c, z + w * c + x * b - y * a)
+                k = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+                w, x, y, z = w * k, x * k, y * k, z * k
+        self._line.send(t, MocapSample(t, np.array(pq), np.array((w, x, y, z)), np.array(pl)))
 
     def deliver(self, t: float) -> list[MocapSample]:
         return self._line.deliver(t)

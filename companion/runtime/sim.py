@@ -231,8 +231,7 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
         ps = None
         if mocap is not None:
             if mocap.due(t):
-                ps = plant.state()
-                mocap.capture(t, ps.p_Q_ned, plant.quat_ned_frd, ps.p_L_ned)
+                mocap.capture(t, *plant.pose())
             for smp in mocap.deliver(t):
                 try:
                     frame = MocapFrame(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned)
@@ -254,7 +253,7 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
             new_frame = False
             t_ref = t
             if ps is None:
-                ps = plant.state()
+                ps = plant.state(exact_tension=False)
             if observer is not None:
                 if not use_mocap:
                     observer.reset(t, ps.p_L_ned, ps.v_L_ned, ps.q, np.cross(ps.q, ps.q_dot), plant.quat_ned_frd,

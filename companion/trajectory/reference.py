@@ -43,7 +43,8 @@ class RefJet:
                 object.__setattr__(self, name, value)
             if value.shape != shape:
                 raise ValueError(f"{name}: expected shape {shape}, got {value.shape}")
-            if not np.isfinite(value).all():
+            # sum() is finite iff every entry is, unless finite entries overflow (then check all)
+            if not math.isfinite(float(value.sum())) and not np.isfinite(value).all():
                 raise ValueError(f"{name}: expected finite values, got {value.tolist()}")
 
 

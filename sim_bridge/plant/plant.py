@@ -58,7 +58,7 @@ class Plant:
 
     __slots__ = ("_params", "_integrator", "_step", "_deriv", "_gap", "_project", "_s", "_t",
                  "_taut", "_u", "_rate", "_mixer", "_motors", "_torque_path", "_fmax_total",
-                 "_quadratic", "_gain", "_sag_rate", "_thrust_applied", "_saturated")
+                 "_quadratic", "_gain", "_sag_rate", "_thrust_applied", "_saturated", "_T_step")
 
     def __init__(self, params: PlantParams, state: PlantState, *, integrator: str = "rk4") -> None:
         if not isinstance(params, PlantParams) or not isinstance(state, PlantState):
@@ -98,6 +98,7 @@ class Plant:
         self._u = (f, mx, my, mz)
         self._thrust_applied = f
         self._saturated = False
+        self._T_step = 0.0
         self._torque_path = False
         self._sync_rate_loop()
 
@@ -159,6 +160,7 @@ class Plant:
 
     def _advance(self, dt: float, f: float, mx: float, my: float, mz: float) -> None:
         s, T_start = self._step(self._deriv, self._s, dt, f, mx, my, mz, self._taut)
+        self._T_step = T_start
         normalize_quat(s)
         if self._taut:
             if T_start < 0.0:
@@ -175,12 +177,15 @@ class Plant:
 
     # ------------------------------------------------------------------ slow path
 
-    def state(self) -> PlantState:
-        """Snapshot (numpy arrays); tension evaluated at this state with the last inputs."""
+    def state(self, *, exact_tension: bool = True) -> PlantState:
+        """Snapshot (numpy arrays); tension evaluated at this state with the last inputs, or
+        (``exact_tension=False``, one derivative evaluation cheaper) the tension at the start
+        of the last step."""
         s = self._s
         T = 0.0
         if self._taut:
-            T = max(0.0, self._deriv(s, *self._u, True)[I_TENSION])
+            T = self._deriv(s, *self._u, True)[I_TENSION] if exact_tension else self._T_step
+            T = max(0.0, T)
         if self._torque_path:
             motors = self._mixer.unmix(*self._u)
         else:
@@ -215,6 +220,11 @@ class Plant:
     @property
     def cable_taut(self) -> bool:
         return self._taut
+
+    def pose(self) -> tuple[tuple, tuple, tuple]:
+        """(p_Q_ned, quat_ned_frd (w, x, y, z), p_L_ned) as float tuples: what a mocap sees."""
+        s = self._s
+        return (s[0], s[1], s[2]), (s[6], s[7], s[8], s[9]), (s[13], s[14], s[15])
 
     @property
     def quat_ned_frd(self) -> tuple[float, float, float, float]:
