@@ -44,6 +44,11 @@ class DelayLine:
         self._n += 1
         heapq.heappush(self._heap, (t + lat, self._n, payload))
 
+    def pending(self, t: float) -> bool:
+        """True if a payload has arrived by t (cheap check before ``deliver``)."""
+        h = self._heap
+        return bool(h) and h[0][0] <= t + 1e-12
+
     def deliver(self, t: float) -> list:
         """Payloads whose arrival time is <= t, in arrival order."""
         out = []
@@ -114,6 +119,9 @@ class MocapSampler:
                 k = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
                 w, x, y, z = w * k, x * k, y * k, z * k
         self._line.send(t, MocapSample(t, np.array(pq), np.array((w, x, y, z)), np.array(pl)))
+
+    def pending(self, t: float) -> bool:
+        return self._line.pending(t)
 
     def deliver(self, t: float) -> list[MocapSample]:
         return self._line.deliver(t)

@@ -295,14 +295,16 @@ def time_sim(duration_s: float = 60.0, runs: int = 3) -> dict:
     from companion.runtime.sim import run_sim
 
     cfg = bench_config(duration_s)
-    rtf, wall, flown, exits = [], [], [], []
+    rtf, rtf_cpu, wall, flown, exits = [], [], [], [], []
     for _ in range(runs):
         m = run_sim(cfg, controller="slungload", profile=PROFILE).metrics
         rtf.append(float(m["realtime_factor"]))
+        rtf_cpu.append(float(m["duration_s"]) / float(m["cpu_s"]) if m["cpu_s"] > 0 else math.inf)
         wall.append(float(m["wall_s"]))
         flown.append(float(m["duration_s"]))
         exits.append(str(m["exit"]))
     return {"median": statistics.median(rtf), "min": min(rtf), "max": max(rtf), "runs": rtf,
+            "cpu_median": statistics.median(rtf_cpu), "cpu_runs": rtf_cpu,
             "wall_s": wall, "flown_s": flown, "exits": exits, "requested_s": float(duration_s)}
 
 
@@ -343,7 +345,7 @@ def _flat(prefix: str, stats: dict) -> dict:
             f"{prefix}_calls": int(stats["n"])}
 
 
-def run_bench(progress: bool = False, *, flight_s: float = 60.0, sim_runs: int = 3,
+def run_bench(progress: bool = False, *, flight_s: float = 60.0, sim_runs: int = 5,
               controller_steps: int = 6000, plant_steps: int = 20000) -> dict:
     """Every measurement above (~30-60 s); progress lines to stderr if asked. Keys:
     ``<what>_us_{p50,p90,p99,max}`` [us], ``<what>_calls``, ``sim_realtime_factor`` (median;
@@ -389,7 +391,8 @@ def run_bench(progress: bool = False, *, flight_s: float = 60.0, sim_runs: int =
     out["sim_realtime_factor"] = sim["median"]
     for k, key in (("min", "realtime_factor_min"), ("max", "realtime_factor_max"), ("runs", "realtime_factor_runs"),
                    ("wall_s", "wall_s_runs"), ("flown_s", "flown_s_runs"), ("exits", "exit_runs"),
-                   ("requested_s", "requested_s")):
+                   ("requested_s", "requested_s"), ("cpu_median", "realtime_factor_cpu"),
+                   ("cpu_runs", "realtime_factor_cpu_runs")):
         out[f"sim_{key}"] = sim[k]
     out["loadavg_end"] = [float(v) for v in os.getloadavg()]
     out["bench_wall_s"] = time.perf_counter() - wall0

@@ -164,6 +164,7 @@ def run_sim(
 
 def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResult:
     wall0 = time.perf_counter()
+    cpu0 = time.process_time()
     tc, sc, imp = cfg.trajectory, cfg.sim, cfg.impairments
     rng = np.random.default_rng(sc.seed)
     traj = make_trajectory(tc.kind, a=tc.a, b=tc.b, radius=tc.radius, omega=tc.omega,
@@ -211,6 +212,7 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
     ctrl_every = max(1, int(round(sc.plant_rate / sc.control_rate)))
     link_every = imp.link_rate > 0
     link_k = 0
+    next_tx_i = 0
     dt_ctrl = 1.0 / sc.control_rate
     hover_u = throttle(params.m_T * G)
     applied = (0.0, 0.0, 0.0, hover_u) if not torque else (params.m_T * G, 0.0, 0.0, 0.0)
@@ -226,13 +228,15 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
     delta_true = np.array(imp.disturbance_body, float)
     next_progress = 0.0
     last_stamp = -math.inf
+    saturated_steps = 0
+    applied_w, applied_u = (applied[1:], applied[0]) if torque else (applied[:3], applied[3])
     for i in range(n_steps):
         t = i * dt
         ps = None
         if mocap is not None:
             if mocap.due(t):
                 mocap.capture(t, *plant.pose())
-            for smp in mocap.deliver(t):
+            for smp in (mocap.deliver(t) if mocap.pending(t) else ()):
                 try:
                     frame = MocapFrame(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned)
                     if observer is None:
@@ -247,7 +251,7 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
                 counters["frames"] += 1
                 if observer is not None:
                     observer.correct(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned)
-        have_state = not use_mocap or (observer.initialised if observer is not None else est_state is not None)
+        have_state = not use_mocap or est_state is not None or (observer is not None and observer.initialised)
         run_ctrl = new_frame if (use_mocap and sc.mocap_triggered) else (i % ctrl_every == 0)
         if run_ctrl and have_state:
             new_frame = False
@@ -312,19 +316,24 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
             if progress is not None and t >= next_progress:
                 progress(t, duration)
                 next_progress += 5.0
-        if link_every and i >= tx_step(link_k):
+        if link_every and i >= next_tx_i:
             link_k += 1
+            next_tx_i = tx_step(link_k)
             if latest is not None:
                 link.send(t, latest)
-        for pkt in link.deliver(t):
-            if pkt[0] > applied_seq:
-                applied_seq, applied = pkt[0], pkt[1]
+        if link.pending(t):
+            for pkt in link.deliver(t):
+                if pkt[0] > applied_seq:
+                    applied_seq, applied = pkt[0], pkt[1]
+                    applied_w, applied_u = applied[1:] if torque else applied[:3], applied[0 if torque else 3]
         if torque:
-            plant.step_torque(dt, applied[0], applied[1:])
+            plant.step_torque(dt, applied_u, applied_w)
         else:
-            plant.step_rates(dt, applied[:3], applied[3])
-        counters["saturated_steps"] += bool(plant.saturated)
+            plant.step_rates(dt, applied_w, applied_u)
+        if plant.saturated:
+            saturated_steps += 1
     wall = time.perf_counter() - wall0
+    cpu = time.process_time() - cpu0
     log = {k: np.array(v) for k, v in cols.items()}
     log["window_start"] = window_start_for(tc.kind)
     sim_t = float(log["t"][-1]) if len(log["t"]) else 0.0
@@ -333,12 +342,14 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
         "duration_s": sim_t, "window_start_s": window_start_for(tc.kind),
     }
     metrics.update(compute_metrics(log, window_start_s=window_start_for(tc.kind), cable_length=cfg.cable.length))
-    metrics["thrust_saturation_fraction"] = counters["saturated_steps"] / max(1, i + 1)
+    counters["saturated_steps"] = saturated_steps
+    metrics["thrust_saturation_fraction"] = saturated_steps / max(1, i + 1)
     metrics["disturbance_true_n"] = delta_true.tolist()
     metrics["disturbance_est_n"] = ctrl.delta_hat_frd.tolist()
     metrics["exit"] = exit_reason
     metrics["wall_s"] = wall
     metrics["realtime_factor"] = sim_t / wall if wall > 0 else math.inf
+    metrics["cpu_s"] = cpu  # process CPU time: the wall time less what other processes took
     metrics["counters"] = {**counters, "mocap_dropped": mocap.dropped if mocap else 0,
                            "link_sent": link.sent, "link_lost": link.lost}
     return SimResult(metrics=metrics, log=log, exit=exit_reason)
