@@ -375,7 +375,7 @@ class Config:
     prediction: PredictionConfig
 
     def __post_init__(self) -> None:
-        _check_consistency(self.vehicle, self.load, self.sim, None)
+        _check_consistency(self.vehicle, self.load, self.sim, None, self.trajectory)
 
     def to_dict(self) -> dict[str, dict[str, object]]:
         """{section: {toml_key: value}}, vectors as lists: for logging the effective config."""
@@ -393,7 +393,7 @@ SECTIONS: dict[str, type[_Section]] = {f.name: f.type for f in dataclasses.field
 
 
 def _check_consistency(vehicle: VehicleConfig, load: LoadConfig, sim: SimConfig,
-                       merged: "_Merged | None") -> None:
+                       merged: "_Merged | None", trajectory: "TrajectoryConfig | None" = None) -> None:
     """Cross-key checks.  With merged (the loader's layers) the error names the file of the
     latest layer that set any of the keys involved."""
     weight = (vehicle.mass + load.mass) * _G
@@ -405,6 +405,10 @@ def _check_consistency(vehicle: VehicleConfig, load: LoadConfig, sim: SimConfig,
          f">= sim.control_rate = {sim.control_rate:g} Hz", sim.plant_rate,
          [("sim", "control_rate")]),
     ]
+    if trajectory is not None:
+        problems.append((("trajectory", "duration"), trajectory.duration < 2.0 * trajectory.blend_time,
+                         f">= 2 * trajectory.blend_time = {2.0 * trajectory.blend_time:g} s (start and stop blends)",
+                         trajectory.duration, [("trajectory", "blend_time")]))
     for (section, key), bad, expected, got, involved in problems:
         if bad:
             source = None
@@ -486,7 +490,7 @@ def _build(merged: _Merged) -> Config:
             except _Invalid as exc:
                 raise ConfigError(_fmt(source, section, key, spec.expected(), str(exc))) from None
         sections[section] = cls(**kwargs)
-    _check_consistency(sections["vehicle"], sections["load"], sections["sim"], merged)
+    _check_consistency(sections["vehicle"], sections["load"], sections["sim"], merged, sections["trajectory"])
     return Config(**sections)
 
 

@@ -1,0 +1,98 @@
+"""Model-based observer/predictor against the plant it models (sim_bridge is the truth)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.estimation.observer import ModelObserver, ObserverParams
+from sim_bridge.plant.params import PlantParams
+from sim_bridge.plant.plant import Plant
+
+M_Q, M_L, ELL = 0.21, 0.05, 0.5
+G = 9.81
+
+
+def plant(**kw) -> Plant:
+    p = PlantParams(m_Q=M_Q, m_L=M_L, cable_length=ELL, motor_time_constant=0.0, **kw)
+    return Plant(p, Plant.hover_state(p, np.array([0.0, 0.0, -1.0])), integrator="rk4")
+
+
+def fly(pl: Plant, obs: ModelObserver, seconds: float, *, thrust_scale=1.0, frame_every=10, rng=None, noise=0.0):
+    """Torque-path flight with a swinging excitation; frames every 10 ms; returns the truths."""
+    truths = []
+    dt = 1e-3
+    n = int(round(seconds / dt))
+    for i in range(n):
+        t = pl.t
+        if i % frame_every == 0:
+            pq, quat, plo = pl.pose()
+            pq, plo = np.array(pq), np.array(plo)
+            if rng is not None:
+                pq = pq + rng.normal(0, noise, 3)
+                plo = plo + rng.normal(0, noise, 3)
+            obs.correct(t, pq, quat, plo)
+            truths.append((t, pl.state(), obs.predict(t)))
+        f = (M_Q + M_L) * G * (1.0 + 0.05 * math.sin(3.0 * t))
+        if i % frame_every == 0:
+            # the observer is told what is applied; the plant may apply thrust_scale times it
+            obs.command(t, f, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        pl.step_torque(dt, thrust_scale * f, (2e-4 * math.sin(2.0 * t), 0.0, 0.0))
+    return truths
+
+
+def test_that_with_noiseless_frames_the_observer_follows_the_plant_to_sub_millimetre():
+    pl = plant()
+    obs = ModelObserver(ObserverParams(M_Q, M_L, ELL, tau_f=0.0, tau_omega=0.0, substep=0.001))
+    truths = fly(pl, obs, 3.0)
+    t, s, p = truths[-1]
+    assert np.linalg.norm(np.subtract(p.p_L_ned, s.p_L_ned)) < 1e-3
+    assert np.linalg.norm(np.subtract(p.v_L_ned, s.v_L_ned)) < 0.02
+    assert np.linalg.norm(np.subtract(p.q, s.q)) < 2e-3
+
+
+def test_that_the_bias_states_remove_a_velocity_bias_from_a_wrong_thrust_model():
+    # The plant makes 10 % more thrust than the observer is told: a constant model error.
+    errs = {}
+    for gamma in (0.0, 0.005):
+        pl = plant()
+        obs = ModelObserver(ObserverParams(M_Q, M_L, ELL, tau_f=0.0, tau_omega=0.0, gamma=gamma, substep=0.001))
+        truths = fly(pl, obs, 6.0, thrust_scale=1.1)
+        dv = [np.subtract(p.v_L_ned, s.v_L_ned) for t, s, p in truths[-100:]]
+        errs[gamma] = float(np.linalg.norm(np.mean(dv, axis=0)))
+    assert errs[0.0] > 0.05  # α–β alone: (model error)·T/β ≈ 0.2 m/s
+    assert errs[0.005] < 0.2 * errs[0.0]
+
+
+def test_that_the_prediction_over_the_latency_matches_the_plant_ahead():
+    pl = plant()
+    obs = ModelObserver(ObserverParams(M_Q, M_L, ELL, tau_f=0.0, tau_omega=0.0, substep=0.001))
+    fly(pl, obs, 2.0)
+    t0 = pl.t
+    pred = obs.predict(t0 + 0.04)
+    f = (M_Q + M_L) * G
+    obs.command(t0, f, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    pred = obs.predict(t0 + 0.04)
+    for _ in range(40):
+        pl.step_torque(1e-3, f, (0.0, 0.0, 0.0))
+    s = pl.state()
+    assert pred.t == pytest.approx(t0 + 0.04)
+    assert np.linalg.norm(np.subtract(pred.p_L_ned, s.p_L_ned)) < 2e-3
+
+
+def test_that_noise_is_filtered_below_the_raw_position_noise():
+    rng = np.random.default_rng(0)
+    pl = plant()
+    obs = ModelObserver(ObserverParams(M_Q, M_L, ELL, tau_f=0.0, tau_omega=0.0, substep=0.001))
+    truths = fly(pl, obs, 4.0, rng=rng, noise=5e-4)
+    e = [np.linalg.norm(np.subtract(p.p_L_ned, s.p_L_ned)) for t, s, p in truths[-200:]]
+    assert float(np.sqrt(np.mean(np.square(e)))) < 5e-4 * math.sqrt(3)
+
+
+def test_that_bad_gains_are_rejected_with_a_clear_error():
+    with pytest.raises(ValueError, match="alpha"):
+        ObserverParams(M_Q, M_L, ELL, alpha=0.0)
+    with pytest.raises(RuntimeError, match="before any frame"):
+        ModelObserver(ObserverParams(M_Q, M_L, ELL)).predict(0.0)
