@@ -10,7 +10,7 @@ last install (a sha256 stamp in .venv/) or a console script is missing, then run
 from the repo root and exits with its exit code.  Progress lines go to stderr so that the
 command's stdout (e.g. ``--json`` metrics) stays clean.
 
-``sim`` always passes ``--profile paper-lab --trajectory lissajous --out out`` first; extra
+``sim`` always passes ``--profile paper-lab --trajectory lissajous --baseline --out out`` first; extra
 arguments follow, so ``python3 dev.py sim --profile ideal --json`` overrides the profile.
 """
 
@@ -24,7 +24,7 @@ MIN_PYTHON = (3, 11)
 ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
 STAMP = VENV / ".slungload-install-stamp"
-SIM_DEFAULTS = ["--profile", "paper-lab", "--trajectory", "lissajous", "--out", "out"]
+SIM_DEFAULTS = ["--profile", "paper-lab", "--trajectory", "lissajous", "--baseline", "--out", "out"]
 USAGE = "usage: python3 dev.py {sim,test} [args...]\n" \
         "  sim   run the in-process closed-loop flight (companion sim); args are passed on\n" \
         "  test  run the test suite (pytest); args are passed on\n"
