@@ -266,7 +266,7 @@ def time_plant(n: int = 20000, *, path: str = "rates", integrator: str | None = 
     """Per-call plant step [us] at 1 kHz with the paper-lab plant parameters, from hover: path
     ``"rates"`` (rate loop + motors; default rk2, the profile's) or ``"torque"`` (default rk4),
     0.3 rad/s or 1e-5 N m sinusoids at 0.5 Hz around hover thrust (the cable stays taut)."""
-    from companion.runtime.sim import plant_params
+    from sim_bridge.from_config import plant_params
     from sim_bridge.plant.plant import Plant
 
     if path not in ("rates", "torque"):

@@ -33,6 +33,7 @@ from companion.runtime.gcmode import loop_gc
 from companion.runtime.metrics import compute_metrics, window_start_for
 from companion.estimation.observer import ModelObserver, ObserverParams
 from companion.trajectory import make_trajectory
+from sim_bridge.from_config import plant_params
 from sim_bridge.impairments import DelayLine, MocapSampler
 from sim_bridge.plant.params import PlantParams
 from sim_bridge.plant.plant import Plant
@@ -76,19 +77,6 @@ def make_controller(cfg: Config, kind: str):
         return QuadOnlyController(model, gains, k_x=qo.k_x, k_v=qo.k_v, k_R=qo.k_R,
                                   k_omega_b=qo.k_omega_b, k_i=qo.k_i, i_max=qo.i_max, law=cfg.sim.control_law)
     raise ValueError(f"controller must be 'slungload' or 'quad-only', got {kind!r}")
-
-
-def plant_params(cfg: Config) -> PlantParams:
-    v, imp, ap = cfg.vehicle, cfg.impairments, cfg.autopilot
-    return PlantParams(
-        m_Q=v.mass, m_L=cfg.load.mass, J=np.array(v.inertia), arm_length=v.arm_length,
-        max_thrust=v.max_thrust, thrust_curve=v.thrust_curve, motor_time_constant=v.motor_time_constant,
-        yaw_moment_coeff=v.yaw_moment_coeff, cable_length=cfg.cable.length,
-        attachment_offset_frd=np.array(imp.attachment_offset), disturbance_frd=np.array(imp.disturbance_body),
-        thrust_gain=imp.thrust_gain, battery_sag=imp.battery_sag, wind_ned=np.array(imp.wind),
-        drag_quad=v.drag_coeff, drag_load=cfg.load.drag_coeff, rate_kp=np.array(ap.rate_kp),
-        rate_ki=np.array(ap.rate_ki), rate_kd=np.array(ap.rate_kd), rate_i_limit=ap.rate_i_limit, g=G,
-    )
 
 
 def thrust_to_throttle(cfg: Config) -> Callable[[float], float]:
