@@ -1,0 +1,45 @@
+"""Fault specifications (CLI and zenoh forms) and their combined effect over time."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from sim_bridge.faults import FaultSchedule, FaultSpecError, fault_from_message, parse_fault
+
+
+def test_that_fault_specs_parse_kind_value_start_and_duration():
+    f = parse_fault("thrust_loss=0.3@12.5:2")
+    assert (f.kind, f.value, f.start, f.duration) == ("thrust_loss", (0.3,), 12.5, 2.0)
+    g = parse_fault("gust=1,0,-0.5@3")
+    assert g.value == (1.0, 0.0, -0.5) and g.duration == math.inf
+    assert parse_fault("mocap_blackout@10:0.3").active(10.1)
+    assert not parse_fault("mocap_blackout@10:0.3").active(10.31)
+
+
+@pytest.mark.parametrize("spec,match", [
+    ("blackout@1", "expected one of"), ("mocap_blackout", "KIND"), ("thrust_loss@1", "fraction"),
+    ("thrust_loss=1.5@1", "fraction"), ("gust=1,2@1", "FX,FY,FZ"), ("link_loss=3@1", "no value"),
+    ("link_loss@x", "numbers"), ("link_loss@-1", ">= 0"), ("link_loss@1:0", "> 0"),
+])
+def test_that_bad_fault_specs_say_what_was_expected(spec, match):
+    with pytest.raises(FaultSpecError, match=match):
+        parse_fault(spec)
+
+
+def test_that_the_zenoh_form_defaults_to_now_and_forever():
+    f = fault_from_message({"kind": "load_occlusion"}, now=7.0)
+    assert f.start == 7.0 and f.duration == math.inf
+    f = fault_from_message({"kind": "thrust_loss", "value": 0.5, "duration": 1}, now=2.0)
+    assert f.value == (0.5,) and f.active(2.5) and not f.active(3.5)
+    with pytest.raises(FaultSpecError):
+        fault_from_message(["not", "a", "dict"], now=0.0)
+
+
+def test_that_overlapping_faults_combine():
+    s = FaultSchedule([parse_fault("thrust_loss=0.5@1:2"), parse_fault("thrust_loss=0.5@2:2"),
+                       parse_fault("gust=1,0,0@0:10"), parse_fault("gust=0,2,0@0:10"), parse_fault("link_loss@5:1")])
+    a = s.at(2.5)
+    assert a.thrust_scale == pytest.approx(0.25) and a.gust_ned == (1.0, 2.0, 0.0) and not a.link_lost
+    assert s.at(5.5).link_lost and s.at(0.5).thrust_scale == 1.0
