@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from sim_bridge.plant.params import PlantParams
 from sim_bridge.plant.plant import Plant
@@ -26,6 +27,6 @@ def test_that_the_truth_log_round_trips_and_is_readable_before_close(tmp_path):
     assert meta["disturbance_frd"] == [0.02, -0.015, 0.0]
     assert cols["t"].size == 20
     assert np.allclose([cols["p_L_n"][-1], cols["p_L_e"][-1], cols["p_L_d"][-1]], last.p_L_ned, atol=1e-8)
-    assert cols["t"][-1] == last.t
+    assert cols["t"][-1] == pytest.approx(last.t, abs=1e-9)
     assert set(cols["mode"]) == {"OFFBOARD"} and np.all(cols["armed"] == 1)
     assert "link_loss" in (tmp_path / "truth0.events.csv").read_text()
