@@ -1,27 +1,39 @@
 """Simulated plant: quadrotor + inextensible cable + point load, with an emulated autopilot
-inner loop (rate PID, X-quad mixer, first-order motors). DESIGN.md §4 (eqs 1-7), §7.
+inner loop (rate PID, X-quad mixer, first-order motors). DESIGN.md §4 (eqs 1-7), §7. The
+cable is a unilateral constraint (slack / taut with a momentum exchange), the quad and the
+load have ground contact, switches are located inside the step (`hybrid.py`, issue #3).
 
 Public API (all SI; NED world, FRD body, Hamilton (w, x, y, z)):
 
     PlantParams(m_Q, m_L, J, arm_length, max_thrust, thrust_curve, motor_time_constant,
                 yaw_moment_coeff, cable_length, attachment_offset_frd, disturbance_frd,
                 thrust_gain, battery_sag, wind_ned, drag_quad, drag_load,
-                rate_kp, rate_ki, rate_kd, rate_i_limit, g=9.81)        # frozen; params.py
+                rate_kp, rate_ki, rate_kd, rate_i_limit, g=9.81,
+                cable_restitution=0.0, ground_z_ned=None, landing_gear_height=0.05,
+                ground_friction=0.5)                                 # frozen; params.py
         .m_T;  .thrust_factor(t);  .thrust_from_throttle(u) -> N;  .throttle_for(N) -> u
     PlantState(t, p_Q_ned, v_Q_ned, R_ned_frd, omega_frd, p_L_ned, v_L_ned,
-               motor_thrust_n (4,), cable_taut, tension_n)              # frozen; state.py
+               motor_thrust_n (4,), cable_taut, tension_n,
+               quad_landed=False, load_on_ground=False)                 # frozen; state.py
         .q (3,) unit quad->load;  .q_dot;  .omega_L = q × q̇;  .quat_wxyz (4,)
     Plant(params, state, *, integrator="rk4" | "rk2")                   # plant.py
         .step_torque(dt, thrust_n, torque_frd) -> None     # ideal actuators, 1 kHz
         .step_rates(dt, omega_cmd_frd, thrust_norm) -> None  # rate loop + mixer + motors
-        .state() -> PlantState                            # ~11 us, builds numpy arrays
+        .state(*, exact_tension=True) -> PlantState       # ~11 us, builds numpy arrays
+        .pose() -> (p_Q, quat, p_L) float tuples;  .quat_ned_frd
         Plant.hover_state(params, p_L_ned, yaw=0.0) -> PlantState   # exact equilibrium
-        .t, .cable_taut, .thrust_applied_n, .saturated, .rate_integrator, .params, .integrator
+        Plant.landed_state(params, p_Q_ned_xy, yaw=0.0) -> PlantState  # on the ground
+        .cable_events -> [CableEvent(t, kind, energy_before, energy_after, impulse)]
+        .ground_events -> [GroundEvent(t, body, kind, energy_before, energy_after, impulse)]
+        .t, .cable_taut, .quad_landed, .load_on_ground, .thrust_applied_n, .saturated,
+        .rate_integrator, .params, .integrator
     hover_state(params, p_L_ned, yaw=0.0) -> PlantState   # with Δ, wind drag, offset; equilibrium.py
+    landed_state(params, p_Q_ned_xy, yaw=0.0) -> PlantState
     taut_state(params, *, p_L_ned, q, R_ned_frd=None, omega_frd=None, v_L_ned=None,
                omega_L=None, motor_thrust_n=None, t=0.0) -> PlantState   # any taut start
     rotation_from_quat(q) -> (3, 3);  quat_from_rotation(R) -> (4,)
     bench.run_all() -> dict   # speed / accuracy / conservation numbers for `companion bench`
+    bench.cable_drop(), bench.liftoff() -> dict   # switch counts, jerk energy vs analytic
 
 Hot-path inputs (``torque_frd``, ``omega_cmd_frd``) are any 3-sequence of numbers; pass
 tuples of floats for speed. Non-finite inputs or dt outside (0, 0.05] s raise ValueError.
@@ -35,6 +47,11 @@ paper-lab adds the 1 cm offset, Δ, drag on both bodies, thrust gain 0.9, batter
     rk2           9-10 / 15-16                   7   / 12-13
     state()      10.6 (includes one derivative evaluation for the tension)
 A 60 s flight at 1 kHz with rk2 and state() at 100 Hz: ~1.0-1.1 s of plant time.
+Issue #3 (unilateral cable, ground), same machine, in-process A/B against #2's plant
+(interleaved batches of 1000 steps, 40 each, minimum / median per call): taut hover
++0 to +4 % on all eight paths above (e.g. step_rates paper-lab rk2 14.8 -> 15.3 us).
+Slack flight (rk2) ~6-8 us; standing on the ground 13-18 us (contact derivative); the step
+holding a switch ~70-110 us (the step is integrated again up to the event and after it).
 
 Accuracy, swinging load (`bench.swing`, 2 s, 30° swing at 1.5 m/s, quad spinning, 1 cm
 offset), final load position against rk4 at dt = 0.1 ms:
@@ -45,12 +62,26 @@ Conservation, g = 0, free tumble at ~8 rad/s with the load whirling, 5 s at 1 ms
     rk4: |ΔP| 5e-15 kg m/s, |ΔH| 7e-14 kg m²/s, |ΔE| 1.8e-13 J
     rk2: |ΔP| 2e-15 kg m/s, |ΔH| 3.7e-8 kg m²/s, |ΔE| 7.1e-8 J
 Use rk4 for the torque-level `theory` profile and rk2 for the rate-loop profiles.
+
+Slack/taut (issue #3; tests/unit/sim_bridge/test_cable_*.py, test_ground_*.py):
+    drop 0.2 m (`bench.cable_drop`), rk4 and rk2 alike: 1 switch in 2 s; jerk time and
+    loss ½ μ v_r² = 0.0792346 J (μ = m_Q m_L/m_T) within 3e-17 s and 8e-15 relative of
+    the closed form; with the 1 cm offset's lever 0.0781822 J (1.3 % less, also 8e-15);
+    restitution 0.5: 7 bounces then taut, first loss ½ (1 - e²) μ v_r² to 8e-15.
+    Event location: the swinging drop converges at order 4.0 (rk4) / 2.0 (rk2) as dt
+    halves, independent of where step boundaries fall (without location: O(dt)).
+    Lift-off (`bench.liftoff`, landed, thrust ramp to 1.3 m_T g in 2 s): quad takeoff,
+    one jerk that lifts the load, loss = K m_L/m_T to 5e-16, 1 cable + 2 ground events.
+    Random violent flights with ground (8 x 60 runs of 6 s, random thrust/rates/torques,
+    offsets, restitution, friction, gear): no penetration, no energy gain at any of the
+    events, at most 125 events in a run (crashes included), no step over MAX_EVENTS.
 """
 
-from sim_bridge.plant.equilibrium import hover_state, taut_state
+from sim_bridge.plant.equilibrium import hover_state, landed_state, taut_state
+from sim_bridge.plant.events import CableEvent, GroundEvent
 from sim_bridge.plant.params import PlantParams
 from sim_bridge.plant.plant import Plant
 from sim_bridge.plant.state import PlantState, quat_from_rotation, rotation_from_quat
 
-__all__ = ["Plant", "PlantParams", "PlantState", "hover_state", "quat_from_rotation",
-           "rotation_from_quat", "taut_state"]
+__all__ = ["CableEvent", "GroundEvent", "Plant", "PlantParams", "PlantState", "hover_state",
+           "landed_state", "quat_from_rotation", "rotation_from_quat", "taut_state"]

@@ -14,7 +14,9 @@ pitch; yaw kp = 20, kd = 0.3 give 25.8 rad/s, ζ = 0.84. Measured on the default
 (30 ms motors, 1 kHz, hovering with the load, 1 rad/s step): 10-90 % rise time 75 ms roll and
 pitch, 99 ms yaw; overshoot 3.4 % / 1.8 %, then a slow <1 % integrator tail; -3 dB bandwidth
 28.5 rad/s roll/pitch, 21 rad/s yaw (tests/unit/sim_bridge/test_plant_autopilot.py).
-The integrator only clamps (no conditional integration); #3 may add saturation feedback.
+The integrator only clamps (no conditional integration), and holds its value while the
+vehicle stands on the ground (``landed``; PX4's RateControl::update does not integrate while
+landed either), so rate commands sent on the ground do not wind it up before takeoff.
 
 Mixer: PX4 quad-X numbering, a = arm_length/√2, motor positions (x, y) in FRD and spin:
   1 front-right (+a, +a) CCW, 2 rear-left (-a, -a) CCW, 3 front-left (+a, -a) CW,
@@ -75,24 +77,29 @@ class RateLoop:
         self._w_prev = tuple(float(v) for v in omega_frd)
 
     def update(self, dt: float, wcx: float, wcy: float, wcz: float,
-               wx: float, wy: float, wz: float) -> tuple[float, float, float]:
-        """Desired torque [N m], FRD, from commanded and measured body rates [rad/s]."""
+               wx: float, wy: float, wz: float, landed: bool = False
+               ) -> tuple[float, float, float]:
+        """Desired torque [N m], FRD, from commanded and measured body rates [rad/s]
+        (``landed``: hold the integrator)."""
         kpx, kpy, kpz = self._kp
-        kix, kiy, kiz = self._ki
         kdx, kdy, kdz = self._kd
-        lim = self._ilim
         ex = wcx - wx
         ey = wcy - wy
         ez = wcz - wz
-        ix = self._ix + kix * ex * dt
-        iy = self._iy + kiy * ey * dt
-        iz = self._iz + kiz * ez * dt
-        ix = lim if ix > lim else (-lim if ix < -lim else ix)
-        iy = lim if iy > lim else (-lim if iy < -lim else iy)
-        iz = lim if iz > lim else (-lim if iz < -lim else iz)
-        self._ix = ix
-        self._iy = iy
-        self._iz = iz
+        if landed:
+            ix, iy, iz = self._ix, self._iy, self._iz
+        else:
+            kix, kiy, kiz = self._ki
+            lim = self._ilim
+            ix = self._ix + kix * ex * dt
+            iy = self._iy + kiy * ey * dt
+            iz = self._iz + kiz * ez * dt
+            ix = lim if ix > lim else (-lim if ix < -lim else ix)
+            iy = lim if iy > lim else (-lim if iy < -lim else iy)
+            iz = lim if iz > lim else (-lim if iz < -lim else iz)
+            self._ix = ix
+            self._iy = iy
+            self._iz = iz
         px, py, pz = self._w_prev
         self._w_prev = (wx, wy, wz)
         rdt = 1.0 / dt

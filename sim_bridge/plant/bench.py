@@ -10,6 +10,12 @@ Scenarios:
     speed, quad spinning at (1, -0.5, 2) rad/s, thrust m_T g, attachment offset 1 cm.
   * tumbling in free space (`tumbling_state`, g = 0, no thrust, no drag): quad at
     (4, -3, 6) rad/s, load moving sideways at 2 m/s, offset (1, 0.5, -1) cm.
+  * cable drop (`cable_drop`): the load released at rest 0.2 m inside the cable length
+    straight under the quad, which holds its own weight m_Q g (so it hovers until the jerk);
+    analytic jerk time sqrt(2 (0.2 m + BAND) / g) and loss ½ (1 - e²) μ v_r², μ the reduced
+    mass along the line (with the attachment offset's lever term).
+  * lift-off (`liftoff`): landed start on the ground z = 0, thrust ramped to 1.3 m_T g in
+    2 s (ideal actuators), then a PD on the load height holds it 1 m up.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from dataclasses import replace
 import numpy as np
 
 from sim_bridge.plant.equilibrium import taut_state
+from sim_bridge.plant.impacts import BAND
 from sim_bridge.plant.params import PlantParams
 from sim_bridge.plant.plant import Plant
 from sim_bridge.plant.state import PlantState, rotation_from_quat
@@ -116,13 +123,20 @@ def swing_accuracy(integrator: str, dt: float = 1e-3, ref_dt: float = 1e-4) -> d
 
 
 def step_timing(profile: str, integrator: str, path: str, *, n: int = 1000,
-                repeats: int = 15) -> dict:
-    """Median and p99 [us] per step call (batches of n calls, 1 kHz, hover with the load)."""
+                repeats: int = 15, start: str = "hover") -> dict:
+    """Median and p99 [us] per step call (batches of n calls, 1 kHz): ``start`` "hover"
+    (with the load, cable taut) or "landed" (on the ground z = 0 at 80 % of the quad's
+    weight: both bodies resting, cable slack)."""
     params = profile_params(profile)
-    plant = Plant(params, Plant.hover_state(params, np.array([0.0, 0.0, -1.0])),
-                  integrator=integrator)
-    u = params.throttle_for(params.m_T * params.g / params.thrust_gain)
-    f = params.m_T * params.g
+    if start == "landed":
+        params = replace(params, ground_z_ned=0.0)
+        plant = Plant(params, Plant.landed_state(params, (0.0, 0.0)), integrator=integrator)
+        f = 0.8 * params.m_Q * params.g
+    else:
+        plant = Plant(params, Plant.hover_state(params, np.array([0.0, 0.0, -1.0])),
+                      integrator=integrator)
+        f = params.m_T * params.g
+    u = params.throttle_for(f / params.thrust_gain)
     cmd = (0.0, 0.0, 0.0)
     per_call = []
     for _ in range(repeats):
@@ -137,6 +151,68 @@ def step_timing(profile: str, integrator: str, path: str, *, n: int = 1000,
     per_call.sort()
     return {"median_us": statistics.median(per_call),
             "p99_us": per_call[min(len(per_call) - 1, int(0.99 * len(per_call)))]}
+
+
+def _drop_params(offset_frd=(0.0, 0.0, 0.0), restitution: float = 0.0) -> PlantParams:
+    return replace(PlantParams(), attachment_offset_frd=np.array(offset_frd, dtype=float),
+                   cable_restitution=restitution)
+
+
+def drop_state(params: PlantParams, *, drop: float = 0.2) -> PlantState:
+    """Quad level at rest 1.5 m up, load at rest `drop` [m] above the taut position straight
+    under the attachment point, cable slack."""
+    taut = taut_state(params, p_L_ned=np.array([0.0, 0.0, -1.0]), q=np.array([0.0, 0.0, 1.0]))
+    return replace(taut, p_L_ned=taut.p_L_ned - np.array([0.0, 0.0, drop]), cable_taut=False,
+                   tension_n=0.0)
+
+
+def reduced_mass_along_line(params: PlantParams, n_ned, R_ned_frd) -> float:
+    """μ = 1/(1/m_L + 1/m_Q + (r × n_b)·J⁻¹(r × n_b)) [kg], n_b = Rᵀ n (`contact.py`)."""
+    e = np.cross(params.attachment_offset_frd, np.asarray(R_ned_frd).T @ np.asarray(n_ned))
+    return 1.0 / (1.0 / params.m_L + 1.0 / params.m_Q + e @ np.linalg.solve(params.J, e))
+
+
+def cable_drop(integrator: str = "rk4", dt: float = 1e-3, *, duration: float = 2.0,
+               offset_frd=(0.0, 0.0, 0.0), restitution: float = 0.0) -> dict:
+    """Drop scenario (module docstring): events, measured vs analytic jerk time and loss."""
+    params = _drop_params(offset_frd, restitution)
+    plant = Plant(params, drop_state(params), integrator=integrator)
+    f = params.m_Q * params.g
+    for _ in range(int(round(duration / dt))):
+        plant.step_torque(dt, f, (0.0, 0.0, 0.0))
+    ev = plant.cable_events
+    drop = 0.2 + BAND                         # the switch is located at the hysteresis band
+    v_r = math.sqrt(2.0 * params.g * drop)
+    mu = reduced_mass_along_line(params, np.array([0.0, 0.0, 1.0]), np.eye(3))
+    first = ev[0] if ev else None
+    return {"events": len(ev), "kinds": [e.kind for e in ev],
+            "t_jerk": first.t if first else math.nan, "t_jerk_analytic": math.sqrt(2.0 * drop / params.g),
+            "loss_j": first.energy_before - first.energy_after if first else math.nan,
+            "loss_analytic_j": float(0.5 * (1.0 - restitution**2) * mu * v_r * v_r),
+            "energy_before_j": first.energy_before if first else math.nan,
+            "impulse_ns": first.impulse if first else math.nan}
+
+
+def liftoff(integrator: str = "rk2", dt: float = 1e-3, duration: float = 5.0) -> dict:
+    """Lift-off scenario (module docstring): events and the final hover."""
+    params = replace(PlantParams(), ground_z_ned=0.0)
+    plant = Plant(params, Plant.landed_state(params, (0.0, 0.0)), integrator=integrator)
+    W = params.m_T * params.g
+    lifted = False
+    for _ in range(int(round(duration / dt))):
+        lifted = lifted or (plant.cable_taut and not plant.load_on_ground)
+        if not lifted:
+            f = 1.3 * W * min(1.0, plant.t / 2.0)
+        else:
+            s = plant.state(exact_tension=False)
+            f = W + params.m_T * (4.0 * (s.p_L_ned[2] + 1.0) + 4.0 * s.v_L_ned[2])
+        plant.step_torque(dt, min(max(f, 0.0), params.max_thrust), (0.0, 0.0, 0.0))
+    s = plant.state()
+    jerk = [e for e in plant.cable_events if e.kind == "taut"]
+    return {"cable_events": len(plant.cable_events), "ground_events": len(plant.ground_events),
+            "loss_j": jerk[0].energy_before - jerk[0].energy_after if jerk else math.nan,
+            "loss_analytic_j": jerk[0].energy_before * params.m_L / params.m_T if jerk
+            else math.nan, "final_load_z_m": float(s.p_L_ned[2]), "tension_n": s.tension_n}
 
 
 def run_all() -> dict:

@@ -26,7 +26,8 @@ n_b = Rᵀ n. Then n·R(β × r) = (r × n_b)·J⁻¹(r × n_b) and the scalar l
     T = [n·(a_L⁰ - a_Q⁰ - R(α⁰ × r) - R(ω × (ω × r))) + |ḋ|²/|d|] / w,
     w = 1/m_L + 1/m_Q + (r × n_b)·J⁻¹(r × n_b)  > 0    (inverse effective mass along n).
 
-If T < 0 the cable cannot push: T is clamped to 0 and the bodies are free (slack).
+If T < 0 the cable cannot push: T is clamped to 0 and the bodies are free (slack; the
+switch itself is `hybrid.py`'s).
 
 Check against the seed for r = 0 (no drag). Then a_L⁰ - a_Q⁰ = -(F + RΔ)/m_Q with F = -f R e3
 (1), and |ḋ| = l|q̇| = l|ω_L|, so T = (m_L/m_T)(m_Q l|ω_L|² - q·(F + RΔ)) and
@@ -209,31 +210,14 @@ def make_derivative(params: PlantParams) -> Deriv:
     return deriv
 
 
-def make_constraint(params: PlantParams) -> tuple[Callable[[list], float], Callable[[list], None]]:
-    """Return ``(gap, project)`` for the cable constraint |p_L - p_A| = l.
-
-    ``gap(s)`` -> |p_L - p_A| - l [m] (> 0: the cable would be stretched).
-    ``project(s)`` modifies the state list in place (unit quaternion expected):
-      * positions: move p_Q by +(m_L/m_T) δ n and p_L by -(m_Q/m_T) δ n, δ = gap, so the
-        system CoM does not move and |p_L - p_A| = l exactly;
-      * velocities: remove the radial relative velocity v_r = n·ḋ of the attachment point and
-        the load with an impulse P = v_r / w along n (w as in the tension, module docstring):
-        v_L -= P n/m_L, v_Q += P n/m_Q, ω += P J⁻¹(r × n_b). The equal and opposite impulses
-        act along the cable line, so linear momentum and angular momentum about any point are
-        conserved. Applied every taut step this is the drift correction; applied once when a
-        slack cable reaches its length it is a perfectly inelastic re-taut impulse.
-    """
-    m_q, m_l = params.m_Q, params.m_L
-    l = params.cable_length
-    inv_mq, inv_ml = 1.0 / m_q, 1.0 / m_l
-    sq, sl = m_l / (m_q + m_l), m_q / (m_q + m_l)
-    (i11, i12, i13), (i21, i22, i23), (i31, i32, i33) = np.linalg.inv(params.J).tolist()
+def make_geometry(params: PlantParams) -> Callable[[list], tuple]:
+    """Return ``geometry(s) -> (dx, dy, dz, vx, vy, vz, R)``: d = p_L - p_A [m] and
+    ḋ = v_L - v_Q - R(ω × r) [m/s] (NED floats), R_ned_frd as 3 row tuples (None if r = 0).
+    Expects a unit quaternion in s (committed states are normalized)."""
     rx, ry, rz = params.attachment_offset_frd.tolist()
     has_r = bool(rx or ry or rz)
-    sqrt = math.sqrt
 
-    def _geometry(s):
-        """d = p_L - p_A, ḋ, and R (None if r = 0)."""
+    def geometry(s):
         dx, dy, dz = s[13] - s[0], s[14] - s[1], s[15] - s[2]
         vx, vy, vz = s[16] - s[3], s[17] - s[4], s[18] - s[5]
         R = None
@@ -254,6 +238,35 @@ def make_constraint(params: PlantParams) -> tuple[Callable[[list], float], Calla
             vy -= r21 * ux + r22 * uy + r23 * uz
             vz -= r31 * ux + r32 * uy + r33 * uz
         return dx, dy, dz, vx, vy, vz, R
+
+    return geometry
+
+
+def make_constraint(params: PlantParams) -> tuple[Callable[[list], float], Callable[[list], None]]:
+    """Return ``(gap, project)`` for the cable constraint |p_L - p_A| = l.
+
+    ``gap(s)`` -> |p_L - p_A| - l [m] (> 0: the cable would be stretched).
+    ``project(s)`` modifies the state list in place (unit quaternion expected):
+      * positions: move p_Q by +(m_L/m_T) δ n and p_L by -(m_Q/m_T) δ n, δ = gap, so the
+        system CoM does not move and |p_L - p_A| = l exactly;
+      * velocities: remove the radial relative velocity v_r = n·ḋ of the attachment point and
+        the load with an impulse P = v_r / w along n (w as in the tension, module docstring):
+        v_L -= P n/m_L, v_Q += P n/m_Q, ω += P J⁻¹(r × n_b). The equal and opposite impulses
+        act along the cable line, so linear momentum and angular momentum about any point are
+        conserved. Applied every taut step in flight this is the drift correction (the jerk
+        of a slack cable and the contact cases are `contact.make_line_impulse`, the same
+        impulse with restitution and ground-restricted mobilities).
+    """
+    m_q, m_l = params.m_Q, params.m_L
+    l = params.cable_length
+    inv_mq, inv_ml = 1.0 / m_q, 1.0 / m_l
+    sq, sl = m_l / (m_q + m_l), m_q / (m_q + m_l)
+    (i11, i12, i13), (i21, i22, i23), (i31, i32, i33) = np.linalg.inv(params.J).tolist()
+    rx, ry, rz = params.attachment_offset_frd.tolist()
+    has_r = bool(rx or ry or rz)
+    sqrt = math.sqrt
+
+    _geometry = make_geometry(params)
 
     def gap(s):
         dx, dy, dz, _, _, _, _ = _geometry(s)

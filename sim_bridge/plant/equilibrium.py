@@ -1,4 +1,4 @@
-"""Initial states of the two-body plant: exact hover equilibrium, and any taut state.
+"""Initial states of the two-body plant: exact hover equilibrium, any taut state, landed.
 
 `taut_state` builds a state on the cable constraint from the load's position and velocity,
 the cable direction q and its angular velocity ω_L (the companion's variables), so that
@@ -132,3 +132,37 @@ def taut_state(params: PlantParams, *, p_L_ned, q, R_ned_frd=None, omega_frd=Non
     return PlantState(t=t, p_Q_ned=p_Q, v_Q_ned=v_Q, R_ned_frd=R, omega_frd=w, p_L_ned=p_L,
                       v_L_ned=v_L, motor_thrust_n=motors, cable_taut=True,
                       tension_n=max(0.0, float(T)))
+
+
+def landed_state(params: PlantParams, p_Q_ned_xy, yaw: float = 0.0) -> PlantState:
+    """Landed start at t = 0: the quad level on its legs, heading yaw [rad], its CoM at
+    (p_Q_ned_xy [m], ground_z_ned - landing_gear_height), at rest with the motors off; the
+    load at rest on the ground straight under the attachment point; cable slack.
+
+    Raises:
+        ValueError: no ground (``params.ground_z_ned`` is None), bad inputs, or an
+            attachment point that is not above the ground within one cable length.
+    """
+    if params.ground_z_ned is None:
+        raise ValueError("landed_state: expected params.ground_z_ned set (a ground), got None")
+    xy = np.array(p_Q_ned_xy, dtype=float)
+    if xy.shape != (2,) or not np.all(np.isfinite(xy)):
+        raise ValueError(f"landed_state: p_Q_ned_xy expected finite shape (2,), got "
+                         f"{np.asarray(p_Q_ned_xy).tolist()}")
+    if not math.isfinite(yaw):
+        raise ValueError(f"landed_state: yaw expected finite, got {yaw!r}")
+    c, s = math.cos(yaw), math.sin(yaw)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    z_g = float(params.ground_z_ned)
+    p_Q = np.array([xy[0], xy[1], z_g - params.landing_gear_height])
+    p_A = p_Q + R @ params.attachment_offset_frd
+    drop = z_g - p_A[2]
+    if not 0.0 < drop < params.cable_length:
+        raise ValueError(f"landed_state: expected the attachment point 0 < h < cable_length "
+                         f"{params.cable_length} m above the ground, got h = {drop:.6g} m "
+                         f"(landing_gear_height {params.landing_gear_height} m)")
+    p_L = np.array([p_A[0], p_A[1], z_g])
+    return PlantState(t=0.0, p_Q_ned=p_Q, v_Q_ned=np.zeros(3), R_ned_frd=R,
+                      omega_frd=np.zeros(3), p_L_ned=p_L, v_L_ned=np.zeros(3),
+                      motor_thrust_n=np.zeros(4), cable_taut=False, tension_n=0.0,
+                      quad_landed=True, load_on_ground=True)

@@ -1,8 +1,11 @@
 """Fixed-step integrators over the plant's float state list (see `dynamics.py` for the layout).
 
-Each stepper is ``step(deriv, s, h, f, mx, my, mz, taut) -> (s_new, T_start)``: inputs are
-held constant over the step (zero-order hold), ``T_start`` is the unclamped cable tension at
-the start of the step (the plant decides taut -> slack from its sign). Stage states are
+Each stepper is ``step(deriv, s, h, f, mx, my, mz, taut) -> (s_new, T_start, T_end)``:
+inputs are held constant over the step (zero-order hold), ``T_start`` is the unclamped cable
+tension at the start of the step and ``T_end`` an estimate of it at the end from the stages
+already computed (no extra evaluation): rk4 the last stage k4 (at s + h k3), rk2 the linear
+extrapolation 2 T(k2) - T(k1) through the midpoint. The plant goes slack from their signs
+and locates the zero of T inside the step (`hybrid.py`). Stage states are
 plain lists built by comprehension (~1 us per combination for 19 floats); `deriv` ignores the
 20th element (tension) of a derivative tuple because `zip` stops at the shorter operand.
 
@@ -21,11 +24,12 @@ from collections.abc import Callable
 
 from sim_bridge.plant.dynamics import I_TENSION, Deriv
 
-Stepper = Callable[[Deriv, list, float, float, float, float, float, bool], tuple[list, float]]
+Stepper = Callable[[Deriv, list, float, float, float, float, float, bool],
+                   tuple[list, float, float]]
 
 
 def rk4(deriv: Deriv, s: list, h: float, f: float, mx: float, my: float, mz: float,
-        taut: bool) -> tuple[list, float]:
+        taut: bool) -> tuple[list, float, float]:
     """One classic RK4 step of size h [s]."""
     k1 = deriv(s, f, mx, my, mz, taut)
     h2 = 0.5 * h
@@ -34,16 +38,17 @@ def rk4(deriv: Deriv, s: list, h: float, f: float, mx: float, my: float, mz: flo
     k4 = deriv([a + h * b for a, b in zip(s, k3)], f, mx, my, mz, taut)
     h6 = h / 6.0
     return ([a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)],
-            k1[I_TENSION])
+            k1[I_TENSION], k4[I_TENSION])
 
 
 def rk2(deriv: Deriv, s: list, h: float, f: float, mx: float, my: float, mz: float,
-        taut: bool) -> tuple[list, float]:
+        taut: bool) -> tuple[list, float, float]:
     """One explicit-midpoint RK2 step of size h [s]."""
     k1 = deriv(s, f, mx, my, mz, taut)
     h2 = 0.5 * h
     k2 = deriv([a + h2 * b for a, b in zip(s, k1)], f, mx, my, mz, taut)
-    return [a + h * b for a, b in zip(s, k2)], k1[I_TENSION]
+    T0 = k1[I_TENSION]
+    return [a + h * b for a, b in zip(s, k2)], T0, 2.0 * k2[I_TENSION] - T0
 
 
 INTEGRATORS: dict[str, Stepper] = {"rk4": rk4, "rk2": rk2}

@@ -23,6 +23,12 @@ rate_kp/ki/kd          (28,28,20)/(5,5,3)/     rate-loop -3 dB bandwidth ≈ 28 
                                                30 ms motors; see `autopilot.py`
 rate_i_limit           100 [rad/s^2]           > 16 rad/s^2 needed to hold the 1 cm
                                                attachment-offset torque at hover
+cable_restitution      0 [-]                   a cable jerk is perfectly inelastic along the
+                                               line (a slack rope does not bounce back)
+ground_z_ned           None [m]                no ground (free space: the taut-cable tests,
+                                               the in-process sim); sim-bridge sets 0.0
+landing_gear_height    0.05 [m]                CoM height above the ground when landed
+ground_friction        0.5 [-]                 Coulomb μ of the load on the ground
 =====================  ======================  ==============================================
 
 Rate-loop gains act on angular acceleration (the loop output is multiplied by J), so they
@@ -95,6 +101,15 @@ class PlantParams:
             [1/s], [1/s^2], [-]; derivative acts on the measured rate.
         rate_i_limit: rate integrator clamp [rad/s^2], >= 0 (0 disables the integrator).
         g: gravity [m/s^2], >= 0 (NED: +g e3). g = 0 is allowed for conservation tests.
+        cable_restitution: coefficient e in [0, 1) of the cable jerk: the radial relative
+            velocity v_r of load and attachment point becomes -e v_r (0 = perfectly
+            inelastic, the cable is taut afterwards; e > 0 bounces back slack). `hybrid.py`.
+        ground_z_ned: height of the ground plane z_ned = ground_z_ned [m] (NED: the ground
+            is at the largest z), or None for no ground at all.
+        landing_gear_height: height [m] of the quad CoM above the ground when it stands on
+            its legs, >= 0.
+        ground_friction: Coulomb friction coefficient μ [-] of the load sliding on the
+            ground, >= 0 (the landed quad does not slide: its legs hold it).
     """
 
     m_Q: float = 0.21
@@ -118,6 +133,10 @@ class PlantParams:
     rate_kd: np.ndarray = field(default_factory=lambda: np.array([0.4, 0.4, 0.3]))
     rate_i_limit: float = 100.0
     g: float = 9.81
+    cable_restitution: float = 0.0
+    ground_z_ned: float | None = None
+    landing_gear_height: float = 0.05
+    ground_friction: float = 0.5
 
     def __post_init__(self) -> None:
         own = "PlantParams"
@@ -125,8 +144,15 @@ class PlantParams:
                      "cable_length", "thrust_gain"):
             _check_scalar(own, name, getattr(self, name), lo=0.0, lo_open=True)
         for name in ("motor_time_constant", "battery_sag", "drag_quad", "drag_load", "g",
-                     "rate_i_limit"):
+                     "rate_i_limit", "landing_gear_height", "ground_friction"):
             _check_scalar(own, name, getattr(self, name), lo=0.0, lo_open=False)
+        e = self.cable_restitution
+        if not (isinstance(e, (int, float)) and not isinstance(e, bool) and 0.0 <= e < 1.0):
+            raise ValueError(f"{own}.cable_restitution: expected a number in [0, 1), got {e!r}")
+        z = self.ground_z_ned
+        if z is not None and not (isinstance(z, (int, float)) and not isinstance(z, bool)
+                                  and math.isfinite(z)):
+            raise ValueError(f"{own}.ground_z_ned: expected None or a finite number, got {z!r}")
         if self.thrust_curve not in THRUST_CURVES:
             raise ValueError(f"{own}.thrust_curve: expected one of {THRUST_CURVES}, "
                              f"got {self.thrust_curve!r}")

@@ -12,16 +12,17 @@ Each step (dt [s], inputs held over the step):
     (PX4 THR_MDL_FAC calibrated); thrust_gain and battery sag are what it does not know.
 
 Then the rigid-body + cable ODE (`dynamics.py`) is integrated by RK4 or RK2, the quaternion
-renormalized, and the cable handled:
+renormalized, and the unilateral constraints handled by `hybrid.py`: the cable goes slack
+when its tension would be negative and taut again, with a momentum exchange (inelastic, or
+restitution `cable_restitution`), when the load reaches the cable length; the quad lands on
+its legs and the load rests on the ground (`contact.py`) when `ground_z_ned` is set. Each
+switch is located inside the step, the step finished in the new mode, and recorded in
+``cable_events`` / ``ground_events`` with the kinetic energy before/after and the impulse.
 
-  * taut: if the tension at the start of the step was negative the cable goes slack (T is
-    clamped to 0 inside the step); otherwise the state is projected back onto the constraint
-    (position and radial velocity, momentum-conserving, `dynamics.make_constraint`);
-  * slack: free bodies; once |p_L - p_A| reaches l the same projection acts as a perfectly
-    inelastic re-taut impulse (conserves linear and angular momentum) and the cable is taut.
-
-Deviation / left for issue #3: no hysteresis on the slack <-> taut switch and no event
-location inside the step (a switch is resolved at step boundaries, error O(dt)).
+Hot path: in flight (no ground contact) a step is one integrator call plus two
+comparisons of the stage tensions and two of the heights; a taut step ends with the
+momentum-conserving projection onto the constraint (`dynamics.make_constraint`), a slack
+step with one gap evaluation. Any switch, or a body on the ground, takes `Hybrid.advance`.
 """
 
 from __future__ import annotations
@@ -33,6 +34,9 @@ import numpy as np
 from sim_bridge.plant.autopilot import Motors, RateLoop, XMixer
 from sim_bridge.plant.dynamics import I_TENSION, make_constraint, make_derivative, normalize_quat
 from sim_bridge.plant.equilibrium import hover_state as _hover_state
+from sim_bridge.plant.equilibrium import landed_state as _landed_state
+from sim_bridge.plant.events import CableEvent, GroundEvent
+from sim_bridge.plant.hybrid import BAND, Hybrid
 from sim_bridge.plant.integrators import INTEGRATORS
 from sim_bridge.plant.params import PlantParams
 from sim_bridge.plant.state import PlantState, quat_from_rotation, rotation_from_quat
@@ -51,13 +55,19 @@ class Plant:
             (bumpless start from e.g. `hover_state`).
         integrator: ``"rk4"`` or ``"rk2"`` (`integrators.py`).
 
+    Contact at the start follows from the geometry (`PlantState.quad_landed` and
+    ``load_on_ground`` are outputs): with a ground, a body within 1e-6 m of its rest height
+    (quad CoM at ground_z_ned - landing_gear_height, load at ground_z_ned) and at rest is
+    on the ground (snapped onto it), anything else flies.
+
     Raises:
         ValueError: unknown integrator, or a taut state off the cable constraint by more than
-            1e-6 m, or a slack state with the cable stretched beyond its length.
+            1e-6 m, or a slack state with the cable stretched beyond its length, or a body
+            below the ground by more than 1e-6 m.
     """
 
     __slots__ = ("_params", "_integrator", "_step", "_deriv", "_gap", "_project", "_s", "_t",
-                 "_taut", "_u", "_rate", "_mixer", "_motors", "_torque_path", "_fmax_total",
+                 "_hy", "_u", "_rate", "_mixer", "_motors", "_torque_path", "_fmax_total",
                  "_quadratic", "_gain", "_sag_rate", "_thrust_applied", "_saturated", "_T_step")
 
     def __init__(self, params: PlantParams, state: PlantState, *, integrator: str = "rk4") -> None:
@@ -76,15 +86,16 @@ class Plant:
                    + quat_from_rotation(state.R_ned_frd).tolist() + state.omega_frd.tolist()
                    + state.p_L_ned.tolist() + state.v_L_ned.tolist())
         self._t = float(state.t)
-        self._taut = state.cable_taut
         gap = self._gap(self._s)
-        if self._taut:
+        if state.cable_taut:
             if abs(gap) > _GAP_TOL:
                 raise ValueError(f"Plant: taut state expected |p_L - p_A| = l within "
                                  f"{_GAP_TOL} m, got gap {gap:.3g} m")
             self._project(self._s)
         elif gap > 0.0:
             raise ValueError(f"Plant: slack state expected |p_L - p_A| <= l, got gap {gap:.3g} m")
+        self._hy = Hybrid(params, self._step, self._deriv, self._project, taut=state.cable_taut)
+        self._hy.place(self._s, _GAP_TOL)
         self._fmax_total = float(params.max_thrust)
         self._quadratic = params.thrust_curve == "quadratic"
         self._gain = float(params.thrust_gain)
@@ -146,7 +157,8 @@ class Plant:
             self._motors = Motors(self._params, self._mixer.unmix(*self._nominal_u()))
             self._sync_rate_loop()
         s = self._s
-        tx, ty, tz = self._rate.update(dt, wcx, wcy, wcz, s[10], s[11], s[12])
+        tx, ty, tz = self._rate.update(dt, wcx, wcy, wcz, s[10], s[11], s[12],
+                                       self._hy.quad_landed)
         u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
         fc = self._fmax_total * (u * u if self._quadratic else u)
         mixer = self._mixer
@@ -159,18 +171,33 @@ class Plant:
         self._advance(dt, k * f, k * mx, k * my, k * mz)
 
     def _advance(self, dt: float, f: float, mx: float, my: float, mz: float) -> None:
-        s, T_start = self._step(self._deriv, self._s, dt, f, mx, my, mz, self._taut)
-        self._T_step = T_start
-        normalize_quat(s)
-        if self._taut:
-            if T_start < 0.0:
-                self._taut = False
-            else:
-                self._project(s)
-        elif self._gap(s) >= 0.0:
-            self._project(s)
-            self._taut = True
+        hy = self._hy
+        if hy.fast:
+            taut = hy.taut
+            s, T_start, T_end = self._step(self._deriv, self._s, dt, f, mx, my, mz, taut)
+            if s[2] < hy.z_quad_event and s[15] < hy.z_load_event:
+                if taut:
+                    if T_start >= 0.0 and T_end >= 0.0:      # the common case, inlined
+                        normalize_quat(s)
+                        self._project(s)
+                        self._s = s
+                        self._T_step = T_start
+                        self._t += dt
+                        self._u = (f, mx, my, mz)
+                        self._thrust_applied = f
+                        return
+                else:
+                    normalize_quat(s)
+                    if self._gap(s) < BAND:
+                        self._commit(s, T_start, dt, f, mx, my, mz)
+                        return
+        s, T_start = hy.advance(self._s, self._t, dt, f, mx, my, mz)
+        self._commit(s, T_start, dt, f, mx, my, mz)
+
+    def _commit(self, s: list, T_start: float, dt: float, f: float, mx: float, my: float,
+                mz: float) -> None:
         self._s = s
+        self._T_step = T_start
         self._t += dt
         self._u = (f, mx, my, mz)
         self._thrust_applied = f
@@ -182,9 +209,10 @@ class Plant:
         (``exact_tension=False``, one derivative evaluation cheaper) the tension at the start
         of the last step."""
         s = self._s
+        hy = self._hy
         T = 0.0
-        if self._taut:
-            T = self._deriv(s, *self._u, True)[I_TENSION] if exact_tension else self._T_step
+        if hy.taut:
+            T = hy.deriv(s, *self._u, True)[I_TENSION] if exact_tension else self._T_step
             T = max(0.0, T)
         if self._torque_path:
             motors = self._mixer.unmix(*self._u)
@@ -197,12 +225,19 @@ class Plant:
         return PlantState._trusted(
             self._t, np.array(s[0:3]), np.array(s[3:6]), rotation_from_quat(s[6:10]),
             np.array(s[10:13]), np.array(s[13:16]), np.array(s[16:19]), np.array(motors),
-            self._taut, float(T))
+            hy.taut, float(T), hy.quad_landed, hy.load_on_ground)
 
     @staticmethod
     def hover_state(params: PlantParams, p_L_ned, yaw: float = 0.0) -> PlantState:
         """Equilibrium with the load at p_L_ned [m, NED], heading yaw [rad] (`equilibrium.py`)."""
         return _hover_state(params, p_L_ned, yaw)
+
+    @staticmethod
+    def landed_state(params: PlantParams, p_Q_ned_xy, yaw: float = 0.0) -> PlantState:
+        """Standing on the ground at horizontal position p_Q_ned_xy [m, NED (x, y)], level,
+        heading yaw [rad], motors off, the load resting on the ground under the attachment
+        point, cable slack (`equilibrium.landed_state`; needs ``params.ground_z_ned``)."""
+        return _landed_state(params, p_Q_ned_xy, yaw)
 
     @property
     def params(self) -> PlantParams:
@@ -219,7 +254,30 @@ class Plant:
 
     @property
     def cable_taut(self) -> bool:
-        return self._taut
+        return self._hy.taut
+
+    @property
+    def quad_landed(self) -> bool:
+        """True while the quad stands on the ground (pinned, `contact.py`)."""
+        return self._hy.quad_landed
+
+    @property
+    def load_on_ground(self) -> bool:
+        """True while the load rests on the ground."""
+        return self._hy.load_on_ground
+
+    @property
+    def cable_events(self) -> list[CableEvent]:
+        """Every cable switch so far, in order: (t, kind, energy_before, energy_after,
+        impulse), kind "slack" | "taut" | "bounce", kinetic energies [J], impulse [N s]
+        (`hybrid.CableEvent`). The plant only appends: a reader may keep an index."""
+        return self._hy.cable_events
+
+    @property
+    def ground_events(self) -> list[GroundEvent]:
+        """Every ground switch so far: (t, body, kind, energy_before, energy_after,
+        impulse), body "quad" | "load", kind "touchdown" | "liftoff" (`hybrid.GroundEvent`)."""
+        return self._hy.ground_events
 
     def pose(self) -> tuple[tuple, tuple, tuple]:
         """(p_Q_ned, quat_ned_frd (w, x, y, z), p_L_ned) as float tuples: what a mocap sees."""

@@ -64,6 +64,9 @@ class PlantState:
             `autopilot.py`), after thrust_gain and battery sag.
         cable_taut: True while the cable constraint is active; False = slack (free bodies).
         tension_n: cable tension T [N], >= 0 (0 when slack).
+        quad_landed: True while the quad stands on the ground (set by the plant; on input
+            the plant decides contact from the geometry, see `Plant`).
+        load_on_ground: True while the load rests on the ground (same).
     """
 
     t: float
@@ -76,6 +79,8 @@ class PlantState:
     motor_thrust_n: np.ndarray
     cable_taut: bool
     tension_n: float
+    quad_landed: bool = False
+    load_on_ground: bool = False
 
     def __post_init__(self) -> None:
         own = "PlantState"
@@ -92,9 +97,11 @@ class PlantState:
         object.__setattr__(self, "R_ned_frd", R)
         object.__setattr__(self, "motor_thrust_n",
                            _frozen_array(own, "motor_thrust_n", self.motor_thrust_n, (4,)))
-        if not isinstance(self.cable_taut, (bool, np.bool_)):
-            raise ValueError(f"{own}.cable_taut: expected bool, got {self.cable_taut!r}")
-        object.__setattr__(self, "cable_taut", bool(self.cable_taut))
+        for name in ("cable_taut", "quad_landed", "load_on_ground"):
+            value = getattr(self, name)
+            if not isinstance(value, (bool, np.bool_)):
+                raise ValueError(f"{own}.{name}: expected bool, got {value!r}")
+            object.__setattr__(self, name, bool(value))
         if not (isinstance(self.tension_n, (int, float)) and math.isfinite(self.tension_n)
                 and self.tension_n >= 0.0):
             raise ValueError(f"{own}.tension_n: expected a finite number >= 0, "
@@ -105,7 +112,8 @@ class PlantState:
     @classmethod
     def _trusted(cls, t: float, p_Q_ned: np.ndarray, v_Q_ned: np.ndarray, R_ned_frd: np.ndarray,
                  omega_frd: np.ndarray, p_L_ned: np.ndarray, v_L_ned: np.ndarray,
-                 motor_thrust_n: np.ndarray, cable_taut: bool, tension_n: float) -> PlantState:
+                 motor_thrust_n: np.ndarray, cable_taut: bool, tension_n: float,
+                 quad_landed: bool = False, load_on_ground: bool = False) -> PlantState:
         """Build without validation, for the plant's own output (its invariants hold by
         construction: unit quaternion, finite state). Arrays are made read-only, not copied."""
         self = object.__new__(cls)
@@ -117,6 +125,8 @@ class PlantState:
         object.__setattr__(self, "t", t)
         object.__setattr__(self, "cable_taut", cable_taut)
         object.__setattr__(self, "tension_n", tension_n)
+        object.__setattr__(self, "quad_landed", quad_landed)
+        object.__setattr__(self, "load_on_ground", load_on_ground)
         return self
 
     @property
