@@ -1,40 +1,113 @@
-"""`sim-bridge` console script: argument parsing only.
+"""`sim-bridge` console script: argument parsing only (the loop is sim_bridge.bridge).
 
-Subcommands:
-    run   start the SITL plant bridge (MAVLink vehicle endpoint + mocap publisher). Not yet
-          available: it arrives with issue #3; for now it explains that and exits with 2.
+    sim-bridge run [--config FILE]... [--profile NAME] [--vehicles N] [--speed X | --lockstep]
+                   [--autopilot px4|ardupilot] [--fault KIND[=V]@T[:D]]... [--duration S]
+                   [--start hover|landed] [--truth-dir DIR] [--namespace NS] [--seed N]
+                   [--signing-key HEX]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import signal
 import sys
 from collections.abc import Sequence
-
-EXIT_NOT_IMPLEMENTED = 2
+from pathlib import Path
 
 
 def _build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sim-bridge",
-        description="Simulated slung-load quadrotor (plant + emulated autopilot) for SITL.")
+        description="Simulated slung-load quadrotor(s) for SITL: plant, emulated autopilot (PX4 or "
+                    "ArduPilot), MAVLink on UDP 127.0.0.1:14580+i -> 14540+i, mocap on zenoh.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    sub.add_parser("run", help="run the SITL bridge (arrives with issue #3)",
-                   description="Run the SITL bridge: plant, emulated autopilot, MAVLink "
-                               "endpoint and mocap publisher (arrives with issue #3).")
+    r = sub.add_parser("run", help="run the SITL bridge until Ctrl-C (or --duration)")
+    r.add_argument("--config", action="append", default=[], metavar="FILE", help="TOML overlay (repeatable)")
+    r.add_argument("--profile", default="paper-lab", help="impairment profile from configs/sim/ (default paper-lab)")
+    r.add_argument("--vehicles", type=int, default=1, help="number of vehicles (ports and mocap names per vehicle)")
+    pace = r.add_mutually_exclusive_group()
+    pace.add_argument("--speed", type=float, default=1.0,
+                      help="times real time (default 1; 0 = as fast as possible)")
+    pace.add_argument("--lockstep", action="store_true",
+                      help="after each mocap frame wait for the companion's setpoint (deterministic SITL)")
+    r.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4")
+    r.add_argument("--fault", action="append", default=[], metavar="KIND[=V]@T[:D]",
+                   help="inject a fault: mocap_blackout, load_occlusion, link_loss, thrust_loss=F, gust=FX,FY,FZ")
+    r.add_argument("--duration", type=float, default=math.inf, help="stop after S simulated seconds")
+    r.add_argument("--start", choices=["hover", "landed"], default="hover")
+    r.add_argument("--truth-dir", type=Path, help="write ground truth CSVs here (truth<i>.csv)")
+    r.add_argument("--namespace", default="mocap")
+    r.add_argument("--zenoh-listen", action="append", metavar="LOCATOR",
+                   help="zenoh listen endpoint (default tcp/127.0.0.1:7447; loopback only)")
+    r.add_argument("--mavlink-bind-base", type=int, default=14580, metavar="PORT",
+                   help="vehicle i sends from 127.0.0.1:(PORT+i) (default 14580, as PX4 SITL)")
+    r.add_argument("--mavlink-remote-base", type=int, default=14540, metavar="PORT",
+                   help="vehicle i sends to 127.0.0.1:(PORT+i) (default 14540: MAVSDK/offboard port)")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--signing-key", metavar="HEX", help="MAVLink 2 signing key (64 hex digits)")
     return parser
+
+
+def _run(args: argparse.Namespace) -> int:
+    from companion.config import ConfigError, load_config, profile_path
+    from sim_bridge.bridge import Bridge, BridgeOptions
+    from sim_bridge.faults import FaultSpecError, parse_fault
+    from sim_bridge.from_config import plant_params
+
+    try:
+        cfg = load_config([profile_path(args.profile), *map(Path, args.config)])
+        faults = tuple(parse_fault(f) for f in args.fault)
+    except (ConfigError, FaultSpecError) as exc:
+        print(f"sim-bridge: {exc}", file=sys.stderr)
+        return 2
+    key = None
+    if args.signing_key:
+        try:
+            key = bytes.fromhex(args.signing_key)
+            if len(key) != 32:
+                raise ValueError
+        except ValueError:
+            print("sim-bridge: --signing-key: expected 64 hex digits (32 bytes)", file=sys.stderr)
+            return 2
+    listen = tuple(args.zenoh_listen or ("tcp/127.0.0.1:7447",))
+    bad = [loc for loc in listen if "127.0.0.1" not in loc and "localhost" not in loc and "[::1]" not in loc]
+    if bad:
+        print(f"sim-bridge: --zenoh-listen: loopback endpoints only, got {bad}", file=sys.stderr)
+        return 2
+    opts = BridgeOptions(
+        vehicles=args.vehicles, personality=args.autopilot, speed=0.0 if args.lockstep else args.speed,
+        lockstep=args.lockstep, duration=args.duration, faults=faults, namespace=args.namespace,
+        zenoh_listen=listen, signing_key=key, truth_dir=args.truth_dir, start=args.start, seed=args.seed,
+        mavlink_bind_base=args.mavlink_bind_base, mavlink_remote_base=args.mavlink_remote_base,
+    )
+    try:
+        bridge = Bridge(plant_params(cfg), cfg.impairments, opts, altitude=cfg.trajectory.altitude)
+    except FaultSpecError as exc:
+        print(f"sim-bridge: {exc}", file=sys.stderr)
+        return 2
+    except (OSError, RuntimeError) as exc:
+        print(f"sim-bridge: cannot open a socket or session ({exc}); is another bridge running?", file=sys.stderr)
+        return 1
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: bridge.stop())
+    print(bridge.status_line(), file=sys.stderr, flush=True)
+    summary = bridge.run()
+    print(f"sim-bridge: stopped at t = {summary['sim_time_s']:.2f} s after {summary['wall_s']:.2f} s wall "
+          f"(max lag {summary['behind_max_s'] * 1e3:.1f} ms)", file=sys.stderr)
+    for v in summary["vehicles"]:
+        print(f"  vehicle {v['index']}: {v['mode']}, armed={v['armed']}, mocap {v['mocap_published']} published, "
+              f"{v['mocap_dropped']} dropped; mavlink {v['mavlink']}", file=sys.stderr)
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse argv (default sys.argv[1:]) and run the subcommand; return the exit status."""
     args = _build_parser().parse_args(argv)
     if args.command == "run":
-        sys.stderr.write("sim-bridge run: the SITL bridge (MAVLink vehicle endpoint and mocap "
-                         "publisher) arrives with issue #3; not available in this build. "
-                         "For an in-process simulated flight use `companion sim`.\n")
-        return EXIT_NOT_IMPLEMENTED
-    return EXIT_NOT_IMPLEMENTED  # pragma: no cover - argparse rejects unknown commands
+        return _run(args)
+    return 2  # pragma: no cover - argparse rejects unknown commands
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -103,6 +103,7 @@ class VehicleEndpoint:
         if self.bind_addr is None:
             raise ValueError("VehicleEndpoint.bind: expected 'host:port', got ''")
         self.counters: dict[str, int] = {"rx_datagrams": 0, "rx_msgs": 0, "tx_msgs": 0}
+        self.drop_link = False  # set by the bridge's link_loss fault: drop all traffic both ways
         self._dests: list[tuple[str, int]] = [self.remote_addr] if self.remote_addr else []
         self._max_peers = max_peers
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -176,6 +177,9 @@ class VehicleEndpoint:
         self.counters["tx_msgs"] += 1
 
     def _send(self, msg) -> None:
+        if self.drop_link:                        # fault injection: the radio is down
+            self.counters["tx_dropped_link_fault"] = self.counters.get("tx_dropped_link_fault", 0) + 1
+            return
         try:
             self._mav.send(msg)
         except Exception as e:                   # a builder bug must not stop the loop
@@ -208,6 +212,9 @@ class VehicleEndpoint:
                 self._bad("rx_os_error", str(e))
                 return
             self.counters["rx_datagrams"] += 1
+            if self.drop_link:                    # fault injection: lost on the way in
+                self._count("rx_dropped_link_fault")
+                continue
             if addr not in self._dests and len(self._dests) < self._max_peers:
                 self._dests.append(addr)
                 log.info("vehicle %d: new peer %s:%d", self.ap.sysid, addr[0], addr[1])

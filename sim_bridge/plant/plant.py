@@ -68,7 +68,7 @@ class Plant:
 
     __slots__ = ("_params", "_integrator", "_step", "_deriv", "_gap", "_project", "_s", "_t",
                  "_hy", "_u", "_rate", "_mixer", "_motors", "_torque_path", "_fmax_total",
-                 "_quadratic", "_gain", "_sag_rate", "_thrust_applied", "_saturated", "_T_step")
+                 "_quadratic", "_gain", "_sag_rate", "_thrust_applied", "_saturated", "_T_step", "_fault_scale")
 
     def __init__(self, params: PlantParams, state: PlantState, *, integrator: str = "rk4") -> None:
         if not isinstance(params, PlantParams) or not isinstance(state, PlantState):
@@ -99,6 +99,7 @@ class Plant:
         self._fmax_total = float(params.max_thrust)
         self._quadratic = params.thrust_curve == "quadratic"
         self._gain = float(params.thrust_gain)
+        self._fault_scale = 1.0
         self._sag_rate = params.thrust_gain * params.battery_sag / 120.0
         self._rate = RateLoop(params)
         self._mixer = XMixer(params)
@@ -129,7 +130,7 @@ class Plant:
         chk = thrust_n + tx + ty + tz
         if not 0.0 < dt <= DT_MAX or chk - chk != 0.0:      # x - x != 0 <=> x is nan/inf
             self._reject("step_torque", dt, thrust_n=thrust_n, torque_frd=(tx, ty, tz))
-        k = self._gain - self._sag_rate * (self._t + 0.5 * dt)
+        k = (self._gain - self._sag_rate * (self._t + 0.5 * dt)) * self._fault_scale
         if k < 0.0:
             k = 0.0
         self._torque_path = True
@@ -165,7 +166,7 @@ class Plant:
         c1, c2, c3, c4, self._saturated = mixer.mix(fc, tx, ty, tz)
         m1, m2, m3, m4 = self._motors.update(dt, c1, c2, c3, c4)
         f, mx, my, mz = mixer.allocate(m1, m2, m3, m4)
-        k = self._gain - self._sag_rate * (self._t + 0.5 * dt)
+        k = (self._gain - self._sag_rate * (self._t + 0.5 * dt)) * self._fault_scale
         if k < 0.0:
             k = 0.0
         self._advance(dt, k * f, k * mx, k * my, k * mz)
@@ -278,6 +279,12 @@ class Plant:
         """Every ground switch so far: (t, body, kind, energy_before, energy_after,
         impulse), body "quad" | "load", kind "touchdown" | "liftoff" (`hybrid.GroundEvent`)."""
         return self._hy.ground_events
+
+    def set_thrust_loss(self, fraction: float) -> None:
+        """Fault injection: the motors deliver (1 - fraction) of their thrust (and torque)."""
+        if not 0.0 <= fraction <= 1.0:
+            raise ValueError(f"Plant.set_thrust_loss: expected a fraction in [0, 1], got {fraction!r}")
+        self._fault_scale = 1.0 - float(fraction)
 
     def pose(self) -> tuple[tuple, tuple, tuple]:
         """(p_Q_ned, quat_ned_frd (w, x, y, z), p_L_ned) as float tuples: what a mocap sees."""

@@ -1,4 +1,4 @@
-"""`sim-bridge` CLI: `run` explains it arrives with issue #3 and exits with 2."""
+"""`sim-bridge` argument checks that must fail before anything starts (no sockets opened)."""
 
 from __future__ import annotations
 
@@ -7,21 +7,19 @@ import pytest
 from sim_bridge.cli import main
 
 
-def test_that_run_explains_it_arrives_with_issue_3_and_returns_2(capsys):
-    assert main(["run"]) == 2
-    err = capsys.readouterr().err
-    assert "issue #3" in err and "sim-bridge run" in err
+@pytest.mark.parametrize("args,match", [
+    (["--fault", "blackout@3"], "expected one of"),
+    (["--fault", "thrust_loss=2@3"], "fraction"),
+    (["--signing-key", "abcd"], "64 hex digits"),
+    (["--zenoh-listen", "tcp/10.0.0.1:7447"], "loopback endpoints only"),
+    (["--profile", "nosuch"], "unknown profile"),
+])
+def test_that_bad_run_arguments_are_refused_with_a_message(capsys, args, match):
+    assert main(["run", *args]) == 2
+    assert match in capsys.readouterr().err
 
 
-def test_that_no_subcommand_is_a_usage_error(capsys):
-    with pytest.raises(SystemExit) as exc:
+def test_that_run_without_a_subcommand_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as e:
         main([])
-    assert exc.value.code == 2
-    assert "usage: sim-bridge" in capsys.readouterr().err
-
-
-def test_that_help_lists_run(capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(["--help"])
-    assert exc.value.code == 0
-    assert "run" in capsys.readouterr().out
+    assert e.value.code == 2

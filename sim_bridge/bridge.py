@@ -1,0 +1,248 @@
+"""`sim-bridge run`: the SITL vehicle(s) — plant, emulated autopilot, MAVLink, mocap — in real time.
+
+Per vehicle i: a Plant stepped at 1 kHz, an EmulatedAutopilot (PX4 or ArduPilot behaviour),
+a VehicleEndpoint on UDP 127.0.0.1:(14580+i) → (14540+i), and mocap publishers for
+``quad<i>`` / ``load<i>`` on one shared zenoh session. One loop steps every vehicle:
+
+  poll MAVLink → autopilot demand → plant step (with faults) → telemetry → mocap capture,
+  and publish the mocap samples whose latency has elapsed;
+
+paced against the monotonic clock at ``speed`` × real time (``speed = 0``: as fast as it can),
+or in lockstep (after each mocap frame, wait up to ``lockstep_timeout`` s for the companion's
+next setpoint, so a slow companion sees the same flight as a fast one). Only this loop reads
+a clock. Faults come from the command line and from the zenoh key ``<ns>/sim/fault``.
+Ground truth goes to a CSV per vehicle (sim_bridge.truthlog) for ``companion sitl``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sim_bridge.faults import Fault, FaultSchedule, FaultSpecError, fault_from_message
+from sim_bridge.impairments import MocapSampler
+from sim_bridge.plant.params import PlantParams
+from sim_bridge.plant.plant import Plant
+from sim_bridge.truthlog import TruthLog
+
+log = logging.getLogger("sim_bridge")
+
+
+@dataclass(frozen=True, slots=True)
+class BridgeOptions:
+    vehicles: int = 1
+    personality: str = "px4"
+    speed: float = 1.0  # × real time; 0 = as fast as possible
+    lockstep: bool = False
+    lockstep_timeout: float = 0.2  # [s wall]
+    duration: float = math.inf  # [s sim]
+    faults: tuple[Fault, ...] = ()
+    namespace: str = "mocap"
+    zenoh_listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    mavlink_bind_base: int = 14580
+    mavlink_remote_base: int = 14540
+    signing_key: bytes | None = None
+    truth_dir: Path | None = None
+    start: str = "hover"  # "hover" (cable taut) | "landed" (load on the ground)
+    spacing: float = 1.5  # [m] between vehicles along north
+    seed: int = 0
+    autopilot_params: dict = field(default_factory=dict)
+
+
+@dataclass(slots=True)
+class _Vehicle:
+    index: int
+    plant: Plant
+    autopilot: object
+    endpoint: object
+    mocap: MocapSampler
+    publisher: object
+    faults: FaultSchedule
+    truth: TruthLog | None
+    last_mode: str = ""
+    last_armed: bool = False
+    mocap_published: int = 0
+    mocap_withheld: int = 0
+
+
+def _start_state(params: PlantParams, opts: BridgeOptions, i: int, altitude: float):
+    p_L = np.array([opts.spacing * i, 0.0, -altitude])
+    if opts.start == "landed":
+        landed = getattr(Plant, "landed_state", None)
+        if landed is None:
+            raise ValueError("start = 'landed' needs the plant's landed_state (ground contact)")
+        return landed(params, p_L[:2], 0.0)
+    return Plant.hover_state(params, p_L)
+
+
+class Bridge:
+    """Owns the vehicles, the zenoh session and the loop (see the module docstring)."""
+
+    def __init__(self, params: PlantParams, impairments, opts: BridgeOptions, *, altitude: float = 1.0) -> None:
+        from sim_bridge.autopilot import EmulatedAutopilot
+        from sim_bridge.mavlink_endpoint import VehicleEndpoint
+        from sim_bridge.mocap_pub import MocapPublisher
+        from sim_bridge.zenoh_session import open_session
+
+        self.opts = opts
+        self.params = params
+        self.dt = 1e-3
+        self.t = 0.0
+        self.steps = 0
+        self._stop = False
+        self.session = open_session(listen=opts.zenoh_listen)
+        from sim_bridge.zenoh_session import FaultListener
+
+        self._fault_listener = FaultListener(self.session, opts.namespace)
+        rng = np.random.default_rng(opts.seed)
+        imp = impairments
+        self.vehicles: list[_Vehicle] = []
+        for i in range(opts.vehicles):
+            plant = Plant(params, _start_state(params, opts, i, altitude), integrator="rk2")
+            ap = EmulatedAutopilot(opts.personality, params, params=dict(opts.autopilot_params), sysid=i + 1,
+                                   airborne=opts.start == "hover")
+            ep = VehicleEndpoint(ap, index=i, bind=f"127.0.0.1:{opts.mavlink_bind_base + i}",
+                                 remote=f"127.0.0.1:{opts.mavlink_remote_base + i}", signing_key=opts.signing_key)
+            if any(f.kind == "gust" for f in opts.faults):
+                raise FaultSpecError("gust: not supported by this plant yet (external forces arrive with #4's fault tests)")
+            sampler = MocapSampler(rate=imp.mocap_rate, pos_noise=imp.mocap_pos_noise,
+                                   att_noise_deg=imp.mocap_att_noise_deg, latency=imp.mocap_latency,
+                                   jitter=imp.mocap_latency_jitter, drop=imp.mocap_drop, rng=rng)
+            pub = MocapPublisher(self.session, namespace=opts.namespace, index=i)
+            truth = None
+            if opts.truth_dir is not None:
+                meta = {"vehicle": i, "personality": opts.personality, "disturbance_frd": params.disturbance_frd.tolist(),
+                        "cable_length": params.cable_length, "m_Q": params.m_Q, "m_L": params.m_L}
+                truth = TruthLog(Path(opts.truth_dir) / f"truth{i}.csv", meta=meta)
+            v = _Vehicle(i, plant, ap, ep, sampler, pub, FaultSchedule(opts.faults), truth)
+            self.vehicles.append(v)
+
+    # ------------------------------------------------------------------ loop
+
+    def stop(self) -> None:
+        self._stop = True
+
+    def status_line(self) -> str:
+        o = self.opts
+        pace = "lockstep" if o.lockstep else ("as fast as possible" if o.speed <= 0 else f"{o.speed:g}x real time")
+        links = ", ".join(f"udp 127.0.0.1:{o.mavlink_bind_base + i}->{o.mavlink_remote_base + i}"
+                          for i in range(o.vehicles))
+        return (f"sim-bridge: {o.vehicles} vehicle(s), {o.personality}, MAVLink {links}; mocap on zenoh "
+                f"{','.join(o.zenoh_listen)} as {o.namespace}/<body>/pose; {pace}; start {o.start}")
+
+    def run(self) -> dict:
+        o = self.opts
+        dt = self.dt
+        wall0 = time.monotonic()
+        behind_max = 0.0
+        try:
+            while not self._stop and self.t < o.duration:
+                self._poll_faults()
+                frame_out = False
+                for v in self.vehicles:
+                    frame_out |= self._step_vehicle(v)
+                self.steps += 1
+                self.t = self.steps * dt
+                if o.lockstep:
+                    if frame_out:
+                        self._wait_for_setpoints(wall0)
+                elif o.speed > 0:
+                    target = wall0 + self.t / o.speed
+                    lag = time.monotonic() - target
+                    if lag < 0:
+                        time.sleep(-lag)
+                    elif lag > behind_max:
+                        behind_max = lag
+        finally:
+            self.close()
+        return {"sim_time_s": self.t, "wall_s": time.monotonic() - wall0, "behind_max_s": behind_max,
+                "vehicles": [self._summary(v) for v in self.vehicles]}
+
+    def _step_vehicle(self, v: _Vehicle) -> bool:
+        t, dt = self.t, self.dt
+        fs = v.faults.at(t)
+        ep = v.endpoint
+        ep.drop_link = fs.link_lost
+        ep.poll(t)
+        d = v.autopilot.step(t, dt, v.plant)
+        plant = v.plant
+        plant.set_thrust_loss(1.0 - fs.thrust_scale)
+        plant.step_rates(dt, d.omega_cmd_frd, d.thrust_norm)
+        ep.send_telemetry(t, plant)
+        published = False
+        m = v.mocap
+        if m.due(t):
+            m.capture(t, *plant.pose())
+        if m.pending(t):
+            for smp in m.deliver(t):
+                if fs.mocap_blackout:
+                    v.mocap_withheld += 1
+                    continue
+                v.publisher.publish(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned,
+                                    load_visible=not fs.load_occluded)
+                v.mocap_published += 1
+                published = True
+        if v.truth is not None and self.steps % 10 == 0:
+            ap = v.autopilot
+            v.truth.write(t, plant.state(exact_tension=False), plant.thrust_applied_n, ap.armed, ap.mode_name)
+            if ap.mode_name != v.last_mode or ap.armed != v.last_armed:
+                v.truth.event(t, "mode", f"{ap.mode_name} armed={ap.armed}")
+                v.last_mode, v.last_armed = ap.mode_name, ap.armed
+        return published
+
+    def _wait_for_setpoints(self, wall0: float) -> None:
+        """Lockstep: block until every vehicle has a setpoint newer than its last frame."""
+        deadline = time.monotonic() + self.opts.lockstep_timeout
+        want = [v.endpoint.counters.get("sp_rx", 0) + 1 for v in self.vehicles]
+        while time.monotonic() < deadline and not self._stop:
+            for v in self.vehicles:
+                v.endpoint.poll(self.t)
+            if all(v.endpoint.counters.get("sp_rx", 0) >= w for v, w in zip(self.vehicles, want)):
+                return
+            time.sleep(0.0002)
+        for v in self.vehicles:
+            v.endpoint.counters["lockstep_timeouts"] = v.endpoint.counters.get("lockstep_timeouts", 0) + 1
+
+    def _poll_faults(self) -> None:
+        fl = self._fault_listener
+        if fl is None or self.steps % 20:
+            return
+        for msg in fl.drain():
+            try:
+                fault = fault_from_message(msg, self.t)
+            except FaultSpecError as exc:
+                log.warning("fault message rejected: %s", exc)
+                continue
+            idx = msg.get("vehicle")
+            for v in self.vehicles:
+                if idx is None or idx == v.index:
+                    v.faults.add(fault)
+                    if v.truth is not None:
+                        v.truth.event(self.t, "fault", f"{fault.kind} {fault.value} from {fault.start} for {fault.duration}")
+
+    def _summary(self, v: _Vehicle) -> dict:
+        return {"index": v.index, "mode": v.autopilot.mode_name, "armed": v.autopilot.armed,
+                "mocap_published": v.mocap_published, "mocap_withheld": v.mocap_withheld,
+                "mocap_dropped": v.mocap.dropped, "mavlink": dict(v.endpoint.counters),
+                "autopilot": dict(getattr(v.autopilot, "counters", {}))}
+
+    def close(self) -> None:
+        for v in self.vehicles:
+            for obj in (v.endpoint, v.publisher):
+                try:
+                    obj.close()
+                except Exception:  # noqa: BLE001 - closing must not mask the loop's error
+                    log.exception("closing %r", obj)
+            if v.truth is not None:
+                v.truth.close()
+        if self._fault_listener is not None and hasattr(self._fault_listener, "close"):
+            self._fault_listener.close()
+        try:
+            self.session.close()
+        except Exception:  # noqa: BLE001
+            log.exception("closing the zenoh session")
