@@ -359,6 +359,16 @@ class PredictionConfig(_Section):
     substep: float = _num("s", "(0, 0.02]")
 
 
+@_section("world")
+class WorldConfig(_Section):
+    """Ground plane and contact of the simulated world."""
+    ground: bool = _spec("bool")
+    ground_z_ned: float = _num("m", "(-inf, inf)")
+    ground_friction: float = _num("", _NONNEG)
+    landing_gear_height: float = _num("m", _NONNEG)
+    cable_restitution: float = _num("", "[0, 1)")
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class Config:
     """The effective configuration: one frozen dataclass per TOML section."""
@@ -373,6 +383,7 @@ class Config:
     sim: SimConfig
     estimation: EstimationConfig
     prediction: PredictionConfig
+    world: WorldConfig
 
     def __post_init__(self) -> None:
         _check_consistency(self.vehicle, self.load, self.sim, None, self.trajectory)

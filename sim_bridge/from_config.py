@@ -23,4 +23,7 @@ def plant_params(cfg) -> PlantParams:
         thrust_gain=imp.thrust_gain, battery_sag=imp.battery_sag, wind_ned=np.array(imp.wind),
         drag_quad=v.drag_coeff, drag_load=cfg.load.drag_coeff, rate_kp=np.array(ap.rate_kp),
         rate_ki=np.array(ap.rate_ki), rate_kd=np.array(ap.rate_kd), rate_i_limit=ap.rate_i_limit, g=G,
+        ground_z_ned=cfg.world.ground_z_ned if cfg.world.ground else None,
+        ground_friction=cfg.world.ground_friction, landing_gear_height=cfg.world.landing_gear_height,
+        cable_restitution=cfg.world.cable_restitution,
     )
