@@ -16,6 +16,7 @@ Ground truth goes to a CSV per vehicle (sim_bridge.truthlog) for ``companion sit
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import time
@@ -31,6 +32,7 @@ from sim_bridge.plant.plant import Plant
 from sim_bridge.truthlog import TruthLog
 
 log = logging.getLogger("sim_bridge")
+SPIN_S = 0.0002  # [s] the loop sleeps to within this of a step's wall time, then spins
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,6 +142,9 @@ class Bridge:
         dt = self.dt
         wall0 = time.monotonic()
         behind_max = 0.0
+        gc_old = gc.get_threshold()
+        gc.collect()
+        gc.set_threshold(100_000, gc_old[1], gc_old[2])  # no collector pauses mid-flight (see companion.runtime.gcmode)
         try:
             while not self._stop and self.t < o.duration:
                 self._poll_faults()
@@ -154,11 +159,15 @@ class Bridge:
                 elif o.speed > 0:
                     target = wall0 + self.t / o.speed
                     lag = time.monotonic() - target
+                    if lag < -SPIN_S:
+                        time.sleep(-lag - SPIN_S)  # coarse sleep, then spin the last bit
                     if lag < 0:
-                        time.sleep(-lag)
+                        while time.monotonic() < target:
+                            pass
                     elif lag > behind_max:
                         behind_max = lag
         finally:
+            gc.set_threshold(*gc_old)
             self.close()
         return {"sim_time_s": self.t, "wall_s": time.monotonic() - wall0, "behind_max_s": behind_max,
                 "vehicles": [self._summary(v) for v in self.vehicles]}
