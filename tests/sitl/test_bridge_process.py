@@ -132,3 +132,72 @@ def test_that_a_bad_fault_spec_is_refused_before_starting(tmp_path):
     r = subprocess.run([sys.executable, "-m", "sim_bridge.cli", "run", "--fault", "blackout@3"], cwd=REPO,
                        capture_output=True, text=True, timeout=30)
     assert r.returncode == 2 and "expected one of" in r.stderr
+
+
+def _stopped_at(err: str) -> float:
+    line = next(ln for ln in err.splitlines() if "stopped at t =" in ln)
+    return float(line.split("stopped at t =")[1].split("s")[0])
+
+
+@pytest.mark.timeout(60)
+def test_that_lockstep_waits_for_the_companion_and_runs_fast_when_it_answers(tmp_path):
+    import threading
+
+    # no companion: every mocap frame waits for a setpoint (0.2 s timeout), so sim time crawls
+    p = start_bridge(tmp_path, "--lockstep", "--duration", "5", port_base=14740, zenoh_port=7484)
+    time.sleep(3.0)
+    rc, _, err = stop(p)
+    assert rc == 0, err
+    assert _stopped_at(err) < 0.3
+    # a companion streaming setpoints: the flight runs much faster than real time
+    done = threading.Event()
+
+    def companion():
+        m = mavutil.mavlink_connection("udpin:127.0.0.1:14741", source_system=255, source_component=191)
+        m.recv_match(type="HEARTBEAT", blocking=True, timeout=10)
+        while not done.is_set():
+            m.mav.set_attitude_target_send(0, 1, 1, 128, [1, 0, 0, 0], 0.0, 0.0, 0.0, 0.6)
+            time.sleep(0.0005)
+        m.close()
+
+    th = threading.Thread(target=companion, daemon=True)
+    th.start()
+    t0 = time.monotonic()
+    p = start_bridge(tmp_path, "--lockstep", "--duration", "3", port_base=14741, zenoh_port=7485)
+    try:
+        rc = p.wait(timeout=40)
+        err = p.stderr.read()
+    finally:
+        done.set()
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert rc == 0, err
+    assert _stopped_at(err) == pytest.approx(3.0, abs=0.01)
+    assert time.monotonic() - t0 < 25.0  # 300 frames; without answers it would take 60 s
+
+
+@pytest.mark.timeout(60)
+def test_that_a_mocap_blackout_fault_withholds_frames_for_its_duration(tmp_path):
+    from companion.mocap.zenoh_source import ZenohMocapSource
+
+    p = start_bridge(tmp_path, "--duration", "30", "--fault", "mocap_blackout@3:1", port_base=14750, zenoh_port=7486)
+    try:
+        time.sleep(1.0)
+        src = ZenohMocapSource.open(connect=("tcp/127.0.0.1:7486",), namespace="mocap")
+        stamps = []
+        deadline = time.monotonic() + 6.0
+        while time.monotonic() < deadline:
+            s = src.get(timeout=0.2)
+            if s is not None and s.body == "quad":
+                stamps.append(s.stamp_s)
+        src.close()
+        rc, _, err = stop(p)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    st = [x for x in stamps if 2.0 <= x <= 5.0]
+    assert st, "no frames around the blackout"
+    inside = [x for x in st if 3.0 <= x < 4.0]
+    assert inside == []
+    gaps = [b - a for a, b in zip(st, st[1:])]
+    assert max(gaps) == pytest.approx(1.0, abs=0.05)
