@@ -80,6 +80,12 @@ def _layout(frame_id: str) -> tuple[struct.Struct, bytes]:
     return struct.Struct(f"<4siII{len(fid)}s{pad}x7d"), fid
 
 
+def pose_stamped_layout(frame_id: str) -> tuple[struct.Struct, bytes]:
+    """(Struct of a whole PoseStamped message, NUL-terminated frame id): for encoders that
+    validate once and pack many (sim_bridge.mocap_pub)."""
+    return _layout(frame_id)
+
+
 def encode_pose_stamped(stamp_s: float, frame_id: str, p_xyz, q_xyzw) -> bytes:
     """Serialize one PoseStamped (CDR little endian, encapsulation header included).
 
