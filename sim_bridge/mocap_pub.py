@@ -25,13 +25,12 @@ import numpy as np
 import zenoh
 
 from companion import frames
-from companion.mocap.cdr import pose_stamped_layout
+from companion.mocap.cdr import pose_stamped_layout, stamp_from_seconds
 from sim_bridge.zenoh_session import FaultListener  # noqa: F401  (re-export for the bridge)
 from sim_bridge.zenoh_session import check_namespace
 
 NAMESPACE = "mocap"
 FRAME_ID = "world"
-_INT32_MAX = 2**31 - 1
 _isfinite = math.isfinite
 _ndarray = np.ndarray
 
@@ -173,12 +172,7 @@ class MocapPublisher:
             stamp = t_capture + self.stamp_offset
             if not _isfinite(stamp):
                 raise ValueError(f"t_capture expected finite, got {t_capture!r}")
-            sec = math.floor(stamp)
-            nsec = round((stamp - sec) * 1e9)        # exact split: no 1e18-sized product
-            if nsec >= 1_000_000_000:
-                sec, nsec = sec + 1, nsec - 1_000_000_000
-            if not -_INT32_MAX - 1 <= sec <= _INT32_MAX:
-                raise ValueError(f"stamp {stamp!r} s beyond the int32 seconds range")
+            sec, nsec = stamp_from_seconds(stamp)
             pq = p_enu_from_ned(p_quad_ned)
             qq = quat_xyzw_enu_flu_from_ned_frd(quat_ned_frd)
             pl = p_enu_from_ned(p_load_ned) if load_visible else (0.0, 0.0, 0.0)
