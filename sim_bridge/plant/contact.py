@@ -48,7 +48,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from sim_bridge.plant.dynamics import Deriv, make_derivative, make_geometry
+from sim_bridge.plant.dynamics import Deriv, make_derivative, make_geometry, make_lever
 from sim_bridge.plant.params import PlantParams
 
 LOAD_AIR, LOAD_SLIDE, LOAD_STUCK = 0, 1, 2     # load contact modes
@@ -190,10 +190,9 @@ def make_line_impulse(params: PlantParams) -> Callable[[list, float, int, bool],
     """
     l = float(params.cable_length)
     inv_mq, inv_ml = 1.0 / params.m_Q, 1.0 / params.m_L
-    (i11, i12, i13), (i21, i22, i23), (i31, i32, i33) = np.linalg.inv(params.J).tolist()
-    rx, ry, rz = params.attachment_offset_frd.tolist()
-    has_r = bool(rx or ry or rz)
+    has_r = bool(params.attachment_offset_frd.any())
     geometry = make_geometry(params)
+    lever = make_lever(params)
     sqrt = math.sqrt
 
     def impulse(s, e, load_mode, quad_landed):
@@ -221,15 +220,8 @@ def make_line_impulse(params: PlantParams) -> Callable[[list, float, int, bool],
             s[1] += dq * ny
             s[2] += dq * nz
             if has_r:
-                (r11, r12, r13), (r21, r22, r23), (r31, r32, r33) = R
-                nbx = r11 * nx + r21 * ny + r31 * nz
-                nby = r12 * nx + r22 * ny + r32 * nz
-                nbz = r13 * nx + r23 * ny + r33 * nz
-                ex, ey, ez = ry * nbz - rz * nby, rz * nbx - rx * nbz, rx * nby - ry * nbx
-                bx = i11 * ex + i12 * ey + i13 * ez
-                by = i21 * ex + i22 * ey + i23 * ez
-                bz = i31 * ex + i32 * ey + i33 * ez
-                w += ex * bx + ey * by + ez * bz
+                bx, by, bz, wr = lever(R, nx, ny, nz)
+                w += wr
         p = (1.0 + e) * vr / w
         s[16] -= p * mlx
         s[17] -= p * mly

@@ -242,6 +242,31 @@ def make_geometry(params: PlantParams) -> Callable[[list], tuple]:
     return geometry
 
 
+def make_lever(params: PlantParams) -> Callable[[tuple, float, float, float], tuple]:
+    """Return ``lever(R, nx, ny, nz) -> (β_x, β_y, β_z, (r × n_b)·β)`` for the attachment offset.
+
+    With n the cable direction (NED), n_b = Rᵀ n, β = J⁻¹(r × n_b) is the body angular-velocity
+    change per unit impulse along n, and (r × n_b)·β the rotational part of the line's
+    mobility (added to 1/m_Q + 1/m_L). R: rows of R_ned_frd. Used by every impulse along the
+    cable (drift projection, jerk); the tension solve in ``deriv`` inlines the same terms.
+    """
+    (i11, i12, i13), (i21, i22, i23), (i31, i32, i33) = np.linalg.inv(params.J).tolist()
+    rx, ry, rz = params.attachment_offset_frd.tolist()
+
+    def lever(R, nx, ny, nz):
+        (r11, r12, r13), (r21, r22, r23), (r31, r32, r33) = R
+        nbx = r11 * nx + r21 * ny + r31 * nz
+        nby = r12 * nx + r22 * ny + r32 * nz
+        nbz = r13 * nx + r23 * ny + r33 * nz
+        ex, ey, ez = ry * nbz - rz * nby, rz * nbx - rx * nbz, rx * nby - ry * nbx
+        bx = i11 * ex + i12 * ey + i13 * ez
+        by = i21 * ex + i22 * ey + i23 * ez
+        bz = i31 * ex + i32 * ey + i33 * ez
+        return bx, by, bz, ex * bx + ey * by + ez * bz
+
+    return lever
+
+
 def make_constraint(params: PlantParams) -> tuple[Callable[[list], float], Callable[[list], None]]:
     """Return ``(gap, project)`` for the cable constraint |p_L - p_A| = l.
 
@@ -261,12 +286,11 @@ def make_constraint(params: PlantParams) -> tuple[Callable[[list], float], Calla
     l = params.cable_length
     inv_mq, inv_ml = 1.0 / m_q, 1.0 / m_l
     sq, sl = m_l / (m_q + m_l), m_q / (m_q + m_l)
-    (i11, i12, i13), (i21, i22, i23), (i31, i32, i33) = np.linalg.inv(params.J).tolist()
-    rx, ry, rz = params.attachment_offset_frd.tolist()
-    has_r = bool(rx or ry or rz)
+    has_r = bool(params.attachment_offset_frd.any())
     sqrt = math.sqrt
 
     _geometry = make_geometry(params)
+    lever = make_lever(params)
 
     def gap(s):
         dx, dy, dz, _, _, _, _ = _geometry(s)
@@ -286,15 +310,8 @@ def make_constraint(params: PlantParams) -> tuple[Callable[[list], float], Calla
         vr = nx * vx + ny * vy + nz * vz
         w = inv_mq + inv_ml
         if has_r:
-            (r11, r12, r13), (r21, r22, r23), (r31, r32, r33) = R
-            nbx = r11 * nx + r21 * ny + r31 * nz
-            nby = r12 * nx + r22 * ny + r32 * nz
-            nbz = r13 * nx + r23 * ny + r33 * nz
-            ex, ey, ez = ry * nbz - rz * nby, rz * nbx - rx * nbz, rx * nby - ry * nbx
-            bx = i11 * ex + i12 * ey + i13 * ez
-            by = i21 * ex + i22 * ey + i23 * ez
-            bz = i31 * ex + i32 * ey + i33 * ez
-            w += ex * bx + ey * by + ez * bz
+            bx, by, bz, wr = lever(R, nx, ny, nz)
+            w += wr
             p = vr / w
             s[10] += p * bx
             s[11] += p * by
