@@ -1,0 +1,180 @@
+"""`MavlinkTransport`: the pymavlink side of `PymavlinkLink`: the connection (udpin /
+udpout / tcp / serial via `pymavlink.mavutil`), MAVLink 2 framing with the ardupilotmega
+dialect (a superset of common), optional signing, the receiver thread and our heartbeat.
+
+Receiver thread ("link-rx"): reads what the vehicle sends and hands decoded messages to
+`VehicleState`. UDP datagrams holding one frame of an id `VehicleState` does not use
+(ATTITUDE / ATTITUDE_QUATERNION at 50 Hz each, ...) are counted and skipped undecoded:
+decoding them costs ~3 ms of GIL time per second, time a submit() could have to wait for.
+It also sends the 1 Hz HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID,
+MAV_STATE_ACTIVE); over udpin only once a peer is known.
+
+Sending: `send(msg)` packs with pymavlink; `send_setpoint(...)` packs with
+`SetpointPacker` (same seq / signing state) and, over UDP, writes straight to the socket.
+Both hold the send lock and account every byte (`Accounting.out`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import socket
+import threading
+import time
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+from companion.link.accounting import Accounting
+from companion.link.config import LinkConfig, parse_url
+from companion.link.frame import SetpointPacker
+from companion.link.types import LinkError
+from companion.link.vehicle_state import VehicleState
+
+log = logging.getLogger("companion.link")
+# ids VehicleState reads: HEARTBEAT, SYS_STATUS, PARAM_VALUE, LOCAL_POSITION_NED,
+# GLOBAL_POSITION_INT, COMMAND_ACK, BATTERY_STATUS, AUTOPILOT_VERSION, EXTENDED_SYS_STATE,
+# STATUSTEXT
+WANTED = frozenset((0, 1, 22, 32, 33, 77, 147, 148, 245, 253))
+_SIGNING_EPOCH = 1420070400.0        # MAVLink signing time: 10 us units since 2015-01-01
+
+
+class MavlinkTransport:
+    """Connection, receiver thread and heartbeat (module docstring)."""
+
+    def __init__(self, cfg: LinkConfig, state: VehicleState, acc: Accounting) -> None:
+        self.cfg, self.state, self.acc = cfg, state, acc
+        self.clock = cfg.clock
+        self.lock = threading.Lock()
+        self.conn = None
+        self.mav = None
+        self.packer: SetpointPacker | None = None
+        self._udp = None                           # (socket, is_server) for the fast path
+        self._stop = threading.Event()
+        self._rx: threading.Thread | None = None
+
+    def open(self) -> None:
+        """Open the connection and start the receiver (LinkError if it cannot open)."""
+        cfg = self.cfg
+        kind, host, _ = parse_url(cfg.url)
+        src = cfg.source_system or 255
+        try:
+            conn = mavutil.mavlink_connection(host if kind == "serial" else cfg.url,
+                                              baud=cfg.baud, source_system=src,
+                                              source_component=cfg.source_component, retries=0)
+        except Exception as e:                   # OSError, serial.SerialException, ...
+            raise LinkError(f"cannot open {cfg.url!r}: {e}") from None
+        mav = mav2.MAVLink(conn, srcSystem=src, srcComponent=cfg.source_component)
+        mav.robust_parsing = True
+        conn.mav, conn.first_byte, conn.WIRE_PROTOCOL_VERSION = mav, False, "2.0"
+        if cfg.signing_key is not None:
+            s = mav.signing
+            s.secret_key = bytes(cfg.signing_key)
+            s.sign_outgoing = True
+            s.link_id = cfg.source_component & 0xFF
+            s.timestamp = int((max(time.time(), _SIGNING_EPOCH) - _SIGNING_EPOCH) * 1e5)
+        self.conn, self.mav = conn, mav
+        self.packer = SetpointPacker(mav)
+        if isinstance(conn, mavutil.mavudp):
+            if not conn.udp_server:                 # resolve once, not per frame
+                h, p = conn.destination_addr
+                conn.destination_addr = (socket.gethostbyname(h), p)
+                conn.resolved_destination_addr = conn.destination_addr[0]
+            self._udp = (conn.port, conn.udp_server)
+        self._rx = threading.Thread(target=self._rx_loop, name="link-rx", daemon=True)
+        self._rx.start()
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._rx is not None and self._rx is not threading.current_thread():
+            self._rx.join(timeout=2.0)
+        if self.conn is not None:
+            try:
+                self.conn.close()
+            except Exception as e:               # already closed by the OS
+                log.debug("link close: %r", e)
+
+    def set_source_system(self, sysid: int) -> None:
+        with self.lock:
+            self.mav.srcSystem = sysid
+
+    # ------------------------------------------------------------------ send
+
+    def _write(self, buf: bytes) -> None:
+        """Write one packed frame (UDP: straight to the socket, as mavutil would)."""
+        if self._udp is None:
+            self.conn.write(buf)
+            return
+        sock, server = self._udp
+        try:
+            if server:
+                for addr in tuple(self.conn.clients):
+                    sock.sendto(buf, addr)
+            else:
+                sock.sendto(buf, self.conn.destination_addr)
+        except OSError as e:                        # e.g. ECONNREFUSED: the frame is lost
+            self.state.bad += 1
+            log.debug("link write: %r", e)
+
+    def send(self, msg, now: float) -> int:
+        """Pack (pymavlink) and write one message; returns the frame size [B]."""
+        mav = self.mav
+        with self.lock:
+            b0 = mav.total_bytes_sent
+            mav.send(msg)
+            n = mav.total_bytes_sent - b0
+            self.acc.out(now, n)
+        return n
+
+    def send_setpoint(self, now: float, time_boot_ms: int, target: tuple[int, int],
+                      type_mask: int, wx: float, wy: float, wz: float, thrust: float) -> int:
+        """Pack and write one SET_ATTITUDE_TARGET; returns the frame size [B]."""
+        with self.lock:
+            buf = self.packer.pack(time_boot_ms, target[0], target[1], type_mask, wx, wy, wz,
+                                   thrust)
+            self._write(buf)
+            self.acc.out(now, len(buf))
+        return len(buf)
+
+    def _heartbeat(self, now: float) -> None:
+        conn = self.conn
+        if getattr(conn, "udp_server", False) and not conn.clients:
+            return                                # udpin: nobody to send to yet
+        self.send(self.mav.heartbeat_encode(mav2.MAV_TYPE_ONBOARD_CONTROLLER,
+                                            mav2.MAV_AUTOPILOT_INVALID, 0, 0,
+                                            mav2.MAV_STATE_ACTIVE), now)
+        self.acc.heartbeats_sent += 1
+
+    # ------------------------------------------------------------------ receive
+
+    def _rx_loop(self) -> None:
+        conn, mav, st, acc, clock = self.conn, self.mav, self.state, self.acc, self.clock
+        udp = self._udp is not None
+        next_hb = -math.inf
+        while not self._stop.is_set():
+            try:
+                now = clock()
+                if now >= next_hb:
+                    self._heartbeat(now)
+                    next_hb = now + 1.0 if now - next_hb > 1.0 else next_hb + 1.0
+                if not conn.select(min(0.05, max(0.001, next_hb - now))):
+                    continue
+                for _ in range(64):
+                    data = conn.recv(4096)
+                    if not data:
+                        break
+                    n = len(data)
+                    acc.inbound(n)
+                    if udp and n >= 12 and data[0] == 0xFD and \
+                            n == 12 + data[1] + (13 if data[2] & 1 else 0) and \
+                            (data[7] | data[8] << 8 | data[9] << 16) not in WANTED:
+                        continue                  # one frame, not needed: skip the decode
+                    for m in mav.parse_buffer(data) or ():
+                        st.on_message(m)
+                    acc.heartbeats_received = st.heartbeats
+            except Exception as e:                # socket closed at shutdown, or a bad frame
+                if self._stop.is_set():
+                    return
+                st.bad += 1
+                log.debug("link rx: %r", e)
+                time.sleep(0.001)
