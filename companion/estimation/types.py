@@ -66,7 +66,8 @@ class MocapFrame:
     """One complete mocap frame, already in NED/FRD.
 
     Attributes:
-        t_capture: capture stamp [s] on the mocap clock (monotonic; frames may be missing).
+        t_capture: capture stamp [s]: on the companion clock when it comes from
+            companion.mocap.input (clock-synchronised), else the mocap clock; increasing.
         p_quad_ned: vehicle position, shape (3,) [m], NED.
         quat_ned_frd: vehicle attitude, shape (4,), Hamilton (w, x, y, z), unit norm
             (within ``QUAT_NORM_TOL``); either sign.
