@@ -26,6 +26,10 @@ at ``baseline_t``.
 ``t`` must be finite and non-decreasing. Non-finite values in the other channels (a diverged
 run) are drawn as gaps and left out of the RMS rather than rejected.
 
+The figure builders (``load_error_figure`` ... ``path3d_figure``) are public: ``logplot`` draws
+MCAP flight logs with them, passing a ``TimeStyle`` and optional ground-truth overlays
+``p_L_true``, ``p_Q_true``, ``q_true`` (N, 3); ``delta_true_frd`` may then be absent.
+
 Uses ``matplotlib.figure.Figure`` with the Agg canvas directly: no pyplot, no global backend
 state, safe to call from any thread or process. Long logs are decimated by a fixed stride for
 drawing only (at most ``MAX_PLOT_POINTS`` per line); the RMS uses every sample.
@@ -35,6 +39,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +61,19 @@ _AXES_NED = ("x (north)", "y (east)", "z (down)")
 _AXES_FRD = ("x (fwd)", "y (right)", "z (down)")
 _COLORS = ("C0", "C1", "C2")
 _WINDOW_STYLE = {"color": "0.35", "linestyle": "--", "linewidth": 1.0}
+_TRUE_STYLE = {"color": "C3", "lw": 1.0, "alpha": 0.85}
+
+
+@dataclass(frozen=True, slots=True)
+class TimeStyle:
+    """Time-axis marks: dashed line at ``marker_s`` [s] (also the load-error RMS start; the RMS
+    ends at ``rms_end_s``), bottom ``xlabel``, shaded ``(start_s, end_s, label)`` phase spans."""
+
+    marker_s: float
+    marker_label: str = "RMS window start"
+    xlabel: str = "time t [s]"
+    rms_end_s: float = math.inf
+    spans: tuple[tuple[float, float, str], ...] = ()
 
 
 def write_plots(
@@ -94,21 +112,22 @@ def build_figures(
     if not math.isfinite(window_start_s):
         raise ValueError(f"window_start_s: expected a finite number, got {window_start_s!r}")
     data = _validate(log)
-    w = float(window_start_s)
+    style = TimeStyle(float(window_start_s))
     return {
-        "load_error": _load_error_figure(data, title, w),
-        "disturbance": _disturbance_figure(data, title, w),
-        "cable": _cable_figure(data, title, w),
-        "attitude_psi": _psi_figure(data, title, w),
-        "thrust_rates": _thrust_rates_figure(data, title, w),
-        "path3d": _path3d_figure(data, title),
+        "load_error": load_error_figure(data, title, style),
+        "disturbance": disturbance_figure(data, title, style),
+        "cable": cable_figure(data, title, style),
+        "attitude_psi": psi_figure(data, title, style),
+        "thrust_rates": thrust_rates_figure(data, title, style),
+        "path3d": path3d_figure(data, title),
     }
 
 
-def window_rms(t: np.ndarray, err_norm: np.ndarray, window_start_s: float) -> float:
-    """RMS of ``err_norm`` (N,) over samples with ``t >= window_start_s``, ignoring non-finite
-    samples; NaN if the window holds no finite sample."""
-    sel = err_norm[(t >= window_start_s) & np.isfinite(err_norm)]
+def window_rms(t: np.ndarray, err_norm: np.ndarray, window_start_s: float,
+               window_end_s: float = math.inf) -> float:
+    """RMS of ``err_norm`` (N,) over samples with ``window_start_s <= t <= window_end_s``,
+    ignoring non-finite samples; NaN if the window holds no finite sample."""
+    sel = err_norm[(t >= window_start_s) & (t <= window_end_s) & np.isfinite(err_norm)]
     return float(np.sqrt(np.mean(sel * sel))) if sel.size else float("nan")
 
 
@@ -172,14 +191,15 @@ def _validate(log: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
 # --- helpers ------------------------------------------------------------------------------
 
 
-def _stride_idx(n: int) -> np.ndarray:
+def stride_idx(n: int) -> np.ndarray:
     """Drawing indices: every k-th sample, at most ~MAX_PLOT_POINTS of them, plus the last."""
     step = max(1, math.ceil(n / MAX_PLOT_POINTS))
     idx = np.arange(0, n, step)
     return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
 
 
-def _new_figure(title: str, nrows: int, height_in: float) -> tuple[Figure, list]:
+def new_time_figure(title: str, nrows: int, height_in: float) -> tuple[Figure, list]:
+    """Figure (11 in wide, Agg canvas) with ``nrows`` stacked panels sharing the time axis."""
     fig = Figure(figsize=(11.0, height_in), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrows, 1, sharex=True, squeeze=False)[:, 0].tolist()
@@ -187,15 +207,22 @@ def _new_figure(title: str, nrows: int, height_in: float) -> tuple[Figure, list]
     return fig, axes
 
 
-def _finish_time_axes(axes: list, window_start_s: float) -> None:
-    """Window marker, grid and legend on each panel; time label on the bottom one."""
+def finish_time_axes(axes: list, style: TimeStyle) -> None:
+    """Phase spans, marker line, grid and legend on each panel; time label on the bottom one."""
+    colors: dict[str, str] = {}
+    for start, end, label in style.spans:
+        new = label not in colors
+        color = colors.setdefault(label, f"C{len(colors) % 10}")
+        for i, ax in enumerate(axes):
+            ax.axvspan(start, end, color=color, alpha=0.08, lw=0,
+                       label=f"phase: {label}" if new and i == 0 else None)
     for i, ax in enumerate(axes):
-        ax.axvline(window_start_s, label="RMS window start" if i == 0 else None, **_WINDOW_STYLE)
+        ax.axvline(style.marker_s, label=style.marker_label if i == 0 else None, **_WINDOW_STYLE)
         ax.grid(True, alpha=0.4)
-        # Outside the axes on the right: never hides data, whatever the signal ranges are.
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
-                  fontsize="small")
-    axes[-1].set_xlabel("time t [s]")
+        if ax.get_legend_handles_labels()[0]:  # outside the axes on the right: hides no data
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+                      fontsize="small")
+    axes[-1].set_xlabel(style.xlabel)
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -208,16 +235,18 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 # --- figures ------------------------------------------------------------------------------
 
 
-def _load_error_figure(d: dict[str, np.ndarray], title: str, w: float) -> Figure:
-    t = d["t"]
+def load_error_figure(d: Mapping[str, np.ndarray], title: str, style: TimeStyle) -> Figure:
+    """Load position error components and norm [cm]; overlays: baseline, ``p_L_true``."""
+    t, w, w_end = d["t"], style.marker_s, style.rms_end_s
     e_m = d["p_L"] - d["p_L_ref"]
     norm_m = np.linalg.norm(e_m, axis=1)
-    rms_m = window_rms(t, norm_m, w)
-    head = f"load error RMS over t ≥ {w:g} s: " + (
+    rms_m = window_rms(t, norm_m, w, w_end)
+    span = f"t ≥ {w:g} s" if math.isinf(w_end) else f"{w:g} s ≤ t ≤ {w_end:g} s"
+    head = f"load error RMS over {span}: " + (
         f"{100.0 * rms_m:.2f} cm" if math.isfinite(rms_m) else "n/a (no samples)"
     )
-    fig, (ax_c, ax_n) = _new_figure(title, 2, 7.0)
-    i = _stride_idx(t.size)
+    fig, (ax_c, ax_n) = new_time_figure(title, 2, 7.0)
+    i = stride_idx(t.size)
     for k in range(3):
         ax_c.plot(t[i], 100.0 * e_m[i, k], color=_COLORS[k], lw=1.2, label=f"$e_x$ {_AXES_NED[k]}")
     ax_n.plot(t[i], 100.0 * norm_m[i], color="k", lw=1.4, label=r"$\|e_x\|$ slung-load controller")
@@ -226,69 +255,85 @@ def _load_error_figure(d: dict[str, np.ndarray], title: str, w: float) -> Figure
         ref = np.column_stack([np.interp(bt, t, d["p_L_ref"][:, k]) for k in range(3)])
         b_norm_m = np.linalg.norm(d["baseline_p_L"] - ref, axis=1)
         b_rms_m = window_rms(bt, b_norm_m, w)
-        bi = _stride_idx(bt.size)
+        bi = stride_idx(bt.size)
         ax_n.plot(bt[bi], 100.0 * b_norm_m[bi], color="C3", lw=1.0, alpha=0.8,
                   label=r"$\|e_x\|$ quad-only baseline")
         if math.isfinite(b_rms_m):
             head += f"  (quad-only baseline: {100.0 * b_rms_m:.2f} cm)"
+    if "p_L_true" in d:
+        true_norm_m = np.linalg.norm(d["p_L_true"] - d["p_L_ref"], axis=1)
+        ax_n.plot(t[i], 100.0 * true_norm_m[i], ls="--", label=r"$\|e_x\|$ (truth)", **_TRUE_STYLE)
+        true_rms_m = window_rms(t, true_norm_m, w, w_end)
+        if math.isfinite(true_rms_m):
+            head += f"  (true load: {100.0 * true_rms_m:.2f} cm)"
     fig.suptitle(f"{title}\n{head}")
     ax_c.set_ylabel("load position error $e_x$ [cm]\n(NED)")
     ax_n.set_ylabel(r"$\|e_x\|$ [cm]")
     ax_n.set_ylim(bottom=0.0)
-    _finish_time_axes([ax_c, ax_n], w)
+    finish_time_axes([ax_c, ax_n], style)
     return fig
 
 
-def _disturbance_figure(d: dict[str, np.ndarray], title: str, w: float) -> Figure:
+def disturbance_figure(d: Mapping[str, np.ndarray], title: str, style: TimeStyle) -> Figure:
+    """Δ̄ estimate (solid) and, when ``delta_true_frd`` is present, the true Δ (dashed) [N]."""
     t = d["t"]
-    fig, (ax,) = _new_figure(title, 1, 5.5)
-    i = _stride_idx(t.size)
+    has_true = "delta_true_frd" in d
+    fig, (ax,) = new_time_figure(title, 1, 5.5)
+    i = stride_idx(t.size)
     for k in range(3):
         ax.plot(t[i], d["delta_est_frd"][i, k], color=_COLORS[k], lw=1.3,
                 label=rf"$\bar\Delta$ estimate {_AXES_FRD[k]}")
-        ax.plot(t[i], d["delta_true_frd"][i, k], color=_COLORS[k], lw=1.1, ls="--",
-                label=rf"$\Delta$ true {_AXES_FRD[k]}")
+        if has_true:
+            ax.plot(t[i], d["delta_true_frd"][i, k], color=_COLORS[k], lw=1.1, ls="--",
+                    label=rf"$\Delta$ true {_AXES_FRD[k]}")
     ax.set_ylabel("body-frame disturbance force (FRD) [N]")
-    ax.set_title(r"disturbance estimate $\bar\Delta$ (solid) vs true $\Delta$ (dashed)")
-    _finish_time_axes([ax], w)
+    ax.set_title(r"disturbance estimate $\bar\Delta$ (solid) vs true $\Delta$ (dashed)"
+                 if has_true else r"disturbance estimate $\bar\Delta$")
+    finish_time_axes([ax], style)
     return fig
 
 
-def _cable_figure(d: dict[str, np.ndarray], title: str, w: float) -> Figure:
+def cable_figure(d: Mapping[str, np.ndarray], title: str, style: TimeStyle) -> Figure:
+    """Cable direction q vs q^d and the angle between them [deg]; overlay: ``q_true``."""
     t = d["t"]
-    fig, (ax_q, ax_a) = _new_figure(title, 2, 7.0)
-    i = _stride_idx(t.size)
+    fig, (ax_q, ax_a) = new_time_figure(title, 2, 7.0)
+    i = stride_idx(t.size)
     for k in range(3):
         ax_q.plot(t[i], d["q"][i, k], color=_COLORS[k], lw=1.3, label=f"$q$ {_AXES_NED[k]}")
         ax_q.plot(t[i], d["q_d"][i, k], color=_COLORS[k], lw=1.1, ls="--",
                   label=f"$q^d$ {_AXES_NED[k]}")
     ax_a.plot(t[i], _angle_deg(d["q"][i], d["q_d"][i]), color="k", lw=1.3,
               label=r"$\angle(q, q^d)$")
+    if "q_true" in d:
+        ax_a.plot(t[i], _angle_deg(d["q_true"][i], d["q_d"][i]), ls="--",
+                  label=r"$\angle(q_{true}, q^d)$ (truth)", **_TRUE_STYLE)
     ax_q.set_ylabel("cable direction (NED, unit) [-]")
     ax_q.set_title("cable direction $q$ (solid) vs desired $q^d$ (dashed)")
     ax_a.set_ylabel(r"angle between $q$ and $q^d$ [deg]")
     ax_a.set_ylim(bottom=0.0)
-    _finish_time_axes([ax_q, ax_a], w)
+    finish_time_axes([ax_q, ax_a], style)
     return fig
 
 
-def _psi_figure(d: dict[str, np.ndarray], title: str, w: float) -> Figure:
+def psi_figure(d: Mapping[str, np.ndarray], title: str, style: TimeStyle) -> Figure:
+    """Attitude error function Ψ on a log axis (floor ``PSI_FLOOR``)."""
     t = d["t"]
-    fig, (ax,) = _new_figure(title, 1, 5.5)
-    i = _stride_idx(t.size)
+    fig, (ax,) = new_time_figure(title, 1, 5.5)
+    i = stride_idx(t.size)
     ax.semilogy(t[i], np.clip(d["psi_att"][i], PSI_FLOOR, None), color="C4", lw=1.3,
                 label=r"$\Psi(R_e)$ ($V_1$)")
     ax.set_ylabel(rf"attitude error function $\Psi$ [-] (log, floor {PSI_FLOOR:g})")
     ax.set_title(r"attitude error $\Psi = \Sigma_i\, \lambda_i (1 - e_i^T R_e e_i)$"
                  ": finite-time convergence")
-    _finish_time_axes([ax], w)
+    finish_time_axes([ax], style)
     return fig
 
 
-def _thrust_rates_figure(d: dict[str, np.ndarray], title: str, w: float) -> Figure:
+def thrust_rates_figure(d: Mapping[str, np.ndarray], title: str, style: TimeStyle) -> Figure:
+    """Thrust [N]; body rates measured vs commanded, FRD [rad/s]."""
     t = d["t"]
-    fig, axes = _new_figure(title, 4, 9.0)
-    i = _stride_idx(t.size)
+    fig, axes = new_time_figure(title, 4, 9.0)
+    i = stride_idx(t.size)
     axes[0].plot(t[i], d["thrust_n"][i], color="k", lw=1.3, label="commanded thrust $f$")
     axes[0].set_ylabel("thrust [N]")
     names = ("roll rate p", "pitch rate q", "yaw rate r")
@@ -299,24 +344,28 @@ def _thrust_rates_figure(d: dict[str, np.ndarray], title: str, w: float) -> Figu
                 label=f"{names[k]} commanded")
         ax.set_ylabel(f"$\\omega$ {_AXES_FRD[k]}\n[rad/s]")
     axes[1].set_title("body rates (FRD): measured (solid) vs commanded (dashed)")
-    _finish_time_axes(axes, w)
+    finish_time_axes(axes, style)
     return fig
 
 
-def _path3d_figure(d: dict[str, np.ndarray], title: str) -> Figure:
-    """Right-handed display of NED data: plot axes (east, north, up) = (y, x, -z)."""
+def path3d_figure(d: Mapping[str, np.ndarray], title: str) -> Figure:
+    """3D path of load, reference, quad (+ truth); NED drawn as (east, north, up) = (y, x, -z)."""
     fig = Figure(figsize=(8.5, 7.5), layout="constrained")
     FigureCanvasAgg(fig)
     fig.suptitle(title)
     ax = fig.add_subplot(projection="3d")
-    i = _stride_idx(d["t"].size)
+    i = stride_idx(d["t"].size)
     series = (  # reference last so that it stays visible on top of a converged load path
         ("p_Q", "quadrotor", {"color": "C1", "lw": 0.7, "alpha": 0.8}),
         ("p_L", "load", {"color": "C0", "lw": 1.8}),
+        ("p_Q_true", "quadrotor (truth)", {"color": "C3", "lw": 0.6, "alpha": 0.6, "ls": ":"}),
+        ("p_L_true", "load (truth)", {"color": "C3", "lw": 1.0, "ls": ":"}),
         ("p_L_ref", "load reference", {"color": "k", "ls": "--", "lw": 1.0}),
     )
     pts = []
     for key, label, style in series:
+        if key not in d:
+            continue
         p = d[key][i]
         enu = np.column_stack([p[:, 1], p[:, 0], -p[:, 2]])
         ax.plot(enu[:, 0], enu[:, 1], enu[:, 2], label=label, **style)

@@ -1,0 +1,306 @@
+"""Flight log in MCAP (opens in Foxglove): a non-blocking writer for the 100 Hz loop.
+
+The topic table is ``flightlog_topics.TOPICS``; the reader (``read_log``, ``load_log``,
+``append_records``) lives in ``flightlog_read`` and is re-exported here.
+
+One channel per topic of ``TOPICS``, all declared when the file is opened; messages are JSON
+(``message_encoding "json"``) with a JSON Schema per channel (``schema encoding "jsonschema"``),
+which is what Foxglove reads. Schemas use one ``type`` per property (Foxglove's JSON Schema
+parser rejects type unions), so a value that does not apply (a quad-only flight has no ``q_d``)
+or is not finite is written as JSON ``null``. ``log_time`` = ``publish_time`` = the record's ``t``
+[s on the companion's monotonic clock] in integer nanoseconds.
+
+Writing. ``FlightLog.write(topic, t, record)`` appends ``(topic, t, record)`` to a bounded deque
+(about 0.2 µs) and returns; a writer thread encodes, chunks (zstd) and writes. A full queue never
+blocks the caller: the record is dropped and counted in ``dropped``. The record is taken by
+reference: do not mutate it after ``write`` (pass a fresh dict, tuples for vectors). The writer
+thread finalises the current chunk and flushes (and fsyncs) the file every ``flush_interval_s``,
+so a process that dies without closing (SIGKILL, power cut) keeps every record up to the last
+periodic flush: ``read_log`` reads such an unfinished file up to its last complete chunk.
+
+Closing. ``close()`` (idempotent) drains the queue and writes the MCAP summary and index. It runs
+on ``with FlightLog(...)`` exit and from ``atexit``, which covers a normal exit, an uncaught
+exception and Ctrl-C with Python's default SIGINT handler (KeyboardInterrupt unwinds). A process
+killed by SIGTERM or SIGHUP runs neither: call ``close_on_signals()`` from the main thread to
+install handlers that close the log and then chain to the handler that was there before (the
+default one re-raises the signal, so the exit status still says "killed by SIGTERM"). SIGINT is
+deliberately not taken: the flight sequence turns Ctrl-C into "land" and closes the log itself.
+
+Debug mode (``validate=True``, or by default under pytest or with ``COMPANION_LOG_VALIDATE=1``)
+checks every record's field names and value types against the topic table in ``write`` and
+raises ``ValueError`` naming topic and field; off by default in flight to keep ``write`` cheap.
+An unknown topic is always a ``ValueError``.
+"""
+
+from __future__ import annotations
+
+import atexit
+import collections
+import json
+import logging
+import math
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import CompressionType, Writer
+
+from companion.runtime.flightlog_read import (
+    LIBRARY, FlightLogData, NotAnMcapError, append_records, load_log, read_log,
+)
+from companion.runtime.flightlog_topics import (
+    TOPICS, check_record, encode_record, time_ns, topic_schema,
+)
+
+__all__ = [
+    "TOPICS", "FlightLog", "FlightLogData", "FlightLogStats", "NotAnMcapError", "append_records",
+    "load_log", "read_log",
+]
+
+_log = logging.getLogger(__name__)
+_POLL_S = 0.01  # writer thread wake-up period when idle [s]
+_YIELD_EVERY = 4  # messages encoded between voluntary GIL releases in the writer thread
+
+
+@dataclass(frozen=True, slots=True)
+class FlightLogStats:
+    """Writer counters. ``dropped``: records refused (queue full or log closed); ``written``:
+    messages handed to the MCAP writer; ``max_queued``: queue high-water mark; ``flushes``:
+    periodic and requested flushes; ``encode_errors``: records that could not be JSON-encoded."""
+
+    written: int
+    dropped: int
+    queued: int
+    max_queued: int
+    flushes: int
+    encode_errors: int
+    bytes_on_disk: int
+
+
+def _default_validate() -> bool:
+    return os.environ.get("COMPANION_LOG_VALIDATE", "") not in ("", "0") or (
+        "PYTEST_CURRENT_TEST" in os.environ)
+
+
+class FlightLog:
+    """MCAP flight log written by a background thread; see the module docstring.
+
+    Args:
+        path: output file (parents created; an existing file is replaced).
+        flush_interval_s: chunk + file flush period [s]; bounds the data lost by a crash.
+        clock: time source for the flush period (injectable for tests).
+        max_queue: queue bound [records]; beyond it ``write`` drops and counts.
+        validate: check records against the topic table (default: see module docstring).
+        fsync: fsync after each periodic flush (survives a power cut, not only a crash).
+    """
+
+    def __init__(self, path: str | os.PathLike, *, flush_interval_s: float = 1.0,
+                 clock: Callable[[], float] = time.monotonic, max_queue: int = 50_000,
+                 validate: bool | None = None, fsync: bool = True) -> None:
+        if not (flush_interval_s > 0.0 and math.isfinite(flush_interval_s)):
+            raise ValueError(
+                f"flush_interval_s: expected a finite number > 0, got {flush_interval_s!r}")
+        if max_queue < 1:
+            raise ValueError(f"max_queue: expected >= 1, got {max_queue!r}")
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.dropped = 0
+        self._validate = _default_validate() if validate is None else bool(validate)
+        self._interval = float(flush_interval_s)
+        self._clock = clock
+        self._fsync = fsync
+        self._max_queue = int(max_queue)
+        self._queue: collections.deque = collections.deque()
+        self._requests: collections.deque = collections.deque()
+        self._wake = threading.Event()
+        self._closing = False
+        self._failed = False
+        self._counts = {"written": 0, "max_queued": 0, "flushes": 0, "encode_errors": 0}
+        self._fh = open(self.path, "wb")  # noqa: SIM115 - owned by the writer thread until close
+        self._mcap = Writer(self._fh, compression=CompressionType.ZSTD)
+        self._mcap.start(profile="", library=LIBRARY)
+        self._channels: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        for topic in TOPICS:
+            schema = topic_schema(topic)
+            sid = self._mcap.register_schema(schema["title"], SchemaEncoding.JSONSchema,
+                                             json.dumps(schema).encode())
+            self._channels[topic] = self._mcap.register_channel(topic, MessageEncoding.JSON, sid)
+            self._seq[topic] = 0
+        # Writer.flush() (mcap 1.6) ends the open chunk; older 1.x writers only have the private
+        # method. Without either a crash loses up to one chunk (chunk_size 1 MiB, minutes at
+        # 100 Hz) instead of one flush interval.
+        self._end_chunk = getattr(self._mcap, "flush", None) or getattr(
+            self._mcap, "_Writer__finalize_chunk", None)
+        if self._end_chunk is None:
+            _log.warning("mcap writer without chunk finalisation: crash recovery loses a chunk")
+        self._thread = threading.Thread(target=self._run, name="flightlog-writer", daemon=True)
+        self._thread.start()
+        atexit.register(self.close)
+
+    # --- producer side (any thread) ------------------------------------------------------
+
+    def write(self, topic: str, t: float, record: Mapping[str, object]) -> None:
+        """Queue one record of ``topic`` stamped ``t`` [s, companion clock]; never blocks."""
+        if topic not in self._channels:
+            raise ValueError(
+                f"flight log: unknown topic {topic!r}; expected one of {', '.join(TOPICS)}")
+        if self._validate:
+            check_record(topic, t, record)
+        q = self._queue
+        if len(q) >= self._max_queue or self._closing:
+            self.dropped += 1
+            return
+        q.append((topic, t, record))
+
+    def metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Queue an MCAP metadata record (config, profile, version: str → str)."""
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"metadata name: expected a non-empty str, got {name!r}")
+        for k, v in data.items():
+            if not isinstance(k, str) or not isinstance(v, str):
+                raise ValueError(
+                    f"metadata {name!r}: expected str → str, got {k!r}: {type(v).__name__}")
+        if self._closing:
+            raise ValueError(f"metadata {name!r}: the flight log {self.path} is closed")
+        self._requests.append(("metadata", name, dict(data)))
+        self._wake.set()
+
+    def flush(self, timeout_s: float = 5.0) -> bool:
+        """Write everything queued so far to the file (chunk ended, flushed); True when done."""
+        if not self._thread.is_alive():
+            return not self._failed
+        if self._closing:
+            return False
+        done = threading.Event()
+        self._requests.append(("flush", done))
+        self._wake.set()
+        return done.wait(timeout_s)
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        """Drain, write the summary and index, close the file. Idempotent; safe in a signal
+        handler (a second call waits for the first to finish)."""
+        self._closing = True
+        self._wake.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout_s)
+            if self._thread.is_alive():
+                _log.error("flight log %s: writer did not finish within %.1f s", self.path,
+                           timeout_s)
+                return
+        atexit.unregister(self.close)
+
+    def close_on_signals(self, signals: Iterable[int] = (signal.SIGTERM, signal.SIGHUP)) -> None:
+        """Install handlers (main thread only) that close the log, then chain to the previous
+        handler: SIG_DFL is restored and the signal re-raised, a callable is called, SIG_IGN
+        stays ignored."""
+        for sig in signals:
+            previous = signal.getsignal(sig)
+
+            def handler(signum, frame, _previous=previous):
+                self.close()
+                if callable(_previous):
+                    _previous(signum, frame)
+                elif _previous in (signal.SIG_DFL, None):
+                    signal.signal(signum, signal.SIG_DFL)
+                    os.kill(os.getpid(), signum)
+
+            signal.signal(sig, handler)
+
+    def stats(self) -> FlightLogStats:
+        c = self._counts
+        size = self.path.stat().st_size if self.path.exists() else 0
+        return FlightLogStats(c["written"], self.dropped, len(self._queue), c["max_queued"],
+                              c["flushes"], c["encode_errors"], size)
+
+    def __enter__(self) -> FlightLog:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # --- writer thread -------------------------------------------------------------------
+
+    def _run(self) -> None:
+        next_flush = self._clock() + self._interval
+        try:
+            while True:
+                n = self._drain()
+                self._serve_requests()
+                now = self._clock()
+                if now >= next_flush:
+                    self._flush_file()
+                    next_flush = now + self._interval
+                if self._closing and not self._queue and not self._requests:
+                    break
+                if n == 0:
+                    self._wake.wait(_POLL_S)
+                    self._wake.clear()
+        except Exception:  # a logging failure must not take the flight down; say so loudly
+            _log.exception("flight log %s: writer failed; later records are lost", self.path)
+            self._failed = self._closing = True
+        finally:
+            self._finish()
+
+    def _drain(self) -> int:
+        q, n, c = self._queue, 0, self._counts
+        c["max_queued"] = max(c["max_queued"], len(q))
+        while q:
+            topic, t, record = q.popleft()
+            self._add(topic, t, record)
+            n += 1
+            if n % _YIELD_EVERY == 0:
+                time.sleep(0)  # release the GIL: the control loop must not wait for the logger
+        return n
+
+    def _add(self, topic: str, t: float, record: Mapping[str, object]) -> None:
+        rec = dict(record)
+        rec["t"] = t
+        try:
+            data = encode_record(rec)
+        except (TypeError, ValueError) as exc:
+            self._counts["encode_errors"] += 1
+            if self._counts["encode_errors"] == 1:
+                _log.warning("flight log: cannot encode a %s record (%s); skipped", topic, exc)
+            return
+        t_ns = time_ns(t)
+        self._seq[topic] += 1
+        self._mcap.add_message(self._channels[topic], log_time=t_ns, publish_time=t_ns,
+                               data=data, sequence=self._seq[topic])
+        self._counts["written"] += 1
+
+    def _serve_requests(self) -> None:
+        while self._requests:
+            req = self._requests.popleft()
+            if req[0] == "metadata":
+                self._mcap.add_metadata(req[1], req[2])
+            else:
+                self._drain()
+                self._flush_file()
+                req[1].set()
+
+    def _flush_file(self) -> None:
+        if self._end_chunk is not None:
+            self._end_chunk()
+        self._fh.flush()
+        if self._fsync:
+            os.fsync(self._fh.fileno())
+        self._counts["flushes"] += 1
+
+    def _finish(self) -> None:
+        try:
+            self._drain()
+            self._serve_requests()
+            self._mcap.finish()
+        except Exception:
+            _log.exception("flight log %s: could not finalise the MCAP summary", self.path)
+        finally:
+            self._fh.close()
+            for req in self._requests:
+                if req[0] == "flush":
+                    req[1].set()
