@@ -1,11 +1,15 @@
 """`sim-bridge run`: the SITL vehicle(s) — plant, emulated autopilot, MAVLink, mocap — in real time.
 
 Per vehicle i: a Plant stepped at 1 kHz, an EmulatedAutopilot (PX4 or ArduPilot behaviour),
-a VehicleEndpoint on UDP 127.0.0.1:(14580+i) → (14540+i), and mocap publishers for
-``quad<i>`` / ``load<i>`` on one shared zenoh session. One loop steps every vehicle:
+a VehicleEndpoint on UDP 127.0.0.1:(14580+i) → (14540+i) (addresses of vehicle 0 configurable,
+``BridgeOptions.mavlink_bind`` / ``mavlink_remote``) with the radio emulation of the profile
+(``impairments.link_latency ± link_latency_jitter``, ``link_loss``; `impairments.LinkProfile`),
+and mocap publishers for ``quad<i>`` / ``load<i>`` on one shared zenoh session. One loop
+(`Bridge.step`) steps every vehicle:
 
-  poll MAVLink → autopilot demand → plant step (with faults) → telemetry → mocap capture,
-  and publish the mocap samples whose latency has elapsed;
+  poll MAVLink → autopilot demand → plant step (with faults: thrust loss, gust force; motors
+  stopped when the demand says so) → telemetry → mocap capture, and publish the mocap
+  samples whose latency has elapsed;
 
 paced against the monotonic clock at ``speed`` × real time (``speed = 0``: as fast as it can),
 or in lockstep (after each mocap frame, wait up to ``lockstep_timeout`` s for the companion's
@@ -26,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from sim_bridge.faults import Fault, FaultSchedule, FaultSpecError, fault_from_message
-from sim_bridge.impairments import MocapSampler
+from sim_bridge.impairments import LinkProfile, MocapSampler
 from sim_bridge.plant.params import PlantParams
 from sim_bridge.plant.plant import Plant
 from sim_bridge.truthlog import TruthLog
@@ -37,6 +41,10 @@ SPIN_S = 0.0002  # [s] the loop sleeps to within this of a step's wall time, the
 
 @dataclass(frozen=True, slots=True)
 class BridgeOptions:
+    """How to run the bridge. The values `sim-bridge run` uses come from the config's
+    [bridge] section and the command line (`sim_bridge.from_config.bridge_options`); the
+    defaults here are for tests that build a Bridge directly."""
+
     vehicles: int = 1
     personality: str = "px4"
     speed: float = 1.0  # × real time; 0 = as fast as possible
@@ -46,14 +54,28 @@ class BridgeOptions:
     faults: tuple[Fault, ...] = ()
     namespace: str = "mocap"
     zenoh_listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
-    mavlink_bind_base: int = 14580
-    mavlink_remote_base: int = 14540
+    mavlink_bind: str = "127.0.0.1:14580"  # vehicle 0; vehicle i: port + i
+    mavlink_remote: str = "127.0.0.1:14540"  # vehicle 0; "" = answer peers only
     signing_key: bytes | None = None
     truth_dir: Path | None = None
     start: str = "hover"  # "hover" (cable taut) | "landed" (load on the ground)
     spacing: float = 1.5  # [m] between vehicles along north
     seed: int = 0
     autopilot_params: dict = field(default_factory=dict)
+    telemetry_rates: dict = field(default_factory=dict)  # [Hz] by stream name
+    link_scope: str = "setpoints"  # what the radio emulation delays/drops (LinkProfile.scope)
+
+
+def vehicle_address(spec: str, index: int) -> str:
+    """'host:port' of vehicle `index` from vehicle 0's 'host:port' (port + index); '' stays ''."""
+    from sim_bridge.mavlink_frames import udp_address
+
+    addr = udp_address(spec, "address")
+    if addr is None:
+        return ""
+    if not 0 < addr[1] + index < 65536:
+        raise ValueError(f"MAVLink address: expected 'host:port' with port + {index} in 1..65535, got {spec!r}")
+    return f"{addr[0]}:{addr[1] + index}"
 
 
 @dataclass(slots=True)
@@ -70,6 +92,7 @@ class _Vehicle:
     last_armed: bool = False
     mocap_published: int = 0
     mocap_withheld: int = 0
+    gust: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 def _start_state(params: PlantParams, opts: BridgeOptions, i: int, altitude: float):
@@ -103,15 +126,17 @@ class Bridge:
         self._fault_listener = FaultListener(self.session, opts.namespace)
         rng = np.random.default_rng(opts.seed)
         imp = impairments
+        self.link = LinkProfile(latency=imp.link_latency, jitter=imp.link_latency_jitter, loss=imp.link_loss,
+                                scope=opts.link_scope)
         self.vehicles: list[_Vehicle] = []
         for i in range(opts.vehicles):
             plant = Plant(params, _start_state(params, opts, i, altitude), integrator="rk2")
             ap = EmulatedAutopilot(opts.personality, params, params=dict(opts.autopilot_params), sysid=i + 1,
                                    airborne=opts.start == "hover")
-            ep = VehicleEndpoint(ap, index=i, bind=f"127.0.0.1:{opts.mavlink_bind_base + i}",
-                                 remote=f"127.0.0.1:{opts.mavlink_remote_base + i}", signing_key=opts.signing_key)
-            if any(f.kind == "gust" for f in opts.faults):
-                raise FaultSpecError("gust: not supported by this plant yet (external forces arrive with #4's fault tests)")
+            ep = VehicleEndpoint(ap, index=i, bind=vehicle_address(opts.mavlink_bind, i),
+                                 remote=vehicle_address(opts.mavlink_remote, i), signing_key=opts.signing_key,
+                                 rates=dict(opts.telemetry_rates), link=self.link,
+                                 rng=np.random.default_rng((opts.seed, 1, i)), link_step=self.dt)
             sampler = MocapSampler(rate=imp.mocap_rate, pos_noise=imp.mocap_pos_noise,
                                    att_noise_deg=imp.mocap_att_noise_deg, latency=imp.mocap_latency,
                                    jitter=imp.mocap_latency_jitter, drop=imp.mocap_drop, rng=rng)
@@ -132,14 +157,16 @@ class Bridge:
     def status_line(self) -> str:
         o = self.opts
         pace = "lockstep" if o.lockstep else ("as fast as possible" if o.speed <= 0 else f"{o.speed:g}x real time")
-        links = ", ".join(f"udp 127.0.0.1:{o.mavlink_bind_base + i}->{o.mavlink_remote_base + i}"
+        links = ", ".join(f"udp {vehicle_address(o.mavlink_bind, i)}->{vehicle_address(o.mavlink_remote, i) or 'peers'}"
                           for i in range(o.vehicles))
+        lk = self.link
+        radio = (f"; radio {lk.latency * 1e3:g}±{lk.jitter * 1e3:g} ms, {lk.loss * 100:g} % loss on {lk.scope}"
+                 if lk.active else "")
         return (f"sim-bridge: {o.vehicles} vehicle(s), {o.personality}, MAVLink {links}; mocap on zenoh "
-                f"{','.join(o.zenoh_listen)} as {o.namespace}/<body>/pose; {pace}; start {o.start}")
+                f"{','.join(o.zenoh_listen)} as {o.namespace}/<body>/pose; {pace}; start {o.start}{radio}")
 
     def run(self) -> dict:
         o = self.opts
-        dt = self.dt
         wall0 = time.monotonic()
         behind_max = 0.0
         gc_old = gc.get_threshold()
@@ -147,12 +174,7 @@ class Bridge:
         gc.set_threshold(100_000, gc_old[1], gc_old[2])  # no collector pauses mid-flight (see companion.runtime.gcmode)
         try:
             while not self._stop and self.t < o.duration:
-                self._poll_faults()
-                frame_out = False
-                for v in self.vehicles:
-                    frame_out |= self._step_vehicle(v)
-                self.steps += 1
-                self.t = self.steps * dt
+                frame_out = self.step()
                 if o.lockstep:
                     if frame_out:
                         self._wait_for_setpoints(wall0)
@@ -172,6 +194,17 @@ class Bridge:
         return {"sim_time_s": self.t, "wall_s": time.monotonic() - wall0, "behind_max_s": behind_max,
                 "vehicles": [self._summary(v) for v in self.vehicles]}
 
+    def step(self) -> bool:
+        """One loop iteration (dt of sim time, no pacing): faults from zenoh, every vehicle;
+        True if a mocap frame went out."""
+        self._poll_faults()
+        frame_out = False
+        for v in self.vehicles:
+            frame_out |= self._step_vehicle(v)
+        self.steps += 1
+        self.t = self.steps * self.dt
+        return frame_out
+
     def _step_vehicle(self, v: _Vehicle) -> bool:
         t, dt = self.t, self.dt
         fs = v.faults.at(t)
@@ -181,7 +214,13 @@ class Bridge:
         d = v.autopilot.step(t, dt, v.plant)
         plant = v.plant
         plant.set_thrust_loss(1.0 - fs.thrust_scale)
-        plant.step_rates(dt, d.omega_cmd_frd, d.thrust_norm)
+        if fs.gust_ned != v.gust:
+            plant.set_external_force(fs.gust_ned)
+            v.gust = fs.gust_ned
+        if d.motors_on:
+            plant.step_rates(dt, d.omega_cmd_frd, d.thrust_norm)
+        else:
+            plant.step_motors_off(dt)
         ep.send_telemetry(t, plant)
         published = False
         m = v.mocap
@@ -198,7 +237,8 @@ class Bridge:
                 published = True
         if v.truth is not None and self.steps % 10 == 0:
             ap = v.autopilot
-            v.truth.write(t, plant.state(exact_tension=False), plant.thrust_applied_n, ap.armed, ap.mode_name)
+            v.truth.write(t, plant.state(exact_tension=False), plant.thrust_applied_n, ap.armed, ap.mode_name,
+                          v.gust)
             if ap.mode_name != v.last_mode or ap.armed != v.last_armed:
                 v.truth.event(t, "mode", f"{ap.mode_name} armed={ap.armed}")
                 v.last_mode, v.last_armed = ap.mode_name, ap.armed
@@ -207,11 +247,11 @@ class Bridge:
     def _wait_for_setpoints(self, wall0: float) -> None:
         """Lockstep: block until every vehicle has a setpoint newer than its last frame."""
         deadline = time.monotonic() + self.opts.lockstep_timeout
-        want = [v.endpoint.counters.get("sp_rx", 0) + 1 for v in self.vehicles]
+        want = [v.endpoint.counters.get("sp_heard", 0) + 1 for v in self.vehicles]
         while time.monotonic() < deadline and not self._stop:
             for v in self.vehicles:
                 v.endpoint.poll(self.t)
-            if all(v.endpoint.counters.get("sp_rx", 0) >= w for v, w in zip(self.vehicles, want)):
+            if all(v.endpoint.counters.get("sp_heard", 0) >= w for v, w in zip(self.vehicles, want)):
                 return
             time.sleep(0.0002)
         for v in self.vehicles:
@@ -235,9 +275,11 @@ class Bridge:
                         v.truth.event(self.t, "fault", f"{fault.kind} {fault.value} from {fault.start} for {fault.duration}")
 
     def _summary(self, v: _Vehicle) -> dict:
+        ep = v.endpoint
         return {"index": v.index, "mode": v.autopilot.mode_name, "armed": v.autopilot.armed,
                 "mocap_published": v.mocap_published, "mocap_withheld": v.mocap_withheld,
-                "mocap_dropped": v.mocap.dropped, "mavlink": dict(v.endpoint.counters),
+                "mocap_dropped": v.mocap.dropped, "mavlink": dict(ep.counters),
+                "link_mean_delay_ms": ep.link_mean_delay_s * 1e3,
                 "autopilot": dict(getattr(v.autopilot, "counters", {}))}
 
     def close(self) -> None:

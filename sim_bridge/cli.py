@@ -3,7 +3,13 @@
     sim-bridge run [--config FILE]... [--profile NAME] [--vehicles N] [--speed X | --lockstep]
                    [--autopilot px4|ardupilot] [--fault KIND[=V]@T[:D]]... [--duration S]
                    [--start hover|landed] [--truth-dir DIR] [--namespace NS] [--seed N]
-                   [--signing-key HEX]
+                   [--signing-key HEX] [--zenoh-listen LOC]... [--mavlink-bind-base PORT]
+                   [--mavlink-remote-base PORT]
+
+Configuration: configs/default.toml, then the profile, then each --config FILE; the
+[bridge] section (personality, start, vehicles, namespace, zenoh_listen, mavlink_bind,
+mavlink_remote, link_scope, params, telemetry_rates), impairments.link_* (the radio) and
+sim.seed. A flag given on the command line overrides the file; a flag left out keeps it.
 """
 
 from __future__ import annotations
@@ -26,41 +32,50 @@ def _build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run the SITL bridge until Ctrl-C (or --duration)")
     r.add_argument("--config", action="append", default=[], metavar="FILE", help="TOML overlay (repeatable)")
     r.add_argument("--profile", default="paper-lab", help="impairment profile from configs/sim/ (default paper-lab)")
-    r.add_argument("--vehicles", type=int, default=1, help="number of vehicles (ports and mocap names per vehicle)")
+    r.add_argument("--vehicles", type=int, help="number of vehicles (ports and mocap names per vehicle; "
+                                                "default bridge.vehicles)")
     pace = r.add_mutually_exclusive_group()
     pace.add_argument("--speed", type=float, default=1.0,
                       help="times real time (default 1; 0 = as fast as possible)")
     pace.add_argument("--lockstep", action="store_true",
                       help="after each mocap frame wait for the companion's setpoint (deterministic SITL)")
-    r.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4")
+    r.add_argument("--autopilot", choices=["px4", "ardupilot"], help="personality (default bridge.personality)")
     r.add_argument("--fault", action="append", default=[], metavar="KIND[=V]@T[:D]",
                    help="inject a fault: mocap_blackout, load_occlusion, link_loss, thrust_loss=F, gust=FX,FY,FZ")
     r.add_argument("--duration", type=float, default=math.inf, help="stop after S simulated seconds")
-    r.add_argument("--start", choices=["hover", "landed"], default="hover")
+    r.add_argument("--start", choices=["hover", "landed"], help="start state (default bridge.start)")
     r.add_argument("--truth-dir", type=Path, help="write ground truth CSVs here (truth<i>.csv)")
-    r.add_argument("--namespace", default="mocap")
+    r.add_argument("--namespace", help="zenoh key prefix (default bridge.namespace)")
     r.add_argument("--zenoh-listen", action="append", metavar="LOCATOR",
-                   help="zenoh listen endpoint (default tcp/127.0.0.1:7447; loopback only)")
-    r.add_argument("--mavlink-bind-base", type=int, default=14580, metavar="PORT",
-                   help="vehicle i sends from 127.0.0.1:(PORT+i) (default 14580, as PX4 SITL)")
-    r.add_argument("--mavlink-remote-base", type=int, default=14540, metavar="PORT",
-                   help="vehicle i sends to 127.0.0.1:(PORT+i) (default 14540: MAVSDK/offboard port)")
-    r.add_argument("--seed", type=int, default=0)
+                   help="zenoh listen endpoint (default bridge.zenoh_listen; loopback only)")
+    r.add_argument("--mavlink-bind-base", type=int, metavar="PORT",
+                   help="vehicle i sends from port PORT+i (default the port of bridge.mavlink_bind, 14580)")
+    r.add_argument("--mavlink-remote-base", type=int, metavar="PORT",
+                   help="vehicle i sends to port PORT+i (default the port of bridge.mavlink_remote, 14540)")
+    r.add_argument("--seed", type=int, help="random seed of the impairments (default sim.seed)")
     r.add_argument("--signing-key", metavar="HEX", help="MAVLink 2 signing key (64 hex digits)")
     return parser
 
 
 def _run(args: argparse.Namespace) -> int:
     from companion.config import ConfigError, load_config, profile_path
-    from sim_bridge.bridge import Bridge, BridgeOptions
+    from sim_bridge.bridge import Bridge
     from sim_bridge.faults import FaultSpecError, parse_fault
-    from sim_bridge.from_config import plant_params
+    from sim_bridge.from_config import bridge_options, plant_params
 
     try:
         cfg = load_config([profile_path(args.profile), *map(Path, args.config)])
         faults = tuple(parse_fault(f) for f in args.fault)
     except (ConfigError, FaultSpecError) as exc:
         print(f"sim-bridge: {exc}", file=sys.stderr)
+        return 2
+    for name, port in (("--mavlink-bind-base", args.mavlink_bind_base),
+                       ("--mavlink-remote-base", args.mavlink_remote_base)):
+        if port is not None and not 0 < port < 65536 - 100:
+            print(f"sim-bridge: {name}: expected a UDP port in 1..65435, got {port}", file=sys.stderr)
+            return 2
+    if args.vehicles is not None and not 1 <= args.vehicles <= 100:
+        print(f"sim-bridge: --vehicles: expected 1..100, got {args.vehicles}", file=sys.stderr)
         return 2
     key = None
     if args.signing_key:
@@ -71,20 +86,22 @@ def _run(args: argparse.Namespace) -> int:
         except ValueError:
             print("sim-bridge: --signing-key: expected 64 hex digits (32 bytes)", file=sys.stderr)
             return 2
-    listen = tuple(args.zenoh_listen or ("tcp/127.0.0.1:7447",))
-    bad = [loc for loc in listen if "127.0.0.1" not in loc and "localhost" not in loc and "[::1]" not in loc]
+    listen = tuple(args.zenoh_listen) if args.zenoh_listen else None
+    bad = [loc for loc in listen or () if "127.0.0.1" not in loc and "localhost" not in loc and "[::1]" not in loc]
     if bad:
         print(f"sim-bridge: --zenoh-listen: loopback endpoints only, got {bad}", file=sys.stderr)
         return 2
-    opts = BridgeOptions(
-        vehicles=args.vehicles, personality=args.autopilot, speed=0.0 if args.lockstep else args.speed,
-        lockstep=args.lockstep, duration=args.duration, faults=faults, namespace=args.namespace,
-        zenoh_listen=listen, signing_key=key, truth_dir=args.truth_dir, start=args.start, seed=args.seed,
-        mavlink_bind_base=args.mavlink_bind_base, mavlink_remote_base=args.mavlink_remote_base,
-    )
     try:
+        opts = bridge_options(
+            cfg, vehicles=args.vehicles, personality=args.autopilot, speed=0.0 if args.lockstep else args.speed,
+            lockstep=args.lockstep, duration=args.duration, faults=faults, namespace=args.namespace,
+            zenoh_listen=listen, signing_key=key, truth_dir=args.truth_dir, start=args.start, seed=args.seed,
+            mavlink_bind_base=args.mavlink_bind_base, mavlink_remote_base=args.mavlink_remote_base)
         bridge = Bridge(plant_params(cfg), cfg.impairments, opts, altitude=cfg.trajectory.altitude)
-    except FaultSpecError as exc:
+    except (ConfigError, FaultSpecError) as exc:
+        print(f"sim-bridge: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:     # a personality refusing a parameter, a bad address
         print(f"sim-bridge: {exc}", file=sys.stderr)
         return 2
     except (OSError, RuntimeError) as exc:
@@ -97,8 +114,10 @@ def _run(args: argparse.Namespace) -> int:
     print(f"sim-bridge: stopped at t = {summary['sim_time_s']:.2f} s after {summary['wall_s']:.2f} s wall "
           f"(max lag {summary['behind_max_s'] * 1e3:.1f} ms)", file=sys.stderr)
     for v in summary["vehicles"]:
+        radio = "" if v["link_mean_delay_ms"] != v["link_mean_delay_ms"] else \
+            f"; radio mean delay {v['link_mean_delay_ms']:.2f} ms"
         print(f"  vehicle {v['index']}: {v['mode']}, armed={v['armed']}, mocap {v['mocap_published']} published, "
-              f"{v['mocap_dropped']} dropped; mavlink {v['mavlink']}", file=sys.stderr)
+              f"{v['mocap_dropped']} dropped; mavlink {v['mavlink']}{radio}", file=sys.stderr)
     return 0
 
 

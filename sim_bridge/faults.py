@@ -6,11 +6,14 @@ Spec (CLI ``--fault`` and the zenoh key ``<namespace>/sim/fault``): ``KIND[=VALU
   load_occlusion@T:D     the load marker is not seen for D s (the vehicle still is)
   link_loss@T:D          MAVLink traffic is dropped both ways for D s
   thrust_loss=F@T:D      the motors lose a fraction F (0..1) of their thrust for D s
-  gust=FX,FY,FZ@T:D      an extra force [N, NED] on the vehicle for D s
+  gust=FX,FY,FZ@T:D      an extra force [N, NED] on the vehicle's CoM for D s (the plant's
+                         external-force input, `Plant.set_external_force`)
 
 T is the sim time [s] the fault starts; DURATION defaults to forever. On the zenoh key the
 same fields arrive as JSON: {"kind": ..., "value": ..., "start": T or null (= now),
-"duration": D or null}. Faults are pure data here; the bridge loop applies them.
+"duration": D or null}; a gust may also say {"force": N, "direction": [x, y, z] (NED, any
+length)} instead of "value". Optional "vehicle": i targets one vehicle (default all).
+Faults are pure data here; the bridge loop applies them.
 """
 
 from __future__ import annotations
@@ -76,6 +79,13 @@ def fault_from_message(msg: dict, now: float) -> Fault:
     if isinstance(value, (int, float)):
         value = (float(value),)
     try:
+        if msg.get("kind") == "gust" and "force" in msg and "value" not in msg:
+            d = [float(c) for c in msg.get("direction", ())]
+            n = math.sqrt(sum(c * c for c in d)) if len(d) == 3 else 0.0
+            if not n > 0.0 or not math.isfinite(n):
+                raise FaultSpecError(f"gust: expected 'direction' 3 numbers not all 0 [NED] with "
+                                     f"'force' [N], got {msg.get('direction')!r}")
+            value = tuple(float(msg["force"]) * c / n for c in d)
         value = tuple(float(v) for v in value)
         start = now if msg.get("start") is None else float(msg["start"])
         duration = math.inf if msg.get("duration") is None else float(msg["duration"])

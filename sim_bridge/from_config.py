@@ -22,8 +22,52 @@ def plant_params(cfg) -> PlantParams:
         attachment_offset_frd=np.array(imp.attachment_offset), disturbance_frd=np.array(imp.disturbance_body),
         thrust_gain=imp.thrust_gain, battery_sag=imp.battery_sag, wind_ned=np.array(imp.wind),
         drag_quad=v.drag_coeff, drag_load=cfg.load.drag_coeff, rate_kp=np.array(ap.rate_kp),
-        rate_ki=np.array(ap.rate_ki), rate_kd=np.array(ap.rate_kd), rate_i_limit=ap.rate_i_limit, g=G,
+        rate_ki=np.array(ap.rate_ki), rate_kd=np.array(ap.rate_kd), rate_i_limit=ap.rate_i_limit,
+        idle_throttle=ap.idle_throttle, g=G,
         ground_z_ned=cfg.world.ground_z_ned if cfg.world.ground else None,
         ground_friction=cfg.world.ground_friction, landing_gear_height=cfg.world.landing_gear_height,
         cable_restitution=cfg.world.cable_restitution,
     )
+
+
+def bridge_options(cfg, **cli):
+    """`sim_bridge.bridge.BridgeOptions` from the config ([bridge], impairments.link_*,
+    sim.seed) with the command line on top: each keyword of ``cli`` that is not None wins.
+
+    Keywords: vehicles, personality, speed, lockstep, duration, faults, namespace,
+    zenoh_listen (tuple of locators), mavlink_bind_base / mavlink_remote_base (ports of
+    vehicle 0, replacing the configured ports), signing_key, truth_dir, start, seed.
+
+    Raises:
+        companion.config.ConfigError: a radio jitter larger than its latency (a negative
+            delay), naming the keys.
+    """
+    from companion.config import ConfigError
+    from sim_bridge.bridge import BridgeOptions
+    from sim_bridge.impairments import LinkProfile
+
+    b, imp = cfg.bridge, cfg.impairments
+    if imp.link_latency_jitter > imp.link_latency:
+        raise ConfigError(f"impairments.link_latency_jitter: expected <= impairments.link_latency = "
+                          f"{imp.link_latency:g} s for the bridge's radio (delays are latency ± jitter), "
+                          f"got {imp.link_latency_jitter:g}")
+    LinkProfile(latency=imp.link_latency, jitter=imp.link_latency_jitter, loss=imp.link_loss, scope=b.link_scope)
+    c = {k: v for k, v in cli.items() if v is not None}
+    bind, remote = b.mavlink_bind, b.mavlink_remote
+    if "mavlink_bind_base" in c:
+        bind = f"{_host(bind)}:{int(c.pop('mavlink_bind_base'))}"
+    if "mavlink_remote_base" in c:
+        remote = f"{_host(remote)}:{int(c.pop('mavlink_remote_base'))}"
+    opts = {"vehicles": b.vehicles, "personality": b.personality, "namespace": b.namespace,
+            "zenoh_listen": (b.zenoh_listen,), "mavlink_bind": bind, "mavlink_remote": remote,
+            "start": b.start, "seed": cfg.sim.seed, "autopilot_params": dict(b.params),
+            "telemetry_rates": dict(b.telemetry_rates), "link_scope": b.link_scope}
+    opts.update(c)
+    return BridgeOptions(**opts)
+
+
+def _host(addr: str) -> str:
+    """Host part of 'host:port' (or 'udp://host:port'); 127.0.0.1 for ''."""
+    s = addr[6:] if addr.startswith("udp://") else addr
+    host = s.rpartition(":")[0]
+    return host or "127.0.0.1"

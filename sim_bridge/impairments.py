@@ -33,16 +33,18 @@ class DelayLine:
         self.sent = 0
         self.lost = 0
 
-    def send(self, t: float, payload: object) -> None:
+    def send(self, t: float, payload: object) -> bool:
+        """Put `payload` on the line at t [s]; False if it is lost."""
         self.sent += 1
         if self.loss > 0.0 and self._rng.random() < self.loss:
             self.lost += 1
-            return
+            return False
         lat = self.latency
         if self.jitter > 0.0:
             lat += self._rng.uniform(-self.jitter, self.jitter)
         self._n += 1
         heapq.heappush(self._heap, (t + lat, self._n, payload))
+        return True
 
     def pending(self, t: float) -> bool:
         """True if a payload has arrived by t (cheap check before ``deliver``)."""
@@ -56,6 +58,42 @@ class DelayLine:
         while h and h[0][0] <= t + 1e-12:
             out.append(heapq.heappop(h)[2])
         return out
+
+
+LINK_SCOPES = ("setpoints", "all")
+
+
+@dataclass(frozen=True, slots=True)
+class LinkProfile:
+    """The radio between the companion and one bridge vehicle (`VehicleEndpoint`): what
+    arrives from the companion is delayed by ``latency ± jitter`` [s] (uniform, sim time)
+    and lost with probability ``loss``, as `DelayLine`. ``scope``: "setpoints" (only
+    SET_ATTITUDE_TARGET / SET_POSITION_TARGET_LOCAL_NED) or "all" (every message). The
+    vehicle's own telemetry is not impaired (the paper's radio impairs the uplink).
+    """
+
+    latency: float = 0.0
+    jitter: float = 0.0
+    loss: float = 0.0
+    scope: str = "setpoints"
+
+    def __post_init__(self) -> None:
+        for name in ("latency", "jitter", "loss"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"LinkProfile.{name}: expected a finite number >= 0, got {v!r}")
+        if self.jitter > self.latency:
+            raise ValueError(f"LinkProfile.jitter: expected <= latency {self.latency} s (delays "
+                             f"cannot be negative), got {self.jitter}")
+        if not self.loss < 1.0:
+            raise ValueError(f"LinkProfile.loss: expected a fraction in [0, 1), got {self.loss}")
+        if self.scope not in LINK_SCOPES:
+            raise ValueError(f"LinkProfile.scope: expected one of {LINK_SCOPES}, got {self.scope!r}")
+
+    @property
+    def active(self) -> bool:
+        """False for a perfect link (no delay, no loss): the endpoint then bypasses it."""
+        return self.latency > 0.0 or self.loss > 0.0
 
 
 @dataclass(frozen=True, slots=True)

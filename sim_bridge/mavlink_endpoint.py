@@ -27,6 +27,10 @@ component: ignored, not acked), ``cmd_unsupported``; setpoint contents are judge
 autopilot (``sp_reject_<reason>`` in its counters). Each reason is logged (python logging,
 logger "sim_bridge.mavlink_endpoint") at most once per 5 s of loop time.
 
+Radio emulation (optional, `link`: a `sim_bridge.impairments.LinkProfile`): the uplink's
+latency, jitter and loss on the setpoints (or on everything), `sim_bridge.radio`; ``sp_heard``
+counts setpoint messages on arrival, before the radio (what lockstep waits for).
+
 Signing (optional, `signing_key` 32 bytes): outgoing frames are signed; incoming
 COMMAND_LONG, COMMAND_INT, SET_MODE, SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED
 and PARAM_SET must carry a valid signature (other messages, e.g. GCS heartbeats, may be
@@ -53,6 +57,9 @@ from pymavlink.dialects.v20 import ardupilotmega, common
 
 from sim_bridge.autopilot.paramproto import ParamProtocol
 from sim_bridge.autopilot.telemetry import Telemetry
+from sim_bridge.impairments import LinkProfile
+from sim_bridge.mavlink_frames import split_frames, udp_address
+from sim_bridge.radio import Radio
 
 log = logging.getLogger("sim_bridge.mavlink_endpoint")
 _LOG_EVERY = 5.0                     # [s] of loop time between log lines of one reason
@@ -60,22 +67,6 @@ _MAX_DATAGRAMS = 64                  # per poll(): bounded work per step
 _PARAMS_PER_CALL = 8                 # PARAM_VALUEs sent per send_telemetry() when listing
 _SIGNING_EPOCH = 1420070400.0        # 2015-01-01 00:00:00 UTC
 COMP_ID = 1
-
-
-def _addr(spec: str, what: str) -> tuple[str, int] | None:
-    s = spec.strip()
-    if s.startswith("udp://"):
-        s = s[6:]
-    if s == "":
-        return None
-    host, sep, port = s.rpartition(":")
-    try:
-        p = int(port)
-    except ValueError:
-        p = -1
-    if not sep or not 0 < p < 65536:
-        raise ValueError(f"VehicleEndpoint.{what}: expected 'host:port', got {spec!r}")
-    return (host or "127.0.0.1", p)
 
 
 class VehicleEndpoint:
@@ -88,22 +79,27 @@ class VehicleEndpoint:
         signing_key: 32-byte MAVLink 2 signing key, or None (no signing).
         rates: stream rates [Hz] by message name (`telemetry.DEFAULT_RATES`), 0 disables.
         max_peers: most learned peer addresses kept.
+        link, rng, link_step: radio emulation (module docstring), its numpy Generator
+            (needed when the link is active) and the loop step [s] poll() is called at.
     """
 
     def __init__(self, autopilot, *, index: int = 0, bind: str | None = None,
                  remote: str | None = None, signing_key: bytes | None = None,
-                 rates: dict | None = None, max_peers: int = 8) -> None:
+                 rates: dict | None = None, max_peers: int = 8,
+                 link: LinkProfile | None = None, rng=None, link_step: float = 1e-3) -> None:
         if not (isinstance(index, int) and 0 <= index < 1000):
             raise ValueError(f"VehicleEndpoint.index: expected an int in [0, 1000), got {index!r}")
         self.ap = autopilot
         self.d = ardupilotmega if autopilot.personality == "ardupilot" else common
-        self.bind_addr = _addr(f"127.0.0.1:{14580 + index}" if bind is None else bind, "bind")
-        self.remote_addr = _addr(f"127.0.0.1:{14540 + index}" if remote is None else remote,
+        self.bind_addr = udp_address(f"127.0.0.1:{14580 + index}" if bind is None else bind, "bind")
+        self.remote_addr = udp_address(f"127.0.0.1:{14540 + index}" if remote is None else remote,
                                  "remote")
         if self.bind_addr is None:
             raise ValueError("VehicleEndpoint.bind: expected 'host:port', got ''")
         self.counters: dict[str, int] = {"rx_datagrams": 0, "rx_msgs": 0, "tx_msgs": 0}
         self.drop_link = False  # set by the bridge's link_loss fault: drop all traffic both ways
+        self._radio = (Radio(link, rng, link_step, self.counters)
+                       if link is not None and link.active else None)
         self._dests: list[tuple[str, int]] = [self.remote_addr] if self.remote_addr else []
         self._max_peers = max_peers
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -153,6 +149,8 @@ class VehicleEndpoint:
             d.MAVLINK_MSG_ID_REQUEST_DATA_STREAM: self._on_data_stream,
             d.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
         }
+        self._sp_ids = {d.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET,
+                        d.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED}
 
     # ------------------------------------------------------------------ bookkeeping
 
@@ -195,12 +193,28 @@ class VehicleEndpoint:
     def peers(self) -> list[tuple[str, int]]:
         return list(self._dests)
 
+    @property
+    def link_mean_delay_s(self) -> float:
+        """Mean delay [s] the radio emulation applied to what it delivered (nan if none)."""
+        return math.nan if self._radio is None else self._radio.mean_delay_s
+
     # ------------------------------------------------------------------ receive
 
     def poll(self, t: float) -> None:
-        """Drain the socket (non-blocking, at most 64 datagrams) and dispatch. Never raises."""
-        if not self._poller.poll(0):
-            return
+        """Drain the socket (non-blocking, at most 64 datagrams) and dispatch, then hand on
+        what the radio emulation delivers by t. Never raises."""
+        if self._poller.poll(0):
+            self._receive(t)
+        radio = self._radio
+        if radio is not None and radio.due(t):
+            self._now = t
+            for handler, msg in radio.deliver(t):
+                try:
+                    handler(t, msg)
+                except Exception as e:           # a handler bug must not stop the loop
+                    self._bad("rx_internal_error", repr(e))
+
+    def _receive(self, t: float) -> None:
         self._now = t
         sock = self._sock
         for _ in range(_MAX_DATAGRAMS):
@@ -224,36 +238,8 @@ class VehicleEndpoint:
                 self._bad("rx_internal_error", repr(e))
 
     def _datagram(self, t: float, data: bytes) -> None:
-        n, i = len(data), 0
-        while i < n:
-            magic = data[i]
-            if magic == 0xFD:
-                if n - i < 12:
-                    return self._bad("rx_bad_truncated")
-                flags = data[i + 2]
-                if flags & ~1:
-                    self._bad("rx_bad_incompat_flags", f"0x{flags:02x}")
-                    i = self._resync(data, i + 1)
-                    continue
-                flen = 12 + data[i + 1] + (13 if flags & 1 else 0)
-            elif magic == 0xFE:
-                if n - i < 8:
-                    return self._bad("rx_bad_truncated")
-                flen = 8 + data[i + 1]
-                flags = 0
-            else:
-                self._bad("rx_bad_magic", f"0x{magic:02x}")
-                i = self._resync(data, i + 1)
-                continue
-            if i + flen > n:
-                return self._bad("rx_bad_truncated", f"{n - i} of {flen} bytes")
-            self._frame(t, bytearray(data[i:i + flen]), bool(flags & 1))
-            i += flen
-
-    @staticmethod
-    def _resync(data: bytes, i: int) -> int:
-        hits = [j for j in (data.find(b"\xfd", i), data.find(b"\xfe", i)) if j >= 0]
-        return min(hits) if hits else len(data)
+        for frame, signed in split_frames(data, self._bad):
+            self._frame(t, frame, signed)
 
     def _frame(self, t: float, frame: bytearray, signed: bool) -> None:
         try:
@@ -272,9 +258,17 @@ class VehicleEndpoint:
         if isinstance(msg, self.d.MAVLink_unknown):
             return self._bad("rx_bad_unknown_msgid", str(msg.get_msgId()))
         self.counters["rx_msgs"] += 1
-        handler = self._handlers.get(msg.get_msgId())
+        mid = msg.get_msgId()
+        handler = self._handlers.get(mid)
         if handler is None:
             self._count("rx_ignored")
+            return
+        setpoint = mid in self._sp_ids
+        if setpoint:
+            self._count("sp_heard")
+        radio = self._radio
+        if radio is not None and radio.carries(setpoint):
+            radio.send(t, handler, msg)
             return
         handler(t, msg)
 

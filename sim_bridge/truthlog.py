@@ -17,7 +17,7 @@ import numpy as np
 COLUMNS = (
     "t", "p_Q_n", "p_Q_e", "p_Q_d", "v_Q_n", "v_Q_e", "v_Q_d", "q_w", "q_x", "q_y", "q_z",
     "w_x", "w_y", "w_z", "p_L_n", "p_L_e", "p_L_d", "v_L_n", "v_L_e", "v_L_d", "tension_n", "taut",
-    "thrust_n", "armed", "mode",
+    "thrust_n", "armed", "mode", "f_ext_n", "f_ext_e", "f_ext_d",
 )
 
 
@@ -33,11 +33,16 @@ class TruthLog:
         self._last_flush = 0.0
         self.rows = 0
 
-    def write(self, t: float, state, thrust_n: float, armed: bool, mode: str) -> None:
+    def write(self, t: float, state, thrust_n: float, armed: bool, mode: str,
+              f_ext_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        """One row: the plant state, thrust [N], arming, mode and the external (gust) force
+        on the quad's CoM [N, NED]."""
         s = state
         vals = [t, *s.p_Q_ned.tolist(), *s.v_Q_ned.tolist(), *s.quat_wxyz.tolist(), *s.omega_frd.tolist(),
                 *s.p_L_ned.tolist(), *s.v_L_ned.tolist(), s.tension_n]
-        self._f.write(",".join(f"{v:.9g}" for v in vals) + f",{int(s.cable_taut)},{thrust_n:.6g},{int(armed)},{mode}\n")
+        fx, fy, fz = f_ext_ned
+        self._f.write(",".join(f"{v:.9g}" for v in vals) + f",{int(s.cable_taut)},{thrust_n:.6g},{int(armed)},{mode},"
+                      f"{fx:.6g},{fy:.6g},{fz:.6g}\n")
         self.rows += 1
         if t - self._last_flush >= self._flush_every:
             self.flush()
@@ -69,3 +74,11 @@ def read_truth(path: Path) -> tuple[dict, dict[str, np.ndarray]]:
         vals = [r[i] for r in rows if len(r) == len(header)]
         cols[name] = np.array(vals) if name == "mode" else np.array(vals, dtype=float)
     return meta, cols
+
+
+def read_events(path: Path) -> list[tuple[float, str, str]]:
+    """(t [s], kind, detail) rows of the events file of the truth log at ``path``."""
+    ev = Path(path).with_suffix(".events.csv")
+    with ev.open(encoding="utf-8") as f:
+        rows = [line.rstrip("\n").split(",", 2) for line in f.readlines()[1:]]
+    return [(float(r[0]), r[1], json.loads(r[2])) for r in rows if len(r) == 3]

@@ -5,7 +5,9 @@ plant's true state). The MAVLink side is `sim_bridge.mavlink_endpoint.VehicleEnd
 API (what the bridge loop uses; SI units, NED / FRD, quaternions (w, x, y, z)):
 
     Demand(motors_on: bool, omega_cmd_frd: (3 floats) [rad/s], thrust_norm: float [0, 1])
-        # frozen; motors_on False = disarmed/terminated: apply zero thrust, zero rates
+        # frozen; motors_on False = disarmed/terminated: the bridge stops the motors
+        # (Plant.step_motors_off: 0 N); True with thrust 0 = armed idle (motors spin)
+    param_table(personality) -> {name: ParamDef}   # names, types, ranges (config checks)
     EmulatedAutopilot(personality: "px4" | "ardupilot", plant_params: PlantParams, *,
                       params: dict | None = None, sysid: int = 1, airborne: bool = False,
                       battery_soc: float = 1.0, home_lat_deg=47.397742,
@@ -42,7 +44,7 @@ tick (plant.state(), land detector, failsafes, hold controller) ~31 us, every 10
 per 1 kHz step on average. A PX4 body-rate setpoint reaches the demand when it arrives.
 """
 
-from sim_bridge.autopilot.core import TICK_S, EmulatedAutopilot
+from sim_bridge.autopilot.core import TICK_S, EmulatedAutopilot, param_table
 from sim_bridge.autopilot.types import MOTORS_OFF, AutopilotEvent, Demand, ModeSpec
 
-__all__ = ["TICK_S", "AutopilotEvent", "Demand", "EmulatedAutopilot", "MOTORS_OFF", "ModeSpec"]
+__all__ = ["TICK_S", "AutopilotEvent", "Demand", "EmulatedAutopilot", "MOTORS_OFF", "ModeSpec", "param_table"]

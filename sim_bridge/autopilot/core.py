@@ -46,6 +46,12 @@ def make_personality(name: str):
     return table[name]()
 
 
+def param_table(name: str) -> dict:
+    """{parameter name: ParamDef} of personality "px4" or "ardupilot" (names, types,
+    ranges; the defaults that depend on the vehicle are those of sysid 1 / hover 0.5)."""
+    return {d.name: d for d in make_personality(name).param_defs(1, 0.5)}
+
+
 class EmulatedAutopilot(SetpointInput):
     """Emulated PX4 / ArduPilot Copter (see `sim_bridge.autopilot` for the API)."""
 

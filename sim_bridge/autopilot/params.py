@@ -45,6 +45,21 @@ class ParamDef:
             raise ValueError(f"ParamDef {self.name}: default {self.default} outside "
                              f"[{self.lo}, {self.hi}]")
 
+    def accepts(self, value: object) -> bool:
+        """True if `value` is a finite number in [lo, hi] (an integer for integer types)."""
+        try:
+            v = float(value)                        # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            return False
+        if not math.isfinite(v) or not self.lo <= v <= self.hi:
+            return False
+        return self.ptype not in _INT_TYPES or v == round(v)
+
+    def expected(self) -> str:
+        """What `accepts` takes, for error messages."""
+        kind = "an integer" if self.ptype in _INT_TYPES else "a finite number"
+        return f"{kind} in [{self.lo:g}, {self.hi:g}] ({self.doc})"
+
 
 class ParamStore:
     """Ordered parameters with typed values; `get` is a dict lookup (cheap)."""
@@ -88,15 +103,9 @@ class ParamStore:
     def set(self, name: str, value: float) -> bool:
         """Set `name` (known) to `value`; False (unchanged) if non-finite or out of range."""
         d = self._defs[self._index[name]]
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
+        if not d.accepts(value):
             return False
-        if not math.isfinite(v) or not d.lo <= v <= d.hi:
-            return False
-        if d.ptype in _INT_TYPES and v != round(v):
-            return False
-        self._values[name] = self._typed(d, v)
+        self._values[name] = self._typed(d, float(value))
         self.version += 1
         return True
 

@@ -315,7 +315,9 @@ class PX4:
             if not ap.failsafe and ap.mode.name == "OFFBOARD" and lost:
                 self._offboard_lost(ap, t, int(g("COM_OBL_RC_ACT")), g("COM_FAIL_ACT_T"))
             elif ap.failsafe == "offboard_loss":
-                if ap.setpoint_stream_ok(t):
+                # regained: setpoints newer than the loss (the stream's own gap tolerance
+                # can outlast a short COM_OF_LOSS_T: without this it flaps back and forth)
+                if ap.sp_last_t > ap.failsafe_t0 and ap.setpoint_stream_ok(t):
                     ap.event(t, "failsafe", "offboard signal regained: back to OFFBOARD")
                     ap.enter_mode(t, MODES["OFFBOARD"], "offboard regained")
                     self._fs_due = math.inf

@@ -23,8 +23,9 @@ class Demand:
     """What the autopilot drives the plant with for one plant step.
 
     Attributes:
-        motors_on: False when disarmed (or terminated): the loop applies zero thrust and
-            zero rates (motors stopped).
+        motors_on: False when disarmed (or terminated): the loop stops the motors
+            (`Plant.step_motors_off`: they spin down to exactly 0 N); True with thrust 0
+            is armed idle (the motors spin at the plant's idle_throttle).
         omega_cmd_frd: body-rate command [rad/s], FRD, 3 floats, into the plant's rate loop.
         thrust_norm: collective throttle [0, 1] through the vehicle's thrust curve.
     """

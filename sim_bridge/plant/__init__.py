@@ -10,7 +10,7 @@ Public API (all SI; NED world, FRD body, Hamilton (w, x, y, z)):
                 thrust_gain, battery_sag, wind_ned, drag_quad, drag_load,
                 rate_kp, rate_ki, rate_kd, rate_i_limit, g=9.81,
                 cable_restitution=0.0, ground_z_ned=None, landing_gear_height=0.05,
-                ground_friction=0.5)                                 # frozen; params.py
+                ground_friction=0.5, idle_throttle=0.05)             # frozen; params.py
         .m_T;  .thrust_factor(t);  .thrust_from_throttle(u) -> N;  .throttle_for(N) -> u
     PlantState(t, p_Q_ned, v_Q_ned, R_ned_frd, omega_frd, p_L_ned, v_L_ned,
                motor_thrust_n (4,), cable_taut, tension_n,
@@ -19,6 +19,9 @@ Public API (all SI; NED world, FRD body, Hamilton (w, x, y, z)):
     Plant(params, state, *, integrator="rk4" | "rk2")                   # plant.py
         .step_torque(dt, thrust_n, torque_frd) -> None     # ideal actuators, 1 kHz
         .step_rates(dt, omega_cmd_frd, thrust_norm) -> None  # rate loop + mixer + motors
+                                                  # (armed: motors >= idle_throttle)
+        .step_motors_off(dt) -> None                      # disarmed: spin down to exactly 0 N
+        .set_external_force(f_ned) ; .external_force_ned  # gust [N, NED] on the quad CoM
         .state(*, exact_tension=True) -> PlantState       # ~11 us, builds numpy arrays
         .pose() -> (p_Q, quat, p_L) float tuples;  .quat_ned_frd
         Plant.hover_state(params, p_L_ned, yaw=0.0) -> PlantState   # exact equilibrium
@@ -34,6 +37,12 @@ Public API (all SI; NED world, FRD body, Hamilton (w, x, y, z)):
     rotation_from_quat(q) -> (3, 3);  quat_from_rotation(R) -> (4,)
     bench.run_all() -> dict   # speed / accuracy / conservation numbers for `companion bench`
     bench.cable_drop(), bench.liftoff() -> dict   # switch counts, jerk energy vs analytic
+
+External force (issue #3's gust fault): one 3-list owned by the Plant and read by every
+derivative it builds (`dynamics.make_derivative(params, external)`; the contact modes of
+`contact.py` start from that derivative), so one copy of the equations sees it in every
+mode: taut, slack, either body on the ground (tests/unit/sim_bridge/
+test_plant_external_force.py: momentum changes by ∫F dt to 1e-12 kg m/s).
 
 Hot-path inputs (``torque_frd``, ``omega_cmd_frd``) are any 3-sequence of numbers; pass
 tuples of floats for speed. Non-finite inputs or dt outside (0, 0.05] s raise ValueError.

@@ -26,14 +26,18 @@ reaction is +z_FRD, τ_z = k Σ s_i f_i with s = (+1, +1, -1, -1), k = yaw_momen
 The allocation rows are orthogonal, so the inverse is f_i = f/4 + (B_xi τ_x + B_yi τ_y)/(4a)
 + s_i τ_z/(4k).
 
-Saturation to [0, f_max] per motor, f_max = max_thrust/4 (in commanded newtons), priority
+Saturation to [f_idle, f_max] per motor, f_max = max_thrust/4 (in commanded newtons),
+f_idle = the thrust of one motor at ``idle_throttle`` (armed motors spin at idle, as PX4's
+PWM_MAIN_MIN / ArduPilot's MOT_SPIN_ARM make them; 0 = no floor), priority
 roll/pitch > collective > yaw (airmode-like for roll/pitch):
   1. roll/pitch part ±(|X| + |Y|), X = τ_x/(4a), Y = τ_y/(4a): if its spread 2(|X|+|Y|)
-     exceeds f_max it is scaled down to fit (direction kept);
-  2. the collective f/4 is shifted into [|X|+|Y|, f_max - |X|-|Y|]: reduced when a motor
-     would exceed f_max, raised when one would go below 0 (keeps roll/pitch authority);
-  3. the yaw part is reduced until every motor is inside [0, f_max].
-`saturated` is True when any of the three changed the command.
+     exceeds f_max - f_idle it is scaled down to fit (direction kept);
+  2. the collective f/4 is shifted into [f_idle + |X|+|Y|, f_max - |X|-|Y|]: reduced when a
+     motor would exceed f_max, raised when one would go below f_idle (keeps roll/pitch
+     authority);
+  3. the yaw part is reduced until every motor is inside [f_idle, f_max].
+`saturated` is True when any of the three changed the command. Motors off (disarmed) is not
+a mixer state: `Plant.step_motors_off` commands 0 to every motor.
 
 Motors: first-order lag on thrust, exact discretization m <- m + (c - m)(1 - e^(-dt/τ_m)); the
 force applied during the step is the exact mean of m(t) over the step (ZOH-consistent):
@@ -118,12 +122,13 @@ class RateLoop:
 class XMixer:
     """Quad-X allocation between (f, τ) and motor thrusts 1..4 [N], with desaturation."""
 
-    __slots__ = ("_a", "_k", "_fmax", "_x4", "_z4")
+    __slots__ = ("_a", "_k", "_fmax", "_fmin", "_x4", "_z4")
 
     def __init__(self, params: PlantParams) -> None:
         self._a = params.arm_length / math.sqrt(2.0)
         self._k = float(params.yaw_moment_coeff)
         self._fmax = params.max_thrust / 4.0
+        self._fmin = params.thrust_from_throttle(params.idle_throttle) / 4.0
         self._x4 = 1.0 / (4.0 * self._a)
         self._z4 = 1.0 / (4.0 * self._k)
 
@@ -143,24 +148,31 @@ class XMixer:
         Z = tz * self._z4
         return c - X + Y + Z, c + X - Y + Z, c + X + Y - Z, c - X - Y - Z
 
+    @property
+    def idle_thrust_n(self) -> float:
+        """f_idle: the least thrust of one armed motor [N] (commanded units)."""
+        return self._fmin
+
     def mix(self, f: float, tx: float, ty: float, tz: float
             ) -> tuple[float, float, float, float, bool]:
-        """Motor thrust commands in [0, max_thrust/4] and a saturated flag (module docstring)."""
+        """Motor thrust commands in [f_idle, max_thrust/4] and a saturated flag (module
+        docstring)."""
         fmax = self._fmax
+        fmin = self._fmin
         X = tx * self._x4
         Y = ty * self._x4
         Z = tz * self._z4
         c = 0.25 * f
         sat = False
         spread = abs(X) + abs(Y)
-        if 2.0 * spread > fmax:                       # 1. roll/pitch alone exceed the range
-            k = 0.5 * fmax / spread
+        if 2.0 * spread > fmax - fmin:                # 1. roll/pitch alone exceed the range
+            k = 0.5 * (fmax - fmin) / spread
             X *= k
             Y *= k
-            spread = 0.5 * fmax
+            spread = 0.5 * (fmax - fmin)
             sat = True
-        if c < spread:                                # 2. shift the collective
-            c = spread
+        if c < fmin + spread:                         # 2. shift the collective
+            c = fmin + spread
             sat = True
         elif c > fmax - spread:
             c = fmax - spread
@@ -170,12 +182,12 @@ class XMixer:
         m3 = c + X + Y
         m4 = c - X - Y
         if Z > 0.0:                                   # 3. yaw with what is left
-            zmax = min(fmax - m1, fmax - m2, m3, m4)
+            zmax = min(fmax - m1, fmax - m2, m3 - fmin, m4 - fmin)
             if Z > zmax:
                 Z = max(zmax, 0.0)
                 sat = True
         elif Z < 0.0:
-            zmax = min(m1, m2, fmax - m3, fmax - m4)
+            zmax = min(m1 - fmin, m2 - fmin, fmax - m3, fmax - m4)
             if -Z > zmax:
                 Z = -max(zmax, 0.0)
                 sat = True

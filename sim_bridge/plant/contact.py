@@ -70,13 +70,15 @@ def _rotation(qw: float, qx: float, qy: float, qz: float) -> tuple:
 
 
 def make_contact_derivative(params: PlantParams, *, load_mode: int, quad_landed: bool,
-                            slip_dir: list | None = None) -> Deriv:
+                            slip_dir: list | None = None, external: list | None = None) -> Deriv:
     """``deriv(s, f, mx, my, mz, taut) -> list`` of 24: the 19 state derivatives, the
     unclamped tension T (index 19), N_L (20), N_Q (21), h_x, h_y (22, 23), for one contact
     mode (module docstring). ``slip_dir``: a 2-list, the unit slide direction û of a
-    sliding load (read at each call, set by the caller per step). Not a hot path: built on
+    sliding load (read at each call, set by the caller per step). ``external``: the plant's
+    external-force list [N, NED] on the quad CoM, passed on to `dynamics.make_derivative`
+    (the same object, so every mode feels the same force). Not a hot path: built on
     `dynamics.make_derivative` (free accelerations)."""
-    base = make_derivative(params)
+    base = make_derivative(params, external)
     m_q, m_l = float(params.m_Q), float(params.m_L)
     inv_mq, inv_ml = 1.0 / m_q, 1.0 / m_l
     mu = float(params.ground_friction)

@@ -7,9 +7,15 @@ While taut, n = (p_L - p_A)/|p_L - p_A| (= q of DESIGN §4 when r = 0) and, with
 thrust, M the rotor torque, Δ the body-frame disturbance, D_Q, D_L the drag forces:
 
     m_L a_L = m_L g e3 - T n + D_L                                         load, (2)
-    m_Q a_Q = m_Q g e3 - f R e3 + R Δ + T n + D_Q                          quad, (1)
+    m_Q a_Q = m_Q g e3 - f R e3 + R Δ + F_e + T n + D_Q                    quad, (1)
     J ω̇     = -ω × Jω + M + r × (Rᵀ T n)                                   (7)
     Ṙ       = R [ω]^                                                       (6)
+
+F_e [N, NED] is an external force on the quad's CoM (a gust, `sim_bridge.faults`), read at
+every evaluation from a caller-owned 3-list ``external`` (`make_derivative`): the plant keeps
+one such list and hands the same object to every derivative it builds (this one and the
+contact-mode ones of `contact.py`, which start from it), so the force enters one set of
+equations and every mode sees it, including the tension and the ground normal forces.
 
 Deviation: (7) is printed in the seed as ``J ω̇ = J ω × ω + M``; the rigid body is
 ``J ω̇ = -ω × Jω + M`` (DESIGN §4), which is what is integrated here.
@@ -60,13 +66,19 @@ STATE_LEN = 19
 I_TENSION = 19
 
 
-def make_derivative(params: PlantParams) -> Deriv:
+def make_derivative(params: PlantParams, external: list | None = None) -> Deriv:
     """Return ``deriv(s, f, mx, my, mz, taut) -> 20-tuple`` for these parameters.
 
     f: total rotor thrust actually applied [N] along -z_FRD; (mx, my, mz): rotor torque about
-    the CoM [N m], FRD; taut: True if the cable constraint is active. Constants are bound
-    once here as closure floats; terms that are zero for these parameters are skipped.
+    the CoM [N m], FRD; taut: True if the cable constraint is active. ``external``: a list
+    [F_x, F_y, F_z] [N, NED], the external force on the quad's CoM, read at each call (the
+    caller changes it in place; None: a private zero force). Constants are bound once here
+    as closure floats; terms that are zero for these parameters are skipped.
     """
+    ext = [0.0, 0.0, 0.0] if external is None else external
+    if not (isinstance(ext, list) and len(ext) == 3):
+        raise ValueError(f"make_derivative: external expected a list of 3 floats [N, NED], "
+                         f"got {external!r}")
     g = float(params.g)
     inv_mq = 1.0 / params.m_Q
     inv_ml = 1.0 / params.m_L
@@ -102,6 +114,11 @@ def make_derivative(params: PlantParams) -> Deriv:
         aqx = -fq * r13                       # (1): F = -f R e3
         aqy = -fq * r23
         aqz = g - fq * r33
+        fex, fey, fez = ext
+        if fex or fey or fez:                 # F_e / m_Q, external force on the CoM
+            aqx += fex * inv_mq
+            aqy += fey * inv_mq
+            aqz += fez * inv_mq
         alx = 0.0
         aly = 0.0
         alz = g

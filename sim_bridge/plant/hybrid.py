@@ -68,6 +68,9 @@ MAX_EVENTS = 12            # switches per step
 class Hybrid(Impacts):
     """Modes, event location and bookkeeping of one plant (module docstring).
 
+    ``external`` is the plant's external-force list (`dynamics.make_derivative`), shared by
+    ``base_deriv`` and every contact-mode derivative built here.
+
     Attributes read by `Plant` on its hot path: ``taut``, ``fast`` (no body on the ground:
     the plain `dynamics` derivative and projection apply), ``z_quad_event`` and
     ``z_load_event`` (touchdown thresholds; +inf without ground), ``deriv`` (the current
@@ -79,7 +82,8 @@ class Hybrid(Impacts):
                  "_project", "_impulse", "_ke", "_geometry", "_l", "_e", "_mu", "_ground",
                  "_zg", "_zq", "_m_q", "_m_l", "_slip_dir", "_resting")
 
-    def __init__(self, params: PlantParams, step, base_deriv, project, *, taut: bool) -> None:
+    def __init__(self, params: PlantParams, step, base_deriv, project, *, taut: bool,
+                 external: list | None = None) -> None:
         self._step = step
         self._project = project
         self._impulse = make_line_impulse(params)
@@ -102,7 +106,8 @@ class Hybrid(Impacts):
                 for ql in (False, True):
                     if lm or ql:
                         self._derivs[(lm, ql)] = make_contact_derivative(
-                            params, load_mode=lm, quad_landed=ql, slip_dir=self._slip_dir)
+                            params, load_mode=lm, quad_landed=ql, slip_dir=self._slip_dir,
+                            external=external)
         self.taut = bool(taut)
         self.cable_events: list[CableEvent] = []
         self.ground_events: list[GroundEvent] = []

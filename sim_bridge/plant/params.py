@@ -29,6 +29,9 @@ ground_z_ned           None [m]                no ground (free space: the taut-c
                                                the in-process sim); sim-bridge sets 0.0
 landing_gear_height    0.05 [m]                CoM height above the ground when landed
 ground_friction        0.5 [-]                 Coulomb μ of the load on the ground
+idle_throttle          0.05 [-]                armed motors spin at least at this throttle
+                                               (15 mN in all): PX4 PWM_MAIN_MIN, ArduPilot
+                                               MOT_SPIN_ARM; disarmed they stop (0 N)
 =====================  ======================  ==============================================
 
 Rate-loop gains act on angular acceleration (the loop output is multiplied by J), so they
@@ -110,6 +113,8 @@ class PlantParams:
             its legs, >= 0.
         ground_friction: Coulomb friction coefficient μ [-] of the load sliding on the
             ground, >= 0 (the landed quad does not slide: its legs hold it).
+        idle_throttle: throttle [0, 1) each motor keeps while the motors run (armed idle,
+            the mixer's floor, `autopilot.XMixer`); `Plant.step_motors_off` stops them.
     """
 
     m_Q: float = 0.21
@@ -137,6 +142,7 @@ class PlantParams:
     ground_z_ned: float | None = None
     landing_gear_height: float = 0.05
     ground_friction: float = 0.5
+    idle_throttle: float = 0.05
 
     def __post_init__(self) -> None:
         own = "PlantParams"
@@ -146,6 +152,7 @@ class PlantParams:
         for name in ("motor_time_constant", "battery_sag", "drag_quad", "drag_load", "g",
                      "rate_i_limit", "landing_gear_height", "ground_friction"):
             _check_scalar(own, name, getattr(self, name), lo=0.0, lo_open=False)
+        _check_scalar(own, "idle_throttle", self.idle_throttle, lo=0.0, lo_open=False, hi=0.999)
         e = self.cable_restitution
         if not (isinstance(e, (int, float)) and not isinstance(e, bool) and 0.0 <= e < 1.0):
             raise ValueError(f"{own}.cable_restitution: expected a number in [0, 1), got {e!r}")

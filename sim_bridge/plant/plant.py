@@ -5,6 +5,8 @@ Each step (dt [s], inputs held over the step):
   * ``step_torque(dt, thrust_n, torque_frd)``: ideal actuators. f [N] and M [N m, FRD] are
     applied directly (times thrust_factor(t): thrust_gain and battery sag), no motors, no
     mixer, no clipping; for the torque-level `theory` profile.
+  * ``step_motors_off(dt)``: disarmed: the motors spin down to exactly 0 N (lag, then
+    stopped below MOTOR_STOP_N), the rate integrator is zeroed.
   * ``step_rates(dt, omega_cmd_frd, thrust_norm)``: rate PID -> desired torque, collective
     f_cmd = max_thrust u (linear) or max_thrust u² (quadratic), u = clamp(thrust_norm, 0, 1),
     X-quad mixer with per-motor saturation, first-order motors, then times thrust_factor(t)
@@ -42,6 +44,7 @@ from sim_bridge.plant.params import PlantParams
 from sim_bridge.plant.state import PlantState, quat_from_rotation, rotation_from_quat
 
 DT_MAX = 0.05          # [s] largest accepted step; the plant is meant for <= 1 ms
+MOTOR_STOP_N = 1e-9    # [N] a stopped motor spinning down below this is at rest (0 N)
 _GAP_TOL = 1e-6        # [m] a taut initial state must be on the constraint to this
 
 
@@ -68,7 +71,8 @@ class Plant:
 
     __slots__ = ("_params", "_integrator", "_step", "_deriv", "_gap", "_project", "_s", "_t",
                  "_hy", "_u", "_rate", "_mixer", "_motors", "_torque_path", "_fmax_total",
-                 "_quadratic", "_gain", "_sag_rate", "_thrust_applied", "_saturated", "_T_step", "_fault_scale")
+                 "_quadratic", "_gain", "_sag_rate", "_thrust_applied", "_saturated", "_T_step", "_fault_scale",
+                 "_f_ext")
 
     def __init__(self, params: PlantParams, state: PlantState, *, integrator: str = "rk4") -> None:
         if not isinstance(params, PlantParams) or not isinstance(state, PlantState):
@@ -80,7 +84,8 @@ class Plant:
         self._params = params
         self._integrator = integrator
         self._step = INTEGRATORS[integrator]
-        self._deriv = make_derivative(params)
+        self._f_ext = [0.0, 0.0, 0.0]     # external force on the CoM [N, NED], shared below
+        self._deriv = make_derivative(params, self._f_ext)
         self._gap, self._project = make_constraint(params)
         self._s = (state.p_Q_ned.tolist() + state.v_Q_ned.tolist()
                    + quat_from_rotation(state.R_ned_frd).tolist() + state.omega_frd.tolist()
@@ -94,7 +99,8 @@ class Plant:
             self._project(self._s)
         elif gap > 0.0:
             raise ValueError(f"Plant: slack state expected |p_L - p_A| <= l, got gap {gap:.3g} m")
-        self._hy = Hybrid(params, self._step, self._deriv, self._project, taut=state.cable_taut)
+        self._hy = Hybrid(params, self._step, self._deriv, self._project, taut=state.cable_taut,
+                          external=self._f_ext)
         self._hy.place(self._s, _GAP_TOL)
         self._fmax_total = float(params.max_thrust)
         self._quadratic = params.thrust_curve == "quadratic"
@@ -166,6 +172,30 @@ class Plant:
         c1, c2, c3, c4, self._saturated = mixer.mix(fc, tx, ty, tz)
         m1, m2, m3, m4 = self._motors.update(dt, c1, c2, c3, c4)
         f, mx, my, mz = mixer.allocate(m1, m2, m3, m4)
+        k = (self._gain - self._sag_rate * (self._t + 0.5 * dt)) * self._fault_scale
+        if k < 0.0:
+            k = 0.0
+        self._advance(dt, k * f, k * mx, k * my, k * mz)
+
+    def step_motors_off(self, dt: float) -> None:
+        """Advance dt [s] with the motors stopped (disarmed, terminated): every motor is
+        commanded 0 N and spins down through its lag (exactly 0 N once all four are below
+        MOTOR_STOP_N), no rate loop; its integrator is reset (PX4 and ArduPilot zero it
+        while disarmed), so arming starts from rest."""
+        if not (isinstance(dt, (int, float)) and 0.0 < dt <= DT_MAX):
+            self._reject("step_motors_off", dt)
+        if self._torque_path:
+            self._torque_path = False
+            self._motors = Motors(self._params, self._mixer.unmix(*self._nominal_u()))
+        s = self._s
+        self._rate.reset((s[10], s[11], s[12]), (0.0, 0.0, 0.0))
+        mo = self._motors
+        m1, m2, m3, m4 = mo.update(dt, 0.0, 0.0, 0.0, 0.0)
+        if mo.m1 < MOTOR_STOP_N and mo.m2 < MOTOR_STOP_N and mo.m3 < MOTOR_STOP_N \
+                and mo.m4 < MOTOR_STOP_N:
+            mo.m1 = mo.m2 = mo.m3 = mo.m4 = 0.0
+        self._saturated = False
+        f, mx, my, mz = self._mixer.allocate(m1, m2, m3, m4)
         k = (self._gain - self._sag_rate * (self._t + 0.5 * dt)) * self._fault_scale
         if k < 0.0:
             k = 0.0
@@ -285,6 +315,27 @@ class Plant:
         if not 0.0 <= fraction <= 1.0:
             raise ValueError(f"Plant.set_thrust_loss: expected a fraction in [0, 1], got {fraction!r}")
         self._fault_scale = 1.0 - float(fraction)
+
+    def set_external_force(self, force_ned) -> None:
+        """Fault injection: an external force [N, NED, 3 numbers] on the quad's CoM from the
+        next step on (a gust; (0, 0, 0) removes it). Every mode's dynamics read the same
+        force (`dynamics.make_derivative`)."""
+        try:
+            fx, fy, fz = (float(v) for v in force_ned)
+        except (TypeError, ValueError):
+            raise ValueError(f"Plant.set_external_force: expected 3 numbers [N, NED], "
+                             f"got {force_ned!r}") from None
+        if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz)):
+            raise ValueError(f"Plant.set_external_force: expected finite values, "
+                             f"got {(fx, fy, fz)!r}")
+        ext = self._f_ext
+        ext[0], ext[1], ext[2] = fx, fy, fz
+
+    @property
+    def external_force_ned(self) -> tuple[float, float, float]:
+        """The external force on the quad's CoM [N, NED] (`set_external_force`)."""
+        ext = self._f_ext
+        return (ext[0], ext[1], ext[2])
 
     def pose(self) -> tuple[tuple, tuple, tuple]:
         """(p_Q_ned, quat_ned_frd (w, x, y, z), p_L_ned) as float tuples: what a mocap sees."""

@@ -109,3 +109,19 @@ def test_that_ardupilot_guid_timeout_levels_and_holds_height():
     v.step_for(1.0)
     assert abs(v.altitude - alt) < 0.1 and abs(ap.v[2]) < 0.05
     assert ap.mode_name == "GUIDED_NOGPS" and ap.failsafe == "" and ap.pop_statustexts() == []
+
+
+def test_that_a_loss_timeout_shorter_than_the_stream_gap_fails_over_once_without_flapping():
+    """COM_OF_LOSS_T 0.3 s < the 0.55 s the stream rule tolerates: the stream still looks
+    alive when the failsafe starts, but only setpoints newer than the loss bring OFFBOARD
+    back (it used to flip between AUTO.LAND and OFFBOARD every tick until 0.55 s)."""
+    v = _offboard_flight({"COM_OF_LOSS_T": 0.3, "COM_OBL_RC_ACT": 4})
+    ap, t_last = v.ap, v.ap.sp_last_t
+    v.step_for(1.0)
+    modes = [e.detail for e in ap.events if e.kind == "mode" and e.t > t_last]
+    assert modes == ["OFFBOARD -> AUTO.LAND (failsafe)"]
+    assert _failsafe_events(ap)[0][0] - t_last == pytest.approx(0.3, abs=0.011)
+    for _ in range(25):                                           # the stream comes back
+        ap.attitude_target(v.t, 128, (1, 0, 0, 0), (0.0, 0.0, 0.0), ap.hover_throttle)
+        v.step_for(0.05)
+    assert ap.mode_name == "OFFBOARD"

@@ -105,24 +105,27 @@ def test_that_the_mixer_signs_follow_the_px4_quad_x_layout():
 
 @settings(max_examples=200, deadline=None)
 @given(f=st.floats(-2.0, 10.0), tx=st.floats(-0.5, 0.5), ty=st.floats(-0.5, 0.5),
-       tz=st.floats(-0.1, 0.1))
-def test_that_mixing_stays_in_range_and_keeps_roll_pitch_first(f, tx, ty, tz):
-    """Outputs in [0, f_max]; the roll/pitch torque is delivered exactly whenever it fits in
-    the motor range on its own (|τ_x| + |τ_y| <= f_max 2a), only its magnitude otherwise."""
-    p = PlantParams()
+       tz=st.floats(-0.1, 0.1), idle=st.sampled_from([0.0, 0.05, 0.3]))
+def test_that_mixing_stays_in_range_and_keeps_roll_pitch_first(f, tx, ty, tz, idle):
+    """Outputs in [f_idle, f_max]; the roll/pitch torque is delivered exactly whenever it
+    fits in the motor range on its own (|τ_x| + |τ_y| <= (f_max - f_idle) 2a), only its
+    magnitude otherwise."""
+    p = PlantParams(idle_throttle=idle)
     mixer = XMixer(p)
     fmax = p.max_thrust / 4.0
+    fmin = p.thrust_from_throttle(idle) / 4.0
+    assert mixer.idle_thrust_n == fmin
     *m, sat = mixer.mix(f, tx, ty, tz)
-    assert min(m) >= -1e-15 and max(m) <= fmax + 1e-15
+    assert min(m) >= fmin - 1e-15 and max(m) <= fmax + 1e-15
     _, gx, gy, gz = mixer.allocate(*m)
     a = p.arm_length / math.sqrt(2.0)
-    if abs(tx) + abs(ty) <= fmax * 2.0 * a:
+    if abs(tx) + abs(ty) <= (fmax - fmin) * 2.0 * a:
         assert gx == pytest.approx(tx, abs=1e-12) and gy == pytest.approx(ty, abs=1e-12)
     else:
         assert sat and gx * ty == pytest.approx(gy * tx, abs=1e-12)    # direction kept
     assert abs(gz) <= abs(tz) + 1e-15 and gz * tz >= -1e-15      # yaw only reduced
     unclipped = mixer.unmix(f, tx, ty, tz)
-    if min(unclipped) >= 0.0 and max(unclipped) <= fmax:
+    if min(unclipped) >= fmin and max(unclipped) <= fmax:
         assert not sat and np.allclose(m, unclipped, atol=1e-15)
 
 

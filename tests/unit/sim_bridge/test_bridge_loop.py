@@ -1,0 +1,110 @@
+"""The bridge loop stepped by hand (`Bridge.step`, no pacing) on real loopback sockets: motors
+stop when disarmed and idle when armed, and a gust fault (command line or zenoh key) pushes
+the hovering vehicle, whose hold mode brings it back. Ports: zenoh 7470-7471, MAVLink
+14700-14701 / 14725-14726."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+
+from companion.config import load_config, profile_path
+from sim_bridge.bridge import Bridge
+from sim_bridge.faults import parse_fault
+from sim_bridge.from_config import bridge_options, plant_params
+from sim_bridge.plant.autopilot import XMixer
+from sim_bridge.zenoh_session import fault_key, open_session
+
+ARM, FORCE = 400, 21196
+
+
+def _bridge(zenoh_port: int, mav: int, **opts) -> Bridge:
+    cfg = load_config([profile_path("ideal")])
+    o = bridge_options(cfg, zenoh_listen=(f"tcp/127.0.0.1:{zenoh_port}",), mavlink_remote_base=mav,
+                       mavlink_bind_base=mav + 25, speed=0.0, **opts)
+    return Bridge(plant_params(cfg), cfg.impairments, o, altitude=cfg.trajectory.altitude)
+
+
+def _run(b: Bridge, seconds: float, every=None) -> None:
+    for _ in range(int(round(seconds / b.dt))):
+        b.step()
+        if every is not None and b.steps % 10 == 0:
+            every(b)
+
+
+def test_that_a_disarmed_vehicle_makes_no_thrust_and_spins_up_to_idle_when_armed():
+    b = _bridge(7470, 14700, start="landed")
+    try:
+        v = b.vehicles[0]
+        plant, ap = v.plant, v.autopilot
+        thrust = []
+        _run(b, 1.0, lambda b: thrust.append(plant.thrust_applied_n))
+        assert not ap.armed and plant.quad_landed
+        assert max(thrust) == 0.0 and plant.state().motor_thrust_n.tolist() == [0.0] * 4
+        assert ap.command(b.t, ARM, (1.0, 0, 0, 0, 0, 0, 0)) == 0          # MAV_RESULT_ACCEPTED
+        _run(b, 0.5)
+        idle = 4 * XMixer(plant.params).idle_thrust_n
+        assert ap.armed and plant.quad_landed
+        assert plant.thrust_applied_n == pytest.approx(idle, rel=1e-3) and idle > 0.01
+        assert ap.command(b.t, ARM, (0.0, FORCE, 0, 0, 0, 0, 0)) == 0
+        _run(b, 1.0)
+        assert not ap.armed and plant.thrust_applied_n == 0.0
+    finally:
+        b.close()
+
+
+def test_that_a_gust_pushes_the_hovering_vehicle_along_the_force_and_hold_brings_it_back():
+    b = _bridge(7471, 14701, faults=(parse_fault("gust=0.25,0,0@2:2"),))
+    tool = None
+    try:
+        v = b.vehicles[0]
+        north, force = [], []
+
+        def log(b):
+            p = v.plant.pose()[0]
+            north.append((b.t, p[0], p[1]))
+            force.append(v.plant.external_force_ned)
+
+        _run(b, 2.0, log)
+        x0, y0 = north[-1][1], north[-1][2]
+        _run(b, 7.0, log)
+        during = [(t, x, y) for t, x, y in north if 2.0 <= t <= 5.0]
+        assert {f for (t, _, _), f in zip(north, force) if 2.05 < t < 3.95} == {(0.25, 0.0, 0.0)}
+        assert force[-1] == (0.0, 0.0, 0.0)
+        x_max = max(x for _, x, _ in during)
+        assert x_max - x0 > 0.3                                      # pushed north ...
+        assert max(abs(y - y0) for _, _, y in during) < 0.05 * (x_max - x0)   # ... only north
+        assert abs(north[-1][1] - x0) < 0.05                         # and back after 5 s
+        assert v.autopilot.mode_name == "AUTO.LOITER"
+        # the same fault on the zenoh key, as a force along a direction (a probe first: the
+        # first puts can precede the subscriber's route)
+        tool = open_session(listen=(), connect=("tcp/127.0.0.1:7471",))
+        pub = tool.declare_publisher(fault_key("mocap"))
+        listener = b._fault_listener                                  # noqa: SLF001
+        deadline = time.monotonic() + 5.0
+        while listener.accepted == 0:
+            assert time.monotonic() < deadline, "no fault message arrived"
+            pub.put(b'{"kind": "load_occlusion", "duration": 0.001}')
+            time.sleep(0.02)
+        time.sleep(0.1)                               # every probe in flight has landed
+        _run(b, 0.05)
+        n = listener.accepted
+        pub.put(json.dumps({"kind": "gust", "force": 0.3, "direction": [0.0, -2.0, 0.0],
+                            "duration": 1.0}).encode())
+        while listener.accepted == n:
+            assert time.monotonic() < deadline + 5.0, "the zenoh gust never arrived"
+            time.sleep(0.005)
+        _run(b, 0.03)                                 # the loop reads the key every 20 ms
+        t_on = b.t
+        assert v.plant.external_force_ned == pytest.approx((0.0, -0.3, 0.0), abs=1e-12)
+        _run(b, 0.9)
+        assert v.plant.external_force_ned == pytest.approx((0.0, -0.3, 0.0), abs=1e-12)
+        _run(b, 0.2)
+        assert v.plant.external_force_ned == (0.0, 0.0, 0.0)
+        assert b.t - t_on > 1.0
+    finally:
+        if tool is not None:
+            tool.close()
+        b.close()
