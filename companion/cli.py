@@ -10,10 +10,6 @@ from pathlib import Path
 from companion.config import ConfigError, load_config, profile_path
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
-LATER = {
-    "run": "#4", "arm": "#4", "disarm": "#4", "kill": "#4", "status": "#4", "track": "#4",
-    "plot": "#4", "sitl": "#4",
-}
 
 
 def trajectory_path(name: str) -> Path:
@@ -24,20 +20,25 @@ def trajectory_path(name: str) -> Path:
     return path
 
 
-def sim_config(args: argparse.Namespace):
-    """default.toml → profile → trajectory preset → --config files (in order) → CLI flags."""
+def config_paths(args: argparse.Namespace) -> list[Path]:
+    """profile → trajectory preset → --config files (in order), over configs/default.toml."""
     paths: list[Path] = []
-    if args.profile:
+    if getattr(args, "profile", None):
         paths.append(profile_path(args.profile))
-    if args.trajectory:
+    if getattr(args, "trajectory", None):
         paths.append(trajectory_path(args.trajectory))
     paths.extend(Path(p) for p in args.config)
+    return paths
+
+
+def sim_config(args: argparse.Namespace):
+    """default.toml → profile → trajectory preset → --config files (in order) → CLI flags."""
     overrides: dict[str, dict[str, object]] = {}
-    if args.duration is not None:
+    if getattr(args, "duration", None) is not None:
         overrides.setdefault("trajectory", {})["duration"] = args.duration
-    if args.seed is not None:
+    if getattr(args, "seed", None) is not None:
         overrides.setdefault("sim", {})["seed"] = args.seed
-    return load_config(paths, overrides)
+    return load_config(config_paths(args), overrides)
 
 
 def _progress(t: float, duration: float) -> None:
@@ -98,6 +99,12 @@ def _print_summary(m: dict) -> None:
 def cmd_bench(args: argparse.Namespace) -> int:
     from companion.runtime.bench import run_bench
 
+    if args.sitl:
+        from companion.runtime.bench_sitl import run_bench_sitl
+
+        res = run_bench_sitl(progress=not args.json, duration_s=args.sitl_duration)
+        print(json.dumps(res) if args.json else json.dumps(res, indent=2))
+        return 0 if all(f["exit"] == "completed" for f in res["sitl_flights"]) else 1
     res = run_bench(progress=not args.json)
     print(json.dumps(res) if args.json else json.dumps(res, indent=2))
     return 0
@@ -120,16 +127,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_sim)
     b = sub.add_parser("bench", help="controller / plant step timings and sim real-time factor")
     b.add_argument("--json", action="store_true")
+    b.add_argument("--sitl", action="store_true",
+                   help="time the real-time app in real-time two-process SITL flights instead")
+    b.add_argument("--sitl-duration", type=float, default=30.0, help="track duration of each SITL flight [s]")
     b.set_defaults(func=cmd_bench)
-    for name, issue in LATER.items():
-        later = sub.add_parser(name, help=f"(arrives with issue {issue})")
-        later.set_defaults(func=lambda a, n=name, i=issue: _later(n, i))
+    from companion import cli_flight
+
+    cli_flight.add_commands(sub)
     return p
-
-
-def _later(name: str, issue: str) -> int:
-    print(f"companion {name}: not available yet (the real-time app arrives with issue {issue})", file=sys.stderr)
-    return 2
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,7 +5,8 @@ below have no defaults.  The *schema* (type, unit, allowed strings, range) is de
 in the field metadata of those dataclasses, and drives all validation -- of files, of
 programmatic overrides, and of direct construction (``dataclasses.replace`` re-validates).
 
-Layering (later wins, per key within a section; vectors are replaced whole)::
+Layering (later wins, per key within a section; vectors are replaced whole, tables such as
+``bridge.params`` merge per entry)::
 
     configs/default.toml  <-  paths[0]  <-  paths[1] ...  <-  overrides
 
@@ -21,10 +22,12 @@ import dataclasses
 import difflib
 import math
 import numbers
+import re
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, ClassVar
 
 import numpy as np
@@ -47,10 +50,13 @@ class ConfigError(ValueError):
 class Spec:
     """Schema of one config key.
 
-    kind: "float" | "int" | "bool" | "enum" | "vec" | "float_or_enum".  lo/hi bound numbers
-    and vector elements (None = unbounded, ``*_open`` = strict); choices are the allowed
-    strings; length is the vector length; distinct requires pairwise-distinct elements;
-    key is the TOML name when it differs from the field name.
+    kind: "float" | "int" | "bool" | "enum" | "vec" | "float_or_enum" | "str" | "table".
+    lo/hi bound numbers, vector elements and table values (None = unbounded, ``*_open`` =
+    strict); choices are the allowed strings; length is the vector length; distinct
+    requires pairwise-distinct elements; key is the TOML name when it differs from the
+    field name. "str": a string matching the regular expression ``pattern`` (described by
+    ``what``). "table": a TOML table of entries NAME = number, NAME matching ``pattern``;
+    stored as a read-only mapping, merged per entry across layers.
     """
 
     kind: str
@@ -63,6 +69,8 @@ class Spec:
     length: int = 0
     distinct: bool = False
     key: str | None = None
+    pattern: str = ""
+    what: str = ""
 
     def interval(self) -> str:
         lo = "-inf" if self.lo is None else f"{self.lo:g}"
@@ -81,6 +89,8 @@ class Spec:
             "float_or_enum": f"{strings} or {number}",
             "vec": f"a list of {self.length} finite numbers in {self.interval()}{unit}"
                    + (", pairwise distinct" if self.distinct else ""),
+            "str": f"a string, {self.what}",
+            "table": f"a table of {self.what} = {number}",
         }[self.kind]
 
 
@@ -106,11 +116,24 @@ def _enum(*choices: str) -> Any:
     return _spec("enum", choices=choices)
 
 
+def _str(pattern: str, what: str) -> Any:
+    return _spec("str", pattern=pattern, what=what)
+
+
+def _table(unit: str, rng: str, pattern: str, what: str) -> Any:
+    return _spec("table", unit, rng, pattern=pattern, what=what)
+
+
 _POS, _NONNEG, _FRAC = "(0, inf)", "[0, inf)", "[0, 1)"
 
 
 class _Invalid(Exception):
-    """Internal: value does not match its Spec; args[0] describes what arrived."""
+    """Internal: value does not match its Spec; args[0] describes what arrived, ``entry``
+    the table entry at fault (None: the whole value)."""
+
+    def __init__(self, got: str, entry: str | None = None) -> None:
+        super().__init__(got)
+        self.entry = entry
 
 
 def _is_real(x: object) -> bool:
@@ -154,6 +177,22 @@ def _coerce(spec: Spec, x: object) -> object:
         raise _Invalid(_got(x))
     if kind == "float_or_enum":
         return _check_number(spec, x)
+    if kind == "str":
+        if not isinstance(x, str) or not re.fullmatch(spec.pattern, x):
+            raise _Invalid(_got(x))
+        return x
+    if kind == "table":
+        if not isinstance(x, Mapping):
+            raise _Invalid(_got(x))
+        out = {}
+        for name, v in x.items():
+            if not isinstance(name, str) or not re.fullmatch(spec.pattern, name):
+                raise _Invalid(f"the name {_got(name)}", entry=str(name))
+            try:
+                out[name] = _check_number(spec, v)
+            except _Invalid as exc:
+                raise _Invalid(str(exc), entry=name) from None
+        return MappingProxyType(out)
     if isinstance(x, np.ndarray) and x.shape != (spec.length,):
         raise _Invalid(f"an array of shape {x.shape}")
     if not isinstance(x, (list, tuple, np.ndarray)):
@@ -179,7 +218,13 @@ def _fmt(source: str | None, section: str, key: str, expected: str, got: str) ->
 
 
 def _to_plain(v: object) -> object:
-    return v.tolist() if isinstance(v, np.ndarray) else v
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    return dict(v) if isinstance(v, Mapping) else v
+
+
+def _entry_key(key: str, exc: "_Invalid") -> str:
+    return key if exc.entry is None else f"{key}.{exc.entry}"
 
 
 class _Section:
@@ -194,8 +239,8 @@ class _Section:
             try:
                 value = _coerce(spec, getattr(self, f.name))
             except _Invalid as exc:
-                raise ConfigError(_fmt(None, self.SECTION, _key(f), spec.expected(),
-                                       str(exc))) from None
+                raise ConfigError(_fmt(None, self.SECTION, _entry_key(_key(f), exc),
+                                       spec.expected(), str(exc))) from None
             object.__setattr__(self, f.name, value)
 
     def to_dict(self) -> dict[str, object]:
@@ -321,6 +366,7 @@ class AutopilotConfig(_Section):
     rate_ki: np.ndarray = _vec("", _NONNEG)
     rate_kd: np.ndarray = _vec("", _NONNEG)
     rate_i_limit: float = _num("", _NONNEG)
+    idle_throttle: float = _num("", _FRAC)  # armed motors' floor; disarmed they stop
 
 
 @_section("sim")
@@ -369,6 +415,101 @@ class WorldConfig(_Section):
     cable_restitution: float = _num("", "[0, 1)")
 
 
+_LOOPBACK = r"(127\.0\.0\.1|localhost|\[::1\])"
+_HOSTPORT = r"(udp://)?([A-Za-z0-9.\-]+|\[[0-9A-Fa-f:]+\]):[0-9]{1,5}"
+
+
+@_section("bridge")
+class BridgeConfig(_Section):
+    """`sim-bridge run`: the emulated autopilot, its MAVLink endpoint and the zenoh session
+    (command-line flags override these). Parameter names and stream names are checked
+    against the personality's tables (`_check_bridge`)."""
+    personality: str = _enum("px4", "ardupilot")
+    start: str = _enum("hover", "landed")
+    vehicles: int = _spec("int", rng="[1, 100]")
+    namespace: str = _str(r"[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*",
+                          "key-expression chunks of [A-Za-z0-9_-] joined by '/'")
+    zenoh_listen: str = _str(r"(tcp|udp)/" + _LOOPBACK + r":[0-9]{1,5}",
+                             "a loopback zenoh locator 'tcp/127.0.0.1:PORT'")
+    mavlink_bind: str = _str(_HOSTPORT, "a UDP address 'host:port'")
+    mavlink_remote: str = _str(f"({_HOSTPORT})?", "a UDP address 'host:port' or ''")
+    link_scope: str = _enum("setpoints", "all")
+    params: Mapping[str, float] = _table("", "(-inf, inf)", r"[A-Z][A-Z0-9_]{0,15}",
+                                         "autopilot parameters NAME")
+    telemetry_rates: Mapping[str, float] = _table("Hz", "[0, inf)", r"[A-Z][A-Z0-9_]*",
+                                                  "MAVLink stream names MESSAGE")
+
+
+_URL = r"(udpin|udpout|udp|tcp|tcpin):[^\s]+|serial:[^\s]+|/dev/[^\s]+|(udpin|udp|tcpout|tcp|serial)://[^\s]+"
+
+
+@_section("link")
+class LinkSection(_Section):
+    """The companion's MAVLink link (companion.link.LinkConfig; DESIGN.md §6)."""
+    backend: str = _enum("pymavlink", "mavsdk")
+    url: str = _str(_URL, "a MAVLink URL like 'udpin:127.0.0.1:14540', 'tcp:127.0.0.1:5760' or '/dev/ttyUSB0'")
+    baud: int = _spec("int", rng="[1, 10000000]")
+    rate_hz: float = _num("Hz", "(0, 500]")
+    latency: float = _num("s", "[0, 1]")
+    budget_bytes_s: float = _num("B/s", "(0, inf)")
+    signing_key_file: str = _str(r".*", "a path to a file of 64 hex digits, or '' (no signing)")
+    command_timeout: float = _num("s", "(0, 60]")
+    command_retries: int = _spec("int", rng="[0, 20]")
+    source_system: int = _spec("int", rng="[0, 255]")
+    target_system: int = _spec("int", rng="[0, 255]")
+
+
+@_section("mocap")
+class MocapSection(_Section):
+    """Mocap input over zenoh (companion.mocap.input.MocapInputConfig; DESIGN.md §6)."""
+    frame: str = _enum("enu", "ned")
+    quad_body: str = _str(r"[A-Za-z0-9_\-]+", "a body name of [A-Za-z0-9_-]")
+    load_body: str = _str(r"[A-Za-z0-9_\-]+", "a body name of [A-Za-z0-9_-]")
+    namespace: str = _str(r"[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*", "key-expression chunks joined by '/'")
+    connect: str = _str(r"(tcp|udp)/[^\s,]+:[0-9]{1,5}(,(tcp|udp)/[^\s,]+:[0-9]{1,5})*",
+                        "zenoh endpoints 'tcp/HOST:PORT', comma-separated")
+    mode: str = _enum("peer", "client", "router")
+    allow_remote: bool = _spec("bool")
+    max_age: float = _num("s", "(0, 1]")
+    max_speed: float = _num("m/s", "(0, inf)")
+    jump_margin: float = _num("m", "[0, inf)")
+    latency_min: float = _num("s", "[0, 0.5)")
+
+
+@_section("mission")
+class MissionSection(_Section):
+    """Flight sequence (companion.runtime.mission.MissionConfig)."""
+    stream_before_s: float = _num("s", "[0, 10]")
+    takeoff_lift_m: float = _num("m", "[0.02, 1]")
+    climb_speed: float = _num("m/s", "(0, 2]")
+    move_speed: float = _num("m/s", "(0, 3]")
+    taut_ramp_s: float = _num("s", "(0, 5]")
+    liftoff_settle_s: float = _num("s", "[0, 10]")
+    handover_s: float = _num("s", "(0, 10]")
+    release_s: float = _num("s", "(0, 10]")
+    land_offset_m: float = _num("m", "[0, 5]")
+    touchdown_hold_s: float = _num("s", "[0, 10]")
+    recover_settle_s: float = _num("s", "[0, 5]")
+    slack_timeout_s: float = _num("s", "[0, 5]")
+    phase_timeout_s: float = _num("s", "(0, 600]")
+
+
+@_section("safety")
+class SafetySection(_Section):
+    """Failsafes and limits (companion.runtime.mission.SafetyConfig)."""
+    mocap_timeout_s: float = _num("s", "(0, 5]")
+    land_after_s: float = _num("s", "[0, 60]")
+    link_timeout_s: float = _num("s", "(0, 60]")
+    vehicle_lost_s: float = _num("s", "(0, 60]")
+    fence_min_ned: tuple[float, float, float] = _vec("m")
+    fence_max_ned: tuple[float, float, float] = _vec("m")
+    fence_margin_m: float = _num("m", "[0, inf)")
+    max_tilt_deg: float = _num("deg", "(0, 90)")
+    max_rate_rad_s: float = _num("rad/s", "(0, 20]")
+    thrust_min_n: float = _num("N", "[0, inf)")
+    thrust_max_n: float = _num("N", "(0, inf)")
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class Config:
     """The effective configuration: one frozen dataclass per TOML section."""
@@ -384,9 +525,15 @@ class Config:
     estimation: EstimationConfig
     prediction: PredictionConfig
     world: WorldConfig
+    bridge: BridgeConfig
+    link: LinkSection
+    mocap: MocapSection
+    mission: MissionSection
+    safety: SafetySection
 
     def __post_init__(self) -> None:
         _check_consistency(self.vehicle, self.load, self.sim, None, self.trajectory)
+        _check_bridge(self.bridge, None)
 
     def to_dict(self) -> dict[str, dict[str, object]]:
         """{section: {toml_key: value}}, vectors as lists: for logging the effective config."""
@@ -429,6 +576,45 @@ def _check_consistency(vehicle: VehicleConfig, load: LoadConfig, sim: SimConfig,
             raise ConfigError(_fmt(source, section, key, expected, repr(got)))
 
 
+def _check_bridge(bridge: BridgeConfig, merged: "_Merged | None") -> None:
+    """bridge.params against the personality's parameter table (name, range, integer) and
+    bridge.telemetry_rates against the emulated streams. The tables live with the emulated
+    autopilot (sim_bridge.autopilot), imported only when there is something to check."""
+    if not bridge.params and not bridge.telemetry_rates:
+        return
+
+    def where(key: str, entry: str, also: tuple[str, ...] = ()) -> str | None:
+        if not merged:
+            return None
+        table = merged["bridge"][key][0]
+        cands = [table.sources[entry]] if isinstance(table, _Table) else [merged["bridge"][key][1:]]
+        cands += [merged["bridge"][k][1:] for k in also]
+        return max(cands, key=lambda c: c[1])[0]
+
+    if bridge.params:
+        from sim_bridge.autopilot.core import param_table
+        pers = bridge.personality
+        defs = param_table(pers)
+        for name, value in bridge.params.items():
+            d = defs.get(name)
+            if d is None:
+                raise ConfigError(
+                    f"{where('params', name, ('personality',)) or '<config>'}: bridge.params.{name}: "
+                    f"expected a parameter of the {pers} personality{_suggest(name, list(defs))} "
+                    f"known: {', '.join(defs)}; got {name!r}")
+            if not d.accepts(value):
+                raise ConfigError(_fmt(where("params", name, ("personality",)), "bridge",
+                                       f"params.{name}", d.expected(), repr(value)))
+    if bridge.telemetry_rates:
+        from sim_bridge.autopilot.telemetry import DEFAULT_RATES
+        for name in bridge.telemetry_rates:
+            if name not in DEFAULT_RATES:
+                raise ConfigError(
+                    f"{where('telemetry_rates', name) or '<config>'}: bridge.telemetry_rates.{name}: "
+                    f"expected one of the emulated streams{_suggest(name, list(DEFAULT_RATES))} "
+                    f"{', '.join(DEFAULT_RATES)}; got {name!r}")
+
+
 # --------------------------------------------------------------------------- loading
 def available_profiles() -> list[str]:
     """Names of the simulation profiles in configs/sim/ (sorted)."""
@@ -463,6 +649,14 @@ def _suggest(name: str, known: Sequence[str]) -> str:
 _Merged = dict[str, dict[str, tuple[object, str, int]]]  # section -> key -> (value, source, layer)
 
 
+class _Table(dict):
+    """A table value merged over layers; ``sources`` maps each entry to (source, layer)."""
+
+    def __init__(self, *args: Any) -> None:
+        super().__init__(*args)
+        self.sources: dict[str, tuple[str, int]] = {}
+
+
 def _overlay(merged: _Merged, data: Mapping[str, object], source: str, layer: int) -> None:
     """Per-key merge of one layer into merged, rejecting unknown sections and keys."""
     for section, table in data.items():
@@ -474,12 +668,23 @@ def _overlay(merged: _Merged, data: Mapping[str, object], source: str, layer: in
             raise ConfigError(f"{source}: unknown section [{section}]"
                               f"{_suggest(section, list(SECTIONS))} "
                               f"known: {', '.join(SECTIONS)}")
-        keys = [_key(f) for f in dataclasses.fields(cls)]
+        fields = {_key(f): f for f in dataclasses.fields(cls)}
+        keys = list(fields)
         for key, value in table.items():
             if key not in keys:
                 raise ConfigError(f"{source}: unknown key {section}.{key}"
                                   f"{_suggest(key, keys)} known in [{section}]: "
                                   f"{', '.join(keys)}")
+            if fields[key].metadata[_SPEC].kind == "table" and isinstance(value, Mapping):
+                prev = merged.get(section, {}).get(key)
+                merged_table = _Table()
+                if prev is not None and isinstance(prev[0], _Table):
+                    merged_table.update(prev[0])
+                    merged_table.sources.update(prev[0].sources)
+                for name, v in value.items():
+                    merged_table[name] = v
+                    merged_table.sources[str(name)] = (source, layer)
+                value = merged_table
             merged.setdefault(section, {})[key] = (value, source, layer)
 
 
@@ -499,9 +704,13 @@ def _build(merged: _Merged) -> Config:
             try:
                 kwargs[f.name] = _coerce(spec, value)
             except _Invalid as exc:
-                raise ConfigError(_fmt(source, section, key, spec.expected(), str(exc))) from None
+                if exc.entry is not None and isinstance(value, _Table):
+                    source = value.sources.get(exc.entry, (source, 0))[0]
+                raise ConfigError(_fmt(source, section, _entry_key(key, exc), spec.expected(),
+                                       str(exc))) from None
         sections[section] = cls(**kwargs)
     _check_consistency(sections["vehicle"], sections["load"], sections["sim"], merged, sections["trajectory"])
+    _check_bridge(sections["bridge"], merged)
     return Config(**sections)
 
 

@@ -21,7 +21,15 @@ from companion.control.types import ControlOutput, ControlState, SlungLoadGains,
 
 
 class QuadOnlyController:
-    """Pure: no I/O, no clock."""
+    """Pure: no I/O, no clock.
+
+    Also the flight sequence's *vehicle-only* controller (take-off, landing, slack-cable hold):
+    with ``ref_is_vehicle=True`` the reference jet is the vehicle's own position (no −ℓ e3), and
+    ``mass_ff`` [kg] (None = m_T) is the mass the feedforward carries — m_Q while the load rests
+    on the ground, ramped to m_T as the cable takes the load. The integral ``integral_ned`` [m s]
+    is exposed so the hand-over can seed the slung-load estimator with the thrust deficit it
+    learned (see companion.runtime.mission).
+    """
 
     def __init__(
         self, model: VehicleModel, gains: SlungLoadGains, *, k_x: float, k_v: float, k_R: float,
@@ -33,6 +41,16 @@ class QuadOnlyController:
         self.k_x, self.k_v, self.k_R, self.k_omega_b = k_x, k_v, k_R, k_omega_b
         self.k_i, self.i_max = k_i, i_max
         self._int = (0.0, 0.0, 0.0)
+        self.ref_is_vehicle = False
+        self.mass_ff: float | None = None
+
+    @property
+    def integral_ned(self) -> tuple[float, float, float]:
+        """∫e_x [m s], NED (its force is −m k_i ∫e_x)."""
+        return self._int
+
+    def set_integral(self, integral_ned) -> None:
+        self._int = tuple(float(v) for v in integral_ned)
 
     @property
     def delta_hat_frd(self) -> np.ndarray:
@@ -43,7 +61,8 @@ class QuadOnlyController:
 
     def update(self, s: ControlState, ref, dt: float) -> ControlOutput:
         m, k = self.model, self.gains
-        m_T, g, ell = m.m_T, m.g, m.cable_length
+        m_T = m.m_T if self.mass_ff is None else self.mass_ff
+        g, ell = m.g, (0.0 if self.ref_is_vehicle else m.cable_length)
         R = tuple(tuple(r) for r in s.R_ned_frd.tolist())
         om = tuple(s.omega_frd.tolist())
         derivs = ref.p_ned.tolist()

@@ -49,14 +49,16 @@ class SetpointPacker:
         self.mav = mav
 
     def pack(self, time_boot_ms: int, target_system: int, target_component: int, type_mask: int,
-             roll_rate: float, pitch_rate: float, yaw_rate: float, thrust: float) -> bytes:
-        """One frame; advances mav.seq (and the signing timestamp when signing)."""
+             roll_rate: float, pitch_rate: float, yaw_rate: float, thrust: float,
+             q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)) -> bytes:
+        """One frame; advances mav.seq (and the signing timestamp when signing). ``q``: the
+        attitude target (w, x, y, z), used by the vehicle only when type_mask lets it."""
         mav = self.mav
         sig = mav.signing
         signed = bool(sig.sign_outgoing)
         body = _BODY.pack(253, PAYLOAD_LEN, 1 if signed else 0, 0, mav.seq, mav.srcSystem,
                           mav.srcComponent, MSG_ID & 0xFFFF, MSG_ID >> 16, time_boot_ms,
-                          1.0, 0.0, 0.0, 0.0, roll_rate, pitch_rate, yaw_rate, thrust,
+                          q[0], q[1], q[2], q[3], roll_rate, pitch_rate, yaw_rate, thrust,
                           target_system, target_component, type_mask)
         frame = body + crc_mcrf4xx(body[1:], _EXTRA1).to_bytes(2, "little")
         if signed:

@@ -118,9 +118,10 @@ class MavsdkLink:
         _hook_mavsdk_log()
         from mavsdk import Configuration, ConnectionResult, Mavsdk
         from mavsdk.plugins.action import Action
-        from mavsdk.plugins.offboard.offboard import AttitudeRate, Offboard
+        from mavsdk.plugins.offboard.offboard import Attitude, AttitudeRate, Offboard
         from mavsdk.plugins.telemetry import Telemetry
         self._AttitudeRate = AttitudeRate
+        self._Attitude = Attitude
         cfg = self.cfg
         src = cfg.source_system or 1
         self._mavsdk = Mavsdk(Configuration.create_manual(src, cfg.source_component, True))
@@ -263,6 +264,30 @@ class MavsdkLink:
                 self._stream_t0 = now
             self._model.setpoint(now)
             self._acc.setpoint(t, SETPOINT_BYTES, time.perf_counter() - c0)
+        return True
+
+    def submit_attitude(self, t: float, quat_ned_frd, thrust_n: float) -> bool:
+        """As `PymavlinkLink.submit_attitude` (MAVSDK Attitude in degrees, ZYX Euler)."""
+        import math
+
+        qw, qx, qy, qz = quat_ned_frd
+        if not _finite(qw, qx, qy, qz, thrust_n, t):
+            self._acc.rejected += 1
+            raise LinkError(f"submit_attitude: non-finite setpoint q={tuple(quat_ned_frd)!r} (not sent)")
+        if not self._bucket.take(t):
+            self._acc.suppressed += 1
+            return False
+        roll = math.atan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
+        pitch = math.asin(max(-1.0, min(1.0, 2 * (qw * qy - qz * qx))))
+        yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+        try:
+            self._offboard.set_attitude(self._Attitude(roll * _DEG, pitch * _DEG, yaw * _DEG,
+                                                       self._curve.to_norm(thrust_n)))
+        except Exception as e:
+            raise LinkError(f"submit_attitude: MAVSDK set_attitude failed: {e}") from None
+        with self._lock:
+            self._model.setpoint(self._clock())
+            self._acc.setpoint(t, SETPOINT_BYTES, 0.0)
         return True
 
     # ------------------------------------------------------------------ commands

@@ -46,6 +46,7 @@ from companion.link.vehicle_state import VehicleState
 
 log = logging.getLogger("companion.link")
 TYPE_MASK = 128                       # ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+TYPE_MASK_ATTITUDE = 7                # body rates ignored: attitude + thrust (failsafe "level")
 FORCE_DISARM = 21196
 GUID_THRUST_AS_THRUST = 8             # ArduPilot GUID_OPTIONS bit 3
 STREAM_MIN_S = 1.2                    # PX4 wants > 1 s of setpoints before OFFBOARD (+ margin)
@@ -180,6 +181,30 @@ class PymavlinkLink:
                                    TYPE_MASK, wx, wy, wz, u)
         if now - self._stream_last > STREAM_GAP_S:
             self._stream_t0 = now
+        self._stream_last = now
+        self._acc.setpoint(t, n, time.perf_counter() - c0)
+        return True
+
+    def submit_attitude(self, t: float, quat_ned_frd: tuple[float, float, float, float],
+                        thrust_n: float) -> bool:
+        """An attitude + thrust setpoint (type_mask 7: rates ignored), under the same rate
+        budget as `submit`; for the failsafe "level at hover thrust" when mocap is lost (the
+        companion can no longer close the attitude loop itself)."""
+        c0 = time.perf_counter()
+        qw, qx, qy, qz = quat_ned_frd
+        if not _finite(qw, qx, qy, qz, thrust_n, t) or abs(qw * qw + qx * qx + qy * qy + qz * qz - 1.0) > 1e-3:
+            self._acc.rejected += 1
+            raise LinkError(f"submit_attitude: non-finite or non-unit setpoint q={tuple(quat_ned_frd)!r} "
+                            f"thrust_n={thrust_n!r} (not sent)")
+        if self._info is None or self._closed:
+            raise LinkError("submit_attitude: not connected (call connect() first)")
+        if not self._bucket.take(t):
+            self._acc.suppressed += 1
+            return False
+        info, u = self._info, self._curve.to_norm(thrust_n)
+        now = self._clock()
+        n = self._tx.send_setpoint(now, int(t * 1000.0) & 0xFFFFFFFF, (info.sysid, info.compid),
+                                   TYPE_MASK_ATTITUDE, 0.0, 0.0, 0.0, u, (qw, qx, qy, qz))
         self._stream_last = now
         self._acc.setpoint(t, n, time.perf_counter() - c0)
         return True

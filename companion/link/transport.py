@@ -127,11 +127,12 @@ class MavlinkTransport:
         return n
 
     def send_setpoint(self, now: float, time_boot_ms: int, target: tuple[int, int],
-                      type_mask: int, wx: float, wy: float, wz: float, thrust: float) -> int:
+                      type_mask: int, wx: float, wy: float, wz: float, thrust: float,
+                      q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)) -> int:
         """Pack and write one SET_ATTITUDE_TARGET; returns the frame size [B]."""
         with self.lock:
             buf = self.packer.pack(time_boot_ms, target[0], target[1], type_mask, wx, wy, wz,
-                                   thrust)
+                                   thrust, q)
             self._write(buf)
             self.acc.out(now, len(buf))
         return len(buf)

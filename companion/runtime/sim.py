@@ -121,18 +121,18 @@ def start_state(cfg: Config, params: PlantParams, p_ref0: np.ndarray, yaw0: floa
     )
 
 
-def _truth_control_state(ps: PlantState) -> ControlState:
+def truth_control_state(ps: PlantState) -> ControlState:
     q = ps.q
     return ControlState(ps.t, ps.p_L_ned, ps.v_L_ned, q, np.cross(q, ps.q_dot), ps.R_ned_frd,
                         ps.omega_frd, ps.p_Q_ned, ps.v_Q_ned)
 
 
-def _estimate_control_state(e) -> ControlState:
+def estimate_control_state(e) -> ControlState:
     return ControlState(e.t, e.p_L_ned, e.v_L_ned, e.q, e.omega_L, e.R_ned_frd, e.omega_frd,
                         e.p_Q_ned, e.v_Q_ned)
 
 
-def _predicted_control_state(p) -> ControlState:
+def predicted_control_state(p) -> ControlState:
     return ControlState(p.t, p.p_L_ned, p.v_L_ned, p.q, p.omega_L_ned, p.R_ned_frd(), p.omega_frd,
                         p.p_Q_ned, p.v_Q_ned)
 
@@ -252,11 +252,11 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
                                    ps.omega_frd, plant.thrust_applied_n)
                 t_cmd = next_tx(t) + imp.link_latency
                 t_ref = t_cmd + pc.horizon_extra
-                cs = _predicted_control_state(observer.predict(t_ref))
+                cs = predicted_control_state(observer.predict(t_ref))
             elif use_mocap:
-                cs = _estimate_control_state(est_state)
+                cs = estimate_control_state(est_state)
             else:
-                cs = _truth_control_state(ps)
+                cs = truth_control_state(ps)
             ref = traj.sample(t_ref)
             out = ctrl.update(cs, ref, dt_ctrl)
             counters["control_steps"] += 1

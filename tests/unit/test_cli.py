@@ -54,6 +54,17 @@ def test_that_a_duration_shorter_than_two_blends_is_a_clear_error():
     assert "duration" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_that_commands_of_later_issues_say_so_and_fail():
-    r = companion("arm")
-    assert r.returncode == 2 and "#4" in r.stderr
+def test_vehicle_commands_without_a_vehicle_fail_clearly_and_fast(tmp_path):
+    import time
+
+    t0 = time.monotonic()
+    r = companion("arm", "--url", "udpin:127.0.0.1:14799", "--timeout", "0.5")
+    assert r.returncode == 3 and "no vehicle" in r.stderr and "14799" in r.stderr
+    assert time.monotonic() - t0 < 10
+
+
+def test_plot_of_a_file_that_is_not_a_flight_log_names_it(tmp_path):
+    bad = tmp_path / "notes.mcap"
+    bad.write_text("hello")
+    r = companion("plot", str(bad), "--out", str(tmp_path / "fig"))
+    assert r.returncode == 2 and "not an MCAP flight log" in r.stderr and "notes.mcap" in r.stderr

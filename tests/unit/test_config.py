@@ -265,3 +265,67 @@ def test_consistency_errors_name_the_layer_that_broke_them(tmp_path):
 def test_a_single_path_string_is_rejected():
     with raises("expected a sequence of paths"):
         load_config("configs/sim/ideal.toml")  # type: ignore[arg-type]
+
+
+# ----------------------------------------------------------------------------- [bridge]
+def test_bridge_defaults_and_tables_are_read_only_mappings():
+    b = load_config().bridge
+    assert (b.personality, b.start, b.vehicles, b.namespace, b.link_scope) == \
+        ("px4", "hover", 1, "mocap", "setpoints")
+    assert (b.zenoh_listen, b.mavlink_bind, b.mavlink_remote) == \
+        ("tcp/127.0.0.1:7447", "127.0.0.1:14580", "127.0.0.1:14540")
+    assert dict(b.params) == {} and dict(b.telemetry_rates) == {}
+    c = load_config(overrides={"bridge": {"params": {"COM_OF_LOSS_T": 2}}})
+    with pytest.raises(TypeError):
+        c.bridge.params["COM_OF_LOSS_T"] = 3.0  # type: ignore[index]
+    assert c.bridge.params["COM_OF_LOSS_T"] == 2.0
+    assert load_config(overrides=c.to_dict()) == c
+
+
+def test_bridge_tables_merge_per_entry_across_layers(tmp_path):
+    a = write(tmp_path, "[bridge]\nparams = { COM_OF_LOSS_T = 0.5, COM_OBL_RC_ACT = 4 }\n", "a.toml")
+    b = write(tmp_path, "[bridge]\nparams = { COM_OBL_RC_ACT = 5 }\ntelemetry_rates = { ATTITUDE = 100 }\n",
+              "b.toml")
+    c = load_config([a, b])
+    assert dict(c.bridge.params) == {"COM_OF_LOSS_T": 0.5, "COM_OBL_RC_ACT": 5.0}
+    assert dict(c.bridge.telemetry_rates) == {"ATTITUDE": 100.0}
+
+
+@pytest.mark.parametrize("toml, message", [
+    ("[bridge]\nparams = { COM_OF_LOS_T = 1.0 }\n",
+     r"bridge\.params\.COM_OF_LOS_T: expected a parameter of the px4 personality; "
+     r"did you mean 'COM_OF_LOSS_T'\?"),
+    ("[bridge]\nparams = { COM_OF_LOSS_T = 100 }\n",
+     r"bridge\.params\.COM_OF_LOSS_T: expected a finite number in \[0, 60\] .*got 100\.0$"),
+    ("[bridge]\npersonality = \"ardupilot\"\nparams = { GUID_OPTIONS = 8.5 }\n",
+     r"bridge\.params\.GUID_OPTIONS: expected an integer in \[0, 255\] .*got 8\.5$"),
+    ("[bridge]\nparams = { COM_OF_LOSS_T = \"1\" }\n",
+     r"bridge\.params\.COM_OF_LOSS_T: expected a table of autopilot parameters NAME = a finite "
+     r"number .*got '1' \(str\)"),
+    ("[bridge]\nparams = { lower = 1 }\n", r"bridge\.params\.lower: expected a table .*got the name"),
+    ("[bridge]\nparams = 3\n", r"bridge\.params: expected a table .*got 3 \(int\)"),
+    ("[bridge]\ntelemetry_rates = { ATTITUDE = -1 }\n",
+     r"bridge\.telemetry_rates\.ATTITUDE: expected a table of MAVLink stream names MESSAGE = a "
+     r"finite number in \[0, inf\) \[Hz\], got -1\.0"),
+    ("[bridge]\ntelemetry_rates = { VFR_HUD = 4 }\n",
+     r"bridge\.telemetry_rates\.VFR_HUD: expected one of the emulated streams"),
+    ("[bridge]\nnamespace = \"a b\"\n", r"bridge\.namespace: expected a string, key-expression"),
+    ("[bridge]\nzenoh_listen = \"tcp/10.0.0.1:7447\"\n", r"bridge\.zenoh_listen: expected a string, a loopback"),
+    ("[bridge]\nmavlink_bind = \"14580\"\n", r"bridge\.mavlink_bind: expected a string, a UDP address"),
+    ("[bridge]\nvehicles = 0\n", r"bridge\.vehicles: expected an integer in \[1, 100\], got 0"),
+    ("[bridge]\nlink_scope = \"uplink\"\n", r"bridge\.link_scope: expected one of 'setpoints', 'all'"),
+])
+def test_bad_bridge_values_name_file_key_expected_and_got(tmp_path, toml, message):
+    path = write(tmp_path, toml)
+    with raises("^" + re.escape(str(path)) + ": " + message):
+        load_config([path])
+
+
+def test_a_later_personality_change_is_blamed_for_parameters_it_does_not_have(tmp_path):
+    a = write(tmp_path, "[bridge]\nparams = { COM_OF_LOSS_T = 0.5 }\n", "a.toml")
+    b = write(tmp_path, "[bridge]\npersonality = \"ardupilot\"\n", "b.toml")
+    with raises("^" + re.escape(str(b)) + r": bridge\.params\.COM_OF_LOSS_T: expected a parameter "
+                r"of the ardupilot personality"):
+        load_config([a, b])
+    with raises(r"^<overrides>: bridge\.params\.GUID_TIMEOUT: expected a finite number in \[0\.1, 5\]"):
+        load_config([b], overrides={"bridge": {"params": {"GUID_TIMEOUT": 0.0}}})

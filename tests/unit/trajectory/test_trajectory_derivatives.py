@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from companion.trajectory import make_trajectory
@@ -133,8 +133,12 @@ def test_that_derivatives_match_differences_for_random_parameters(
     kind, a, b, b_sign, radius, omega, blend, cruise, frac
 ):
     duration = 2 * blend + cruise
+    t = frac * duration
+    # central differences (h = 1e-4) must not straddle a blend boundary, where the 7th
+    # derivative jumps (C^6 by design): keep 3h away from 0, T_b, T - T_b and T
+    assume(min(abs(t - k) for k in (0.0, blend, duration - blend, duration)) > 3e-4)
     traj = make_trajectory(
         kind, a=a, b=b_sign * b, radius=radius, omega=b_sign * omega, altitude=2.0,
         duration=duration, blend_time=blend,
     )
-    _assert_derivatives_match_differences(traj, frac * duration)
+    _assert_derivatives_match_differences(traj, t)

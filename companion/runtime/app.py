@@ -1,0 +1,169 @@
+"""Wiring of the real-time app: config → link, mocap input, flight log, `Flight`; used by
+`companion run` (the arena) and `companion sitl` (through a sim-bridge process).
+
+Ctrl-C lands (a second Ctrl-C hands the landing to the autopilot); the flight log is flushed
+and closed on every exit path; the link is closed last, after the vehicle has disarmed or the
+flight ended otherwise (closing never disarms: only `companion kill` does that in the air).
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import sys
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+from companion.config import Config
+from companion.runtime.clock import ScaledClock
+from companion.runtime.flight import Flight, FlightResult, VehicleLost
+from companion.runtime.mission import MissionConfig, SafetyConfig
+from companion.trajectory import make_trajectory
+
+log = logging.getLogger("companion.app")
+
+
+def trajectory_of(cfg: Config):
+    tc = cfg.trajectory
+    return make_trajectory(tc.kind, a=tc.a, b=tc.b, radius=tc.radius, omega=tc.omega, altitude=tc.altitude,
+                           heading=tc.heading, duration=tc.duration, blend_time=tc.blend_time)
+
+
+def mission_config(cfg: Config) -> MissionConfig:
+    return MissionConfig(**cfg.mission.to_dict())
+
+
+def safety_config(cfg: Config) -> SafetyConfig:
+    d = cfg.safety.to_dict()
+    d["fence_min_ned"] = tuple(float(v) for v in d["fence_min_ned"])
+    d["fence_max_ned"] = tuple(float(v) for v in d["fence_max_ned"])
+    return SafetyConfig(**d)
+
+
+def signing_key(cfg: Config) -> bytes | None:
+    path = cfg.link.signing_key_file
+    if not path:
+        return None
+    text = Path(path).expanduser().read_text(encoding="utf-8").strip()
+    try:
+        key = bytes.fromhex(text)
+    except ValueError:
+        key = b""
+    if len(key) != 32:
+        raise ValueError(f"link.signing_key_file {path}: expected 64 hex digits (a 32-byte key)")
+    return key
+
+
+def link_config(cfg: Config, clock, *, backend: str | None = None, url: str | None = None):
+    from companion.link import LinkConfig, ThrustCurve
+
+    lc = cfg.link
+    return LinkConfig(backend=backend or lc.backend, url=url or lc.url, baud=lc.baud, rate_hz=lc.rate_hz,
+                      budget_bytes_s=lc.budget_bytes_s, signing_key=signing_key(cfg),
+                      thrust_curve=ThrustCurve.from_config(cfg), command_timeout_s=lc.command_timeout,
+                      command_retries=lc.command_retries, heartbeat_timeout_s=cfg.safety.link_timeout_s,
+                      source_system=lc.source_system, target_system=lc.target_system, clock=clock)
+
+
+def mocap_config(cfg: Config, *, connect: tuple[str, ...] | None = None):
+    from companion.mocap.input import MocapInputConfig
+
+    m = cfg.mocap
+    return MocapInputConfig(frame=m.frame, quad_body=m.quad_body, load_body=m.load_body, namespace=m.namespace,
+                            connect=tuple(connect or m.connect.split(",")), mode=m.mode, allow_remote=m.allow_remote,
+                            max_age_s=m.max_age, max_speed_m_s=m.max_speed, jump_margin_m=m.jump_margin,
+                            clock_min_latency_s=m.latency_min)
+
+
+@dataclass(slots=True)
+class AppResult:
+    result: FlightResult | None
+    exit: str
+    code: int
+    link_stats: object = None
+    mocap_stats: dict | None = None
+    log_path: Path | None = None
+
+
+def fly(cfg: Config, *, clock: ScaledClock, log_path: Path | None, backend: str | None = None,
+        url: str | None = None, connect: tuple[str, ...] | None = None, connect_timeout_s: float = 15.0,
+        on_progress=None, abort=None, profile: str | None = None) -> AppResult:
+    """The whole mission on ``cfg``: connect, preflight, fly, land, disarm; never raises for a
+    flight problem (the exit reason and code say what happened). ``abort()`` (optional) is
+    polled; a true value is an emergency reason to stop the loop (e.g. the SITL bridge died)."""
+    from companion.link import LinkError, open_link
+    from companion.mocap.input import MocapInput
+
+    say = on_progress or (lambda msg: None)
+    flog = None
+    if log_path is not None:
+        from companion.runtime.flightlog import FlightLog
+
+        flog = FlightLog(log_path, clock=clock)
+        import json
+
+        flog.metadata("config", {s: json.dumps(v, default=str) for s, v in cfg.to_dict().items()})
+        flog.metadata("flight", {"trajectory": cfg.trajectory.kind, "controller": "slungload",
+                                 "link": backend or cfg.link.backend, "profile": profile or "arena"})
+    link = mocap = None
+    flight = None
+    try:
+        mocap = MocapInput(mocap_config(cfg, connect=connect), clock=clock)
+        link = open_link(link_config(cfg, clock, backend=backend, url=url))
+        say(f"waiting for the vehicle on {url or cfg.link.url} ...")
+        try:
+            info = link.connect(connect_timeout_s)
+        except (LinkError, TimeoutError) as exc:
+            return AppResult(None, f"no vehicle: {exc}", 3)
+        say(f"vehicle: {info.autopilot} sysid {info.sysid} firmware {info.firmware or '?'}")
+        problems = link.preflight()
+        if problems:
+            for p in problems:
+                say(f"preflight: {p}")
+            return AppResult(None, "preflight refused: " + " | ".join(problems), 4)
+        flight = Flight(cfg, trajectory_of(cfg), link=link, mocap=mocap, clock=clock, flightlog=flog,
+                        mission=mission_config(cfg), safety=safety_config(cfg), link_latency_s=cfg.link.latency,
+                        progress=lambda t, ph: say(f"t={t:7.2f} s  {ph}"), abort=abort)
+        with _land_on_sigint(flight):
+            try:
+                res = flight.run()
+            except VehicleLost as exc:
+                return AppResult(None, str(exc), 5, link.stats(), mocap.stats(), log_path)
+        code = 0 if res.exit == "completed" else 1
+        return AppResult(res, res.exit, code, link.stats(), mocap.stats(), log_path)
+    finally:
+        if flog is not None:
+            try:
+                if flight is not None:
+                    flight.flush_log()
+            finally:
+                flog.close()
+        if link is not None:
+            link.close()
+        if mocap is not None:
+            mocap.close()
+
+
+class _land_on_sigint:
+    """SIGINT/SIGTERM → ``flight.request_land`` (the main thread keeps flying); restores the
+    previous handlers on exit. Only installs from the main thread."""
+
+    def __init__(self, flight: Flight) -> None:
+        self.flight = flight
+        self.old: dict = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self.old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def _handler(self, signum, frame) -> None:
+        print("companion: interrupted: landing (again to hand the landing to the autopilot)", file=sys.stderr,
+              flush=True)
+        self.flight.request_land("interrupted" if signum == signal.SIGINT else "terminated")
+
+    def __exit__(self, *exc) -> None:
+        for sig, h in self.old.items():
+            signal.signal(sig, h)

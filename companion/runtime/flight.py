@@ -1,0 +1,426 @@
+"""The real-time loop: one control step per complete mocap frame, setpoints out on the link.
+
+Per complete frame (`MocapInput.wait_frame`, newest wins, older ones are counted as
+superseded), on the main thread:
+
+  1. the frame goes through the estimator (velocities, body rate, cable, taut check) and, in
+     slung-load phases, corrects the model-based observer (companion.estimation.observer);
+  2. the flight director (companion.runtime.mission) says what flies and which action to start;
+  3. the controller(s) compute thrust and body rates; in slung-load phases on the state
+     *predicted* to when the setpoint takes effect (now, or the next link slot, plus the link
+     latency and ``prediction.horizon_extra``), as the in-process paper-lab sim does;
+  4. limits (thrust, body-rate norm) and the link: `Link.submit` sends at once when the rate
+     budget has a token (≤ ``link.rate_hz`` on average, latest wins, never a queue);
+  5. the flight log gets state, reference, control, setpoint, timing and vehicle records.
+
+Without a frame for ``mocap_timeout_s`` the loop still steps at the control rate on its own
+timer so the director's failsafes run and setpoints keep streaming. Link actions (arm,
+offboard, disarm, autoland) block for acks, so they run on a worker thread (`_Actions`) and
+report back; the loop never waits on the radio. Ctrl-C (`request_land`) lands; the loop ends
+when the director exits, or with `VehicleLost` when neither link nor mocap has been heard of
+for ``safety.vehicle_lost_s``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from companion.config import Config
+from companion.control.quad_only import QuadOnlyController
+from companion.control.slungload import SlungLoadController
+from companion.estimation.estimator import StateEstimator
+from companion.geometry.so3 import R_to_quat as _quat_from_R
+from companion.estimation.observer import ModelObserver, ObserverParams
+from companion.estimation.types import BadSampleError
+from companion.runtime.gcmode import loop_gc
+from companion.runtime.mission import FlightDirector, MissionConfig, SafetyConfig, VehicleView
+from companion.runtime.sim import estimate_control_state, predicted_control_state, slungload_gains, vehicle_model
+from companion.runtime.timing import TimingStats
+
+log = logging.getLogger("companion.flight")
+SWITCH_INTERVAL_S = 0.0005
+G = 9.81
+
+
+_LANDED = {"undefined": 0, "on_ground": 1, "in_air": 2, "takeoff": 3, "landing": 4}  # MAV_LANDED_STATE
+
+
+class VehicleLost(RuntimeError):
+    """Neither the link nor the mocap has been heard of for too long."""
+
+
+@dataclass(slots=True)
+class FlightResult:
+    exit: str
+    track_t0: float | None
+    track_t1: float | None
+    counters: dict
+    timing: dict
+    events: list = field(default_factory=list)
+    delta_hat_frd: list = field(default_factory=list)
+    t_end: float = 0.0  # [s] companion clock when the loop ended
+
+
+class _Actions:
+    """Runs one blocking link action at a time on a worker thread; results are polled."""
+
+    def __init__(self, link) -> None:
+        self.link = link
+        self._thread: threading.Thread | None = None
+        self._result: tuple[str, bool, str] | None = None
+        self._lock = threading.Lock()
+
+    def start(self, name: str) -> None:
+        if self._thread is not None and self._thread.is_alive():
+            raise RuntimeError(f"action {name!r} requested while another runs")
+        self._thread = threading.Thread(target=self._run, args=(name,), name=f"link-{name}", daemon=True)
+        self._thread.start()
+
+    def _run(self, name: str) -> None:
+        try:
+            if name == "offboard":
+                self.link.start_offboard()
+            elif name == "arm":
+                self.link.arm()
+            elif name == "disarm":
+                self.link.disarm()
+            elif name == "autoland":
+                self.link.set_mode("land")
+            else:
+                raise ValueError(f"unknown action {name!r}")
+            res = (name, True, "")
+        except Exception as exc:  # noqa: BLE001 - reported to the director, which decides
+            res = (name, False, str(exc))
+        with self._lock:
+            self._result = res
+
+    def poll(self) -> tuple[str, bool, str] | None:
+        with self._lock:
+            r, self._result = self._result, None
+        return r
+
+
+def _finite(*vals: float) -> bool:
+    return all(math.isfinite(v) for v in vals)
+
+
+class Flight:
+    """One mission (see module docstring). ``link``: a companion.link Link (connected);
+    ``mocap``: a companion.mocap.input.MocapInput; ``flightlog``: a FlightLog or None;
+    ``clock``: the companion clock (companion.runtime.clock.ScaledClock)."""
+
+    def __init__(self, cfg: Config, trajectory, *, link, mocap, clock, flightlog=None,
+                 mission: MissionConfig = MissionConfig(), safety: SafetyConfig = SafetyConfig(),
+                 link_latency_s: float = 0.010, progress=None, abort=None) -> None:
+        self.cfg, self.link, self.mocap, self.clock, self.flog = cfg, link, mocap, clock, flightlog
+        self.safety = safety
+        self.model = vehicle_model(cfg)
+        gains = slungload_gains(cfg)
+        self.slung = SlungLoadController(self.model, gains, law="rate")
+        qo = cfg.quad_only
+        self.vctrl = QuadOnlyController(self.model, gains, k_x=qo.k_x, k_v=qo.k_v, k_R=qo.k_R, k_omega_b=qo.k_omega_b,
+                                        k_i=qo.k_i, i_max=qo.i_max, law="rate")
+        self.vctrl.ref_is_vehicle = True
+        self.director = FlightDirector(self.model, trajectory, mission, safety)
+        self.director.ground_z_ned = cfg.world.ground_z_ned
+        self.director.landing_gear_m = cfg.world.landing_gear_height
+        est_c = cfg.estimation
+        self.estimator = StateEstimator(cable_length=cfg.cable.length, vel_filter=est_c.vel_filter,
+                                        lowpass_cutoff_hz=est_c.lowpass_cutoff_hz, accel_sigma=est_c.accel_sigma,
+                                        pos_sigma=max(cfg.impairments.mocap_pos_noise, 5e-4))
+        pc = cfg.prediction
+        self.observer = ModelObserver(ObserverParams(
+            m_Q=cfg.vehicle.mass, m_L=cfg.load.mass, cable_length=cfg.cable.length,
+            tau_f=cfg.vehicle.motor_time_constant, tau_omega=pc.tau_omega, alpha=pc.alpha, beta=pc.beta,
+            gamma=pc.gamma, substep=pc.substep))
+        self.observer_on = False
+        self.horizon_extra = pc.horizon_extra if pc.enabled else 0.0
+        self.predict = pc.enabled
+        self.link_latency = link_latency_s
+        self.dt_ctrl = 1.0 / cfg.sim.control_rate
+        self.actions = _Actions(link)
+        self.timing = TimingStats()
+        self.counters = {"frames": 0, "bad_frames": 0, "steps": 0, "timer_steps": 0, "sent": 0, "not_sent": 0,
+                         "clamped_thrust": 0, "clamped_rate": 0, "non_finite_cmd": 0}
+        self.est = None
+        self._last_frame_t: float | None = None
+        self._last_thrust = self.model.m_T * G
+        self._stop_requests = 0
+        self._stop_lock = threading.Lock()
+        self._pending_stop: str | None = None
+        self._progress = progress
+        self._abort = abort
+        from companion.link.thrust import ThrustCurve
+
+        self._curve = ThrustCurve.from_config(cfg)
+        self._last_phase = ""
+
+    # ---- control from other threads (signal handlers) -----------------------------------------
+    def request_land(self, reason: str = "interrupted") -> None:
+        with self._stop_lock:
+            self._pending_stop = reason
+
+    # ---- the loop ---------------------------------------------------------------------------
+    def run(self) -> FlightResult:
+        """Fly until the director exits. The GIL switch interval drops from 5 ms to
+        ``SWITCH_INTERVAL_S`` meanwhile: the loop shares the interpreter with the zenoh callback,
+        the MAVLink receiver and the log writer threads, and with the default a frame that arrives
+        while one of them runs may wait up to 5 ms for the loop to get the GIL back."""
+        old = sys.getswitchinterval()
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
+        try:
+            with loop_gc():
+                return self._run()
+        finally:
+            sys.setswitchinterval(old)
+
+    def _run(self) -> FlightResult:
+        d = self.director
+        clock = self.clock
+        timeout = self.safety.mocap_timeout_s
+        while d.exit is None:
+            got = self.mocap.wait_frame(clock.wall(self.dt_ctrl if self._mocap_age(clock()) > timeout else timeout))
+            t = clock()
+            if got is not None:
+                frame, t_arrival = got
+                self._on_frame(frame)
+                self._step(t, t_arrival)
+            else:
+                self.counters["timer_steps"] += 1
+                self._step(t, None)
+            self._check_vehicle_lost(t)
+            if self._abort is not None and self.counters["steps"] % 10 == 0:
+                why = self._abort()
+                if why:
+                    d.finish(t, why)
+        self.flush_log()
+        return FlightResult(d.exit, d.track_t0, d.track_t1, dict(self.counters), self.timing.summary(), list(d.events),
+                            self.slung.delta_hat_frd.tolist(), clock())
+
+    def _mocap_age(self, t: float) -> float:
+        return math.inf if self._last_frame_t is None else t - self._last_frame_t
+
+    def _on_frame(self, frame) -> None:
+        try:
+            self.est = self.estimator.update(frame)
+        except BadSampleError as exc:
+            self.counters["bad_frames"] += 1
+            log.debug("frame rejected by the estimator: %s", exc)
+            return
+        self.counters["frames"] += 1
+        self._last_frame_t = frame.t_capture
+        if self.observer_on:
+            self.observer.correct(frame.t_capture, frame.p_quad_ned, frame.quat_ned_frd, frame.p_load_ned)
+
+    def _vehicle_view(self) -> VehicleView:
+        st = self.link.status()
+        return VehicleView(link_alive=st.link_alive, armed=st.armed, offboard=st.mode in ("offboard", "guided_nogps"),
+                           mode=st.mode)
+
+    def _step(self, t: float, t_arrival: float | None) -> None:
+        t_start = time.perf_counter()
+        d = self.director
+        with self._stop_lock:
+            stop, self._pending_stop = self._pending_stop, None
+        if stop is not None:
+            d.request_land(t, stop)
+        res = self.actions.poll()
+        if res is not None:
+            d.action_result(t, *res)
+        view = self._vehicle_view()
+        age = self._mocap_age(t)
+        est = self.est if age <= self.safety.mocap_timeout_s else None
+        dem = d.step(t, est, view, age)
+        if dem.action is not None:
+            self.actions.start(dem.action)
+        if dem.phase != self._last_phase:
+            self._last_phase = dem.phase
+            if self._progress is not None:
+                self._progress(t, dem.phase)
+        self.counters["steps"] += 1
+        if dem.mode == "none":
+            self._log_events()
+            return
+        if dem.seed == "slungload":
+            self._seed_slung(t)
+        elif dem.seed == "vehicle":
+            self._seed_vehicle()
+        if dem.mode == "level":
+            self._level(t, dem)
+            return
+        sends = self.link.will_send(t)
+        t_eff = (t if sends else t + 1.0 / max(self.link_rate(), 1e-6)) + self.link_latency
+        cmd = self._command(t, t_eff, dem, est)
+        if cmd is None:
+            return
+        w, thrust_n, out = cmd
+        thrust_n, w = self._limit(thrust_n, w)
+        t_ready = time.perf_counter()
+        sent = self.link.submit(t, w, thrust_n)
+        t_sent = time.perf_counter()
+        self.counters["sent" if sent else "not_sent"] += 1
+        if sent and self.observer_on:
+            self.observer.command(t_eff, thrust_n, list(w), self.slung.delta_hat_frd.tolist())
+        self._last_thrust = thrust_n
+        compute = t_sent - t_start
+        a2s = None if t_arrival is None else (self.clock() - t_arrival) / self.clock.scale  # wall s
+        self.timing.add(t, compute, a2s if sent else None, sent, age_s=(t_sent - t_ready) if sent else None)
+        self._log(t, dem, est, out, w, thrust_n, sent, compute, a2s)
+
+    def link_rate(self) -> float:
+        return getattr(self.link, "rate_hz", 45.0)
+
+    def _seed_slung(self, t: float) -> None:
+        """Hand-over: observer from the estimate, Δ̄ from the vehicle controller's integral."""
+        e = self.est
+        R = e.R_ned_frd
+        I = np.array(self.vctrl.integral_ned)
+        delta_ned = self.model.m_T * self.cfg.quad_only.k_i * I
+        self.slung.reset(R.T @ delta_ned)
+        quat = _quat_from_R(R)
+        self.observer.reset(e.t, e.p_L_ned, e.v_L_ned, e.q, e.omega_L, quat, e.omega_frd, self._last_thrust)
+        self.observer_on = True
+
+    def _seed_vehicle(self) -> None:
+        """Release: the vehicle controller's integral from Δ̄ (the reverse of `_seed_slung`)."""
+        e = self.est
+        k_i = self.cfg.quad_only.k_i
+        if e is not None and k_i > 0:
+            d_ned = e.R_ned_frd @ self.slung.delta_hat_frd
+            self.vctrl.set_integral(d_ned / (self.model.m_T * k_i))
+
+    def _command(self, t, t_eff, dem, est):
+        if dem.mode == "idle":
+            return (0.0, 0.0, 0.0), 0.0, None
+        out_v = out_s = None
+        if dem.mode in ("vehicle", "blend"):
+            self.vctrl.mass_ff = dem.mass_ff
+            out_v = self.vctrl.update(estimate_control_state(est), dem.ref_vehicle.sample(t), self.dt_ctrl)
+        if dem.mode in ("slungload", "blend"):
+            t_ref = t_eff + self.horizon_extra
+            cs = predicted_control_state(self.observer.predict(t_ref)) if self.predict else estimate_control_state(est)
+            out_s = self.slung.update(cs, dem.ref_load.sample(t_ref if self.predict else t), self.dt_ctrl)
+        if out_v is not None and out_s is not None:
+            b = dem.blend
+            w = tuple((1 - b) * a + b * c for a, c in zip(out_v.omega_cmd_frd.tolist(), out_s.omega_cmd_frd.tolist()))
+            return w, (1 - b) * out_v.thrust_n + b * out_s.thrust_n, out_s
+        out = out_v if out_v is not None else out_s
+        return tuple(out.omega_cmd_frd.tolist()), out.thrust_n, out
+
+    def _level(self, t: float, dem) -> None:
+        """Mocap lost: level attitude at the last heading, hover thrust for the carried mass
+        plus the vertical part of the learned disturbance (an attitude setpoint: without mocap
+        the companion cannot close the attitude loop; the autopilot's own estimator can)."""
+        e = self.est
+        yaw = 0.0 if e is None else math.atan2(float(e.R_ned_frd[1, 0]), float(e.R_ned_frd[0, 0]))
+        q = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
+        thrust = dem.mass_ff * G + float(self.slung.delta_hat_frd[2] if self.observer_on else 0.0)
+        thrust = min(self.safety.thrust_max_n, max(self.safety.thrust_min_n, thrust))
+        sent = self.link.submit_attitude(t, q, thrust)
+        if sent and self.observer_on:  # the autopilot levels with rates we do not know: model 0
+            self.observer.command(t + self.link_latency, thrust, [0.0, 0.0, 0.0], self.slung.delta_hat_frd.tolist())
+        self.counters["sent" if sent else "not_sent"] += 1
+        self.counters["level_steps"] = self.counters.get("level_steps", 0) + 1
+        self._log_events()
+
+    def _limit(self, thrust_n: float, w):
+        s = self.safety
+        if not _finite(thrust_n, *w):
+            self.counters["non_finite_cmd"] += 1
+            return self.model.m_T * G, (0.0, 0.0, 0.0)
+        if thrust_n > s.thrust_max_n or thrust_n < s.thrust_min_n:
+            self.counters["clamped_thrust"] += 1
+            thrust_n = min(s.thrust_max_n, max(s.thrust_min_n, thrust_n))
+        n = math.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2)
+        if n > s.max_rate_rad_s:
+            self.counters["clamped_rate"] += 1
+            w = tuple(v * s.max_rate_rad_s / n for v in w)
+        return thrust_n, w
+
+    def _check_vehicle_lost(self, t: float) -> None:
+        st = self.link.status()
+        lost = self.safety.vehicle_lost_s
+        if self._mocap_age(t) > lost and st.heartbeat_age_s > lost:
+            self.director.event(t, "vehicle_lost", "no heartbeat and no mocap")
+            raise VehicleLost(f"vehicle lost: no heartbeat for {st.heartbeat_age_s:.1f} s and no mocap for "
+                              f"{min(self._mocap_age(t), 1e3):.1f} s (autopilot or sim-bridge gone?)")
+        self._check_geofence(t)
+
+    def _check_geofence(self, t: float) -> None:
+        e = self.est
+        if e is None or self.director.phase not in ("track", "goto_start", "goto_land", "takeoff", "liftoff"):
+            return
+        s = self.safety
+        for name, p in (("load", e.p_L_ned), ("vehicle", e.p_Q_ned)):
+            for i in range(3):
+                if not (s.fence_min_ned[i] <= p[i] <= s.fence_max_ned[i]):
+                    self.director.request_land(t, f"geofence: {name} at {np.round(p, 2).tolist()} m NED")
+                    return
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, float(e.R_ned_frd[2, 2])))))
+        if tilt > s.max_tilt_deg:
+            self.director.request_land(t, f"tilt {tilt:.0f} deg > {s.max_tilt_deg:.0f} deg")
+
+    # ---- logging ----------------------------------------------------------------------------
+    def _log_events(self) -> None:
+        if self.flog is None:
+            return
+        ev = self.director.events
+        i = getattr(self, "_ev_logged", 0)
+        for (t, kind, text) in ev[i:]:
+            self.flog.write("/event", t, {"t": t, "kind": kind, "text": text})
+        self._ev_logged = len(ev)
+
+    def _log(self, t, dem, est, out, w, thrust_n, sent, compute, a2s) -> None:
+        self._log_events()
+        f = self.flog
+        if f is None:
+            return
+        if est is not None:
+            f.write("/state", t, {
+                "t": t, "phase": dem.phase, "p_L_ned": est.p_L_ned.tolist(), "v_L_ned": est.v_L_ned.tolist(),
+                "p_Q_ned": est.p_Q_ned.tolist(), "v_Q_ned": est.v_Q_ned.tolist(), "q": est.q.tolist(),
+                "omega_L": est.omega_L.tolist(), "quat_ned_frd": _quat_from_R(est.R_ned_frd).tolist(),
+                "omega_frd": est.omega_frd.tolist()})
+        if dem.ref_load is not None:
+            r = dem.ref_load.sample(t)
+            f.write("/reference", t, {"t": t, "p_L_ref_ned": r.p_ned[0].tolist(), "v_L_ref_ned": r.p_ned[1].tolist(),
+                                      "a_L_ref_ned": r.p_ned[2].tolist(), "yaw_ref": float(r.yaw[0])})
+        if out is not None:
+            f.write("/control", t, {
+                "t": t, "phase": dem.phase, "controller": dem.mode, "thrust_n": thrust_n,
+                "thrust_norm": self._norm(thrust_n), "omega_cmd_frd": list(w), "omega_d_frd": out.omega_d_frd.tolist(), "q_d": out.q_d.tolist(),
+                "R_d_quat": _quat_from_R(out.R_d_ned_frd).tolist(), "delta_hat_frd": out.delta_hat_frd.tolist(),
+                "psi_att": float(out.psi_att), "e_x": out.e_x.tolist(), "e_q": out.e_q.tolist(),
+                "taut": bool(est.taut) if est is not None else False})
+        f.write("/timing", t, {"t": t, "compute_s": compute, "arrival_to_send_s": a2s,
+                               "period_s": self.timing.last_period, "overrun": compute > self.dt_ctrl,
+                               "frame_age_s": self._mocap_age(t) if self._last_frame_t is not None else None})
+        f.write("/setpoint", t, {"t": t, "seq": self.counters["steps"], "omega_frd": list(w),
+                                 "thrust_norm": self._norm(thrust_n),
+                                 "sent": bool(sent), "bytes": 51 if sent else 0})
+        if self.counters["steps"] % 10 == 0:
+            self._flush_vehicle(t)
+
+    def _norm(self, thrust_n: float) -> float:
+        return float(self._curve.to_norm(thrust_n))
+
+    def flush_log(self) -> None:
+        """Write what the log still lacks (events, the last vehicle record)."""
+        self._flush_vehicle(self.clock())
+
+    def _flush_vehicle(self, t: float) -> None:
+        if self.flog is None:
+            return
+        st = self.link.status()
+        self.flog.write("/vehicle", t, {"t": t, "armed": bool(st.armed), "mode": str(st.mode),
+                                        "landed_state": _LANDED.get(str(st.landed_state), 0),
+                                        "battery_v": float(getattr(st, "battery_v", 0.0) or 0.0),
+                                        "link_alive": bool(st.link_alive)})
+        self._log_events()

@@ -1,0 +1,546 @@
+"""The flight sequence: preflight → arm → take off → hand over → track → land → disarm.
+
+Pure logic (no I/O, no clock): `FlightDirector.step(t, est, vehicle)` is called once per control
+step with the companion time ``t`` [s], the latest state estimate (None while mocap is lost)
+and what the vehicle reports, and returns a `Demand`: which controller flies, on which
+reference, and which one-shot action (arm, offboard, disarm, autoland) the runtime should start.
+
+Phases (``Demand.phase``) and what flies:
+
+  preflight     idle setpoints; wait for fresh mocap, a live link, the load on the ground (cable
+                slack) or hanging taut; record the ground heights and the start pose.
+  arming        idle setpoints streamed ≥ ``stream_before_s`` (PX4 wants ≥ 2 Hz for > 1 s
+                before OFFBOARD), then ``offboard`` and ``arm`` actions.
+  takeoff       vehicle-only (quad-only controller on the vehicle's own position) climbing to
+                ℓ + ``takeoff_lift_m`` above the load; the feedforward mass ramps from m_Q to
+                m_Q + m_L while the cable is taut, so the lift-off is not a thrust step.
+  liftoff       vehicle-only hold until the load has been off the ground and the cable taut for
+                ``liftoff_settle_s``.
+  handover      both controllers run; thrust and rates blend vehicle → slung-load with a C^6
+                smoothstep over ``handover_s``. The slung-load estimator Δ̄ is seeded from the
+                vehicle controller's integral (the thrust deficit it learned), the load
+                reference holds the load where it was.
+  goto_start    slung-load; the load moves to the trajectory's start (rest to rest).
+  track         slung-load on the trajectory (shifted to start now).
+  goto_land     slung-load; the load moves above its take-off spot.
+  lower         slung-load; the load is lowered until it rests (cable slack or on the ground).
+  release       vehicle-only, blended back from slung-load, mass ramps back to m_Q; descends
+                until the side-step cannot pull the cable taut (`_release_height`).
+  sidestep      vehicle-only; moves ``land_offset_m`` aside so it does not land on the load.
+  descend       vehicle-only; descends to the ground it took off from; touchdown detected on
+                mocap (height and speed) → idle thrust → ``disarm``.
+  done          exit ``completed``.
+
+Failsafes (DESIGN/issue #4): mocap older than ``mocap_timeout_s`` → ``mocap_lost``: level
+attitude at hover thrust; back within ``land_after_s`` → ``recover`` (still level for
+``recover_settle_s`` while the estimator re-converges), then the interrupted phase resumes on its
+running reference — except a move or track of the load, which ``brake``s to a stop from the
+load's current motion and then lands (the observer keeps its state and learned biases);
+else the ``autoland`` action (the autopilot's LAND) and ``autoland`` until disarmed. A slack cable in a
+slung-load phase → ``slack_hold`` (vehicle-only hold), then land. `request_land` (Ctrl-C,
+geofence, limits) starts the landing from the current state; a second request → autoland.
+The vehicle leaving offboard by itself (its failsafe) → ``vehicle_failsafe``: stop commanding,
+wait for it to disarm. Only `companion kill` disarms in the air (not decided here).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from companion.control.types import VehicleModel
+from companion.trajectory.reference import Trajectory
+from companion.trajectory.segment import Shifted, make_segment, segment_duration, wrap_toward
+from companion.trajectory.timewarp import smoothstep
+
+SLUNG_PHASES = ("handover", "goto_start", "track", "goto_land", "lower")
+VEHICLE_PHASES = ("takeoff", "liftoff", "release", "sidestep", "descend", "slack_hold", "brake", "lower_vehicle")
+AIRBORNE_PHASES = SLUNG_PHASES + VEHICLE_PHASES + ("mocap_lost", "recover")
+
+
+@dataclass(frozen=True, slots=True)
+class MissionConfig:
+    """Flight-sequence parameters (units in the names' comments; validated)."""
+
+    stream_before_s: float = 1.5  # [s] idle setpoints before the mode switch
+    takeoff_lift_m: float = 0.15  # [m] load height above its resting point at hand-over
+    climb_speed: float = 0.25  # [m/s] mean speed of vehicle-only climbs and descents
+    move_speed: float = 0.3  # [m/s] mean speed of load moves
+    taut_ramp_s: float = 0.3  # [s] feedforward mass ramp when the cable takes/loses the load
+    liftoff_settle_s: float = 1.0  # [s] taut and off the ground before the hand-over
+    handover_s: float = 1.0  # [s] blend vehicle → slung-load
+    release_s: float = 0.6  # [s] blend slung-load → vehicle at landing
+    land_offset_m: float = 0.3  # [m] the vehicle lands this far north of the load
+    touchdown_hold_s: float = 0.5  # [s] on the ground and still before disarming
+    recover_settle_s: float = 0.05  # [s] level after mocap returns, then resume the phase
+    slack_timeout_s: float = 0.15  # [s] slack in a slung-load phase → vehicle-only hold
+    phase_timeout_s: float = 20.0  # [s] extra time a move may take beyond its plan → land
+
+    def __post_init__(self) -> None:
+        for name in self.__slots__:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"mission.{name}: expected a finite number >= 0, got {v!r}")
+        for name in ("climb_speed", "move_speed", "handover_s", "release_s"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"mission.{name}: expected > 0, got {getattr(self, name)!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyConfig:
+    mocap_timeout_s: float = 0.1  # [s] no complete frame for this long → mocap_lost
+    land_after_s: float = 1.0  # [s] in mocap_lost before the autopilot lands
+    link_timeout_s: float = 1.5  # [s] no vehicle heartbeat → link lost
+    vehicle_lost_s: float = 1.0  # [s] link and mocap both lost this long → exit
+    fence_min_ned: tuple[float, float, float] = (-3.0, -3.0, -3.0)  # [m] geofence box, NED
+    fence_max_ned: tuple[float, float, float] = (3.0, 3.0, 0.5)
+    fence_margin_m: float = 0.5  # [m] beyond the fence by this → autoland
+    max_tilt_deg: float = 45.0  # [deg] tilt beyond this → land (beyond 1.5x → autoland)
+    max_rate_rad_s: float = 6.0  # [rad/s] body-rate command norm clamp
+    thrust_min_n: float = 0.0  # [N] thrust command clamp
+    thrust_max_n: float = 5.5  # [N]
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleView:
+    """What the vehicle reports, as the director needs it."""
+
+    link_alive: bool
+    armed: bool
+    offboard: bool  # in the mode that obeys our setpoints (PX4 OFFBOARD / ArduPilot GUIDED_NOGPS)
+    mode: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Demand:
+    """What flies this step. ``mode``: "idle" (zero rates and thrust), "vehicle", "slungload",
+    "blend" (``blend`` 0 = vehicle, 1 = slung-load), "level" (level attitude, hover thrust) or
+    "none" (send nothing). ``action``: one-shot request for the runtime ("offboard", "arm",
+    "disarm", "autoland") or None. ``seed``: on hand-over/release, the controller the runtime
+    must (re)initialise ("slungload" / "vehicle"), once."""
+
+    phase: str
+    mode: str
+    ref_load: Trajectory | None = None  # sample at the time the setpoint takes effect
+    ref_vehicle: Trajectory | None = None
+    blend: float = 0.0
+    mass_ff: float = 0.0
+    action: str | None = None
+    seed: str | None = None
+
+
+@dataclass(slots=True)
+class _Plan:
+    traj: Trajectory | None = None
+    t_end: float = 0.0
+
+
+def _pos(v) -> tuple[float, float, float]:
+    a = v.tolist() if hasattr(v, "tolist") else v
+    return (float(a[0]), float(a[1]), float(a[2]))
+
+
+def _yaw(R) -> float:
+    return math.atan2(float(R[1][0]), float(R[0][0]))
+
+
+class FlightDirector:
+    """See the module docstring. ``events`` collects (t, kind, text); ``exit`` is None while
+    flying, else "completed" or the reason the mission stopped."""
+
+    def __init__(self, model: VehicleModel, trajectory: Trajectory, cfg: MissionConfig = MissionConfig(),
+                 safety: SafetyConfig = SafetyConfig()) -> None:
+        self.m, self.cfg, self.safety, self.traj = model, cfg, safety, trajectory
+        self.phase = "preflight"
+        self.t_phase = 0.0
+        self.events: list[tuple[float, str, str]] = []
+        self.exit: str | None = None
+        self.track_t0: float | None = None
+        self.track_t1: float | None = None
+        self._load_plan = _Plan()
+        self._veh_plan = _Plan()
+        self._pending: str | None = None  # action requested, result not yet in
+        self._done_actions: set[str] = set()
+        self._w_taut = 0.0
+        self._t_prev: float | None = None
+        self._since: dict[str, float] = {}
+        self._land_requests = 0
+        self._land_reasons: list[str] = []
+        self._retry_at = 0.0
+        self._before_lost = ""
+        self._yaw0 = 0.0
+        self._yaw_ref = 0.0  # heading [rad] at the end of the last planned reference
+        self.ground_L_z = self.ground_Q_z = 0.0
+        self.p_L0 = self.p_Q0 = (0.0, 0.0, 0.0)
+        self.hover_start = False
+        self.mocap_lost_t: float | None = None
+        self.ground_z_ned = 0.0  # [m] floor height for an airborne start (else measured)
+        self.landing_gear_m = 0.05  # [m] vehicle CoM above the floor when landed
+
+    # ---- inputs from the runtime ------------------------------------------------------------
+    def event(self, t: float, kind: str, text: str) -> None:
+        self.events.append((t, kind, text))
+
+    def action_result(self, t: float, action: str, ok: bool, message: str = "") -> None:
+        """The runtime reports how a requested action ended."""
+        self._pending = None
+        self.event(t, f"action_{'ok' if ok else 'failed'}", f"{action}: {message}".rstrip(": "))
+        if ok:
+            self._done_actions.add(action)
+        elif action in ("offboard", "arm"):
+            self.finish(t, f"refused: {action}: {message}")
+        elif action == "autoland":
+            self.finish(t, f"autoland failed: {message}")
+        elif action == "disarm":
+            self._retry_at = t + 1.0  # the autopilot's land detector may need a moment
+
+    def request_land(self, t: float, reason: str) -> None:
+        """Land from wherever we are (Ctrl-C, geofence, limits); a second request → autoland."""
+        self._land_requests += 1
+        self._land_reasons.append(reason)
+        self.event(t, "land_request", reason)
+        if self.phase in ("preflight", "arming"):
+            self.finish(t, f"aborted before take-off: {reason}")
+        elif self._land_requests > 1 or self.phase in ("mocap_lost", "recover"):
+            self._autoland(t, reason)
+        elif self.phase in SLUNG_PHASES:
+            self._enter(t, "goto_land")
+        elif self.phase in ("takeoff", "liftoff", "slack_hold"):
+            self._enter(t, "descend_direct")
+
+    # ---- helpers ----------------------------------------------------------------------------
+    def finish(self, t: float, reason: str) -> None:
+        if self.exit is None:
+            self.exit = reason
+            self.event(t, "exit", reason)
+            self.phase = "done"
+
+    def _autoland(self, t: float, reason: str) -> None:
+        if self.phase != "autoland":
+            self.event(t, "autoland", reason)
+            self._enter(t, "autoland")
+
+    def _enter(self, t: float, phase: str) -> None:
+        self.event(t, "phase", f"{self.phase} -> {phase}")
+        self.phase, self.t_phase = phase, t
+        self._since.clear()
+
+    def _held(self, key: str, cond: bool, t: float, dur: float) -> bool:
+        """True once ``cond`` has held continuously for ``dur`` [s]."""
+        if not cond:
+            self._since.pop(key, None)
+            return False
+        t0 = self._since.setdefault(key, t)
+        return t - t0 >= dur
+
+    def _plan(self, plan: _Plan, t: float, p0, p1, speed: float, yaw1: float | None = None) -> None:
+        """A rest-to-rest segment p0 → p1 from now; the heading continues from the last reference
+        (``_yaw_ref``), turning the short way to ``yaw1`` if given (never a heading step)."""
+        y0 = self._yaw_ref
+        y1 = y0 if yaw1 is None else wrap_toward(y0, yaw1)
+        d = segment_duration(p0, p1, speed)
+        if y1 != y0:
+            d = max(d, abs(y1 - y0) / 0.8)  # turn at <= 0.8 rad/s mean
+        plan.traj, plan.t_end = Shifted(make_segment(p0, p1, d, y0, y1), t), t + d
+        self._yaw_ref = y1
+
+    def _mass(self, est, dt: float) -> float:
+        """Feedforward mass: m_Q + w m_L, w ramping to 1 while the cable is taut — except once
+        the load has been put down (release and after), when it ramps to 0 whatever the cable
+        says (the vehicle holding the cable taut must not lift the load again)."""
+        put_down = self.phase in ("release", "sidestep", "descend", "descend_direct", "touchdown")
+        target = 1.0 if (est is not None and est.taut and not put_down) else 0.0
+        r = dt / self.cfg.taut_ramp_s
+        self._w_taut = min(target, self._w_taut + r) if target > self._w_taut else max(target, self._w_taut - r)
+        return self.m.m_Q + self._w_taut * self.m.m_L
+
+    def _action(self, name: str) -> str | None:
+        if self._pending is None and name not in self._done_actions:
+            self._pending = name
+            return name
+        return None
+
+    # ---- the step ---------------------------------------------------------------------------
+    def step(self, t: float, est, vehicle: VehicleView, mocap_age_s: float) -> Demand:
+        dt = 0.0 if self._t_prev is None else max(0.0, t - self._t_prev)
+        self._t_prev = t
+        c, s = self.cfg, self.safety
+        ph = self.phase
+        if self.exit is not None:
+            return Demand("done", "none")
+        fresh = est is not None and mocap_age_s <= s.mocap_timeout_s
+
+        # vehicle took over (its own failsafe) while we were flying it
+        if ph in AIRBORNE_PHASES and self._done_actions >= {"offboard", "arm"}:
+            if vehicle.link_alive and (not vehicle.offboard or not vehicle.armed):
+                what = f"mode {vehicle.mode}" if vehicle.armed else "disarmed"
+                self.event(t, "vehicle_failsafe", f"the vehicle left offboard control ({what})")
+                self._enter(t, "vehicle_failsafe")
+                ph = self.phase
+        if ph == "vehicle_failsafe" or ph == "autoland":
+            if vehicle.link_alive and not vehicle.armed:
+                self.finish(t, f"{ph}: vehicle landed and disarmed")
+                return Demand("done", "none")
+            if ph == "autoland":
+                return Demand(ph, "none", action=self._action("autoland"))
+            return Demand(ph, "none")
+
+        # mocap lost while airborne
+        if ph in AIRBORNE_PHASES and ph not in ("mocap_lost", "recover") and not fresh:
+            self.event(t, "mocap_lost", f"no complete mocap frame for {mocap_age_s * 1e3:.0f} ms")
+            self._before_lost = ph
+            self._enter(t, "mocap_lost")
+            ph = "mocap_lost"
+        if ph == "mocap_lost":
+            if fresh:
+                self.event(t, "mocap_back", f"after {t - self.t_phase:.2f} s")
+                self._enter(t, "recover")
+                ph = "recover"
+            elif t - self.t_phase >= s.land_after_s:
+                self._autoland(t, f"mocap lost for {t - self.t_phase:.2f} s")
+                return Demand("autoland", "none", action=self._action("autoland"))
+            else:
+                return Demand(ph, "level", mass_ff=self._level_mass())
+        if ph == "recover":
+            # still level while the estimator re-converges on the new frames, then resume the
+            # phase we were in (its reference kept running: a track resumes where it is now)
+            if not fresh:
+                self._enter(t, "mocap_lost")
+                return Demand("mocap_lost", "level", mass_ff=self._level_mass())
+            if t - self.t_phase < c.recover_settle_s:
+                return Demand(ph, "level", mass_ff=self._level_mass())
+            back = self._before_lost
+            self.event(t, "resume", back)
+            self._enter(t, back)
+            if back in SLUNG_PHASES:
+                if not est.taut:
+                    self._enter(t, "slack_hold")
+                    p = _pos(est.p_Q_ned)
+                    self._plan(self._veh_plan, t, p, p, c.climb_speed)
+                    return self._vehicle(t, est, dt, seed="vehicle")
+                if back in ("goto_start", "track", "goto_land"):
+                    return self._start_brake(t, est)
+                return self._slung(t)  # the observer kept running (and its learned biases)
+            ph = back
+
+        if ph == "preflight":
+            if fresh and vehicle.link_alive:
+                d = math.dist(_pos(est.p_L_ned), _pos(est.p_Q_ned))
+                R = est.R_ned_frd.tolist()
+                self._yaw0 = self._yaw_ref = _yaw(R)
+                self.p_L0, self.p_Q0 = _pos(est.p_L_ned), _pos(est.p_Q_ned)
+                if est.taut and vehicle.armed:
+                    self.hover_start = True
+                    self.ground_L_z = self.ground_z_ned  # the arena floor (config), not measured
+                    self.ground_Q_z = self.ground_z_ned - self.landing_gear_m
+                    self.event(t, "preflight", "airborne start: cable taut, vehicle armed")
+                elif d < self.m.cable_length - 0.02 and self.p_L0[2] > self.p_Q0[2]:
+                    self.ground_L_z, self.ground_Q_z = self.p_L0[2], self.p_Q0[2]
+                    self.event(t, "preflight", f"on the ground: load {d:.2f} m from the vehicle, cable slack")
+                else:
+                    if self._held("preflight_bad", True, t, 5.0):
+                        self.finish(t, f"preflight failed: load neither resting (cable slack) nor hanging "
+                                        f"taut (distance {d:.3f} m, cable {self.m.cable_length:.3f} m)")
+                    return Demand(ph, "idle")
+                self._enter(t, "arming")
+            return Demand("preflight", "idle")
+
+        if ph == "arming":
+            if t - self.t_phase < c.stream_before_s:
+                return Demand(ph, "idle")
+            if "offboard" not in self._done_actions:
+                return Demand(ph, "idle", action=self._action("offboard"))
+            if "arm" not in self._done_actions and not vehicle.armed:
+                return Demand(ph, "idle", action=self._action("arm"))
+            if self._pending is not None:
+                return Demand(ph, "idle")
+            self._done_actions.add("arm")
+            if self.hover_start:
+                self._enter(t, "liftoff")
+                self._w_taut = 1.0
+                self._plan(self._veh_plan, t, self.p_Q0, self.p_Q0, c.climb_speed)
+            else:
+                self._enter(t, "takeoff")
+                p = _pos(est.p_Q_ned)
+                top = (p[0], p[1], self.ground_L_z - self.m.cable_length - c.takeoff_lift_m)
+                self._plan(self._veh_plan, t, p, top, c.climb_speed)
+            ph = self.phase
+
+        if ph in SLUNG_PHASES and ph != "lower" and not est.taut:  # lowering ends in slack
+            if self._held("slack", True, t, c.slack_timeout_s):
+                self.event(t, "slack_cable", f"cable slack in {ph}: vehicle-only hold")
+                self._enter(t, "slack_hold")
+                p = _pos(est.p_Q_ned)
+                self._plan(self._veh_plan, t, p, p, c.climb_speed)
+                return self._vehicle(t, est, dt, seed="vehicle")
+        else:
+            self._since.pop("slack", None)
+
+        if ph == "takeoff":
+            off_ground = est.p_L_ned[2] < self.ground_L_z - 0.5 * c.takeoff_lift_m
+            if t >= self._veh_plan.t_end and self._held("lift", off_ground and est.taut, t, c.liftoff_settle_s):
+                return self._start_handover(t, est)
+            if t > self._veh_plan.t_end + c.phase_timeout_s:
+                self.request_land(t, "take-off: the load did not lift off")
+            return self._vehicle(t, est, dt)
+        if ph == "liftoff":
+            if self._held("lift", est.taut, t, c.liftoff_settle_s):
+                return self._start_handover(t, est)
+            return self._vehicle(t, est, dt)
+        if ph == "slack_hold":
+            if t - self.t_phase > 3.0:
+                self.request_land(t, "cable slack for 3 s")
+                return self._vehicle(t, est, dt)
+            if self._held("retaut", est.taut, t, 0.5):
+                self.event(t, "land_request", "cable slack in flight")
+                self._land_requests += 1
+                self._land_reasons.append("cable slack in flight")
+                return self._start_handover(t, est, then="goto_land")
+            return self._vehicle(t, est, dt)
+        if ph == "handover":
+            if t - self.t_phase >= c.handover_s:
+                nxt = getattr(self, "_after_handover", "goto_start")
+                self._enter(t, nxt)
+                p = _pos(est.p_L_ned)
+                if nxt == "goto_start":
+                    r0 = self.traj.sample(0.0)
+                    self._plan(self._load_plan, t, p, _pos(r0.p_ned[0]), c.move_speed, yaw1=float(r0.yaw[0]))
+                else:
+                    self._plan_land(t, p)
+                return self._slung(t)
+            b = smoothstep(min(1.0, (t - self.t_phase) / c.handover_s))
+            return self._blend(t, est, dt, b)
+        if ph == "goto_start":
+            if t >= self._load_plan.t_end:
+                self._enter(t, "track")
+                self.track_t0 = t
+                # the segment ended on the start heading mod 2π; continue on the trajectory's own
+                self._yaw_ref = float(self.traj.sample(0.0).yaw[0])
+                self._load_plan = _Plan(Shifted(self.traj, t), t + self.traj.duration)
+                self.event(t, "track_start", f"{getattr(self.traj, 'kind', '')} for {self.traj.duration:.1f} s")
+            return self._slung(t)
+        if ph == "track":
+            if t >= self._load_plan.t_end:
+                self.track_t1 = t
+                self._yaw_ref = float(self._load_plan.traj.sample(t).yaw[0])
+                self.event(t, "track_end", "")
+                self._enter(t, "goto_land")
+                self._plan_land(t, _pos(self._load_plan.traj.sample(t).p_ned[0]))
+            return self._slung(t)
+        if ph == "goto_land":
+            if t >= self._load_plan.t_end:
+                self._enter(t, "lower")
+                p = _pos(self._load_plan.traj.sample(t).p_ned[0])
+                self._plan(self._load_plan, t, p, (p[0], p[1], self.ground_L_z + 0.03), 0.5 * c.climb_speed)
+            elif t > self._load_plan.t_end + c.phase_timeout_s:
+                self._autoland(t, "landing approach timed out")
+            return self._slung(t)
+        if ph == "brake":
+            if t >= self._veh_plan.t_end + 1.0:
+                self.event(t, "land_request", "after a mocap outage: vehicle-only landing")
+                self._land_requests += 1
+                self._land_reasons.append("mocap outage")
+                self._enter(t, "lower_vehicle")
+                p = _pos(est.p_Q_ned)
+                self._plan(self._veh_plan, t, p, (p[0], p[1], self.ground_L_z - self._release_height()),
+                           0.5 * c.climb_speed)
+            return self._vehicle(t, est, dt)
+        if ph == "lower_vehicle":
+            resting = est.p_L_ned[2] > self.ground_L_z - 0.01 or not est.taut
+            if t >= self._veh_plan.t_end and self._held("rest", resting, t, 0.2):
+                self._enter(t, "sidestep")
+                p = _pos(est.p_Q_ned)
+                self._plan(self._veh_plan, t, p, (est.p_L_ned[0] + c.land_offset_m, est.p_L_ned[1], p[2]),
+                           c.climb_speed)
+            return self._vehicle(t, est, dt)
+        if ph == "lower":
+            resting = est.p_L_ned[2] > self.ground_L_z - 0.01
+            if self._held("rest", resting or not est.taut, t, 0.2):
+                self._enter(t, "release")
+                p = _pos(est.p_Q_ned)
+                self._plan(self._veh_plan, t, p, (p[0], p[1], self.ground_L_z - self._release_height()), c.climb_speed)
+                return self._blend(t, est, dt, 1.0, seed="vehicle")
+            if t > self._load_plan.t_end + c.phase_timeout_s:
+                self._autoland(t, "lowering the load timed out")
+            return self._slung(t)
+        if ph == "release":
+            if t - self.t_phase >= c.release_s and t >= self._veh_plan.t_end:
+                self._enter(t, "sidestep")
+                p = _pos(est.p_Q_ned)
+                self._plan(self._veh_plan, t, p, (self.p_L0[0] + c.land_offset_m, self.p_L0[1], p[2]),
+                           c.climb_speed)
+                return self._vehicle(t, est, dt)
+            return self._blend(t, est, dt, 1.0 - smoothstep(min(1.0, (t - self.t_phase) / c.release_s)))
+        if ph in ("sidestep", "descend_direct"):
+            if ph == "descend_direct" or t >= self._veh_plan.t_end:
+                self._enter(t, "descend")
+                p = _pos(est.p_Q_ned)
+                self._plan(self._veh_plan, t, p, (p[0], p[1], self.ground_Q_z + 0.05), c.climb_speed)
+            return self._vehicle(t, est, dt)
+        if ph == "descend":
+            v = est.v_Q_ned.tolist()
+            down = est.p_Q_ned[2] > self.ground_Q_z - 0.03 and math.hypot(*v) < 0.15
+            if self._held("touch", down, t, c.touchdown_hold_s):
+                self._enter(t, "touchdown")
+                return Demand("touchdown", "idle", action=self._action("disarm"))
+            return self._vehicle(t, est, dt)
+        if ph == "touchdown":
+            if "disarm" in self._done_actions or not vehicle.armed:
+                self.finish(t, "completed" if not self._land_reasons else f"landed early: {self._land_reasons[0]}")
+                return Demand("done", "idle")
+            return Demand(ph, "idle", action=self._action("disarm") if t >= self._retry_at else None)
+        raise AssertionError(f"unhandled phase {ph!r}")
+
+    # ---- phase bodies -----------------------------------------------------------------------
+    def _start_brake(self, t: float, est) -> Demand:
+        """After an outage mid-move: the vehicle-only controller stops the vehicle from where it
+        is, as it moves (`Brake`), with the load's weight in the feedforward, then lowers the load
+        to the ground vehicle-only (``lower_vehicle``), side-steps and lands. Measured (in-process
+        and SITL, circle, 300 ms blackout): handing the state after the level hover back to the
+        slung-load law (resuming the track, braking the load, or a new hand-over) grew the swing
+        until the thrust saturated; the vehicle-only path does not. Left open: why."""
+        from companion.trajectory.segment import Brake
+
+        self._enter(t, "brake")
+        v = est.v_Q_ned.tolist()
+        T = max(1.0, 1.5 * math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2))
+        self._yaw_ref = wrap_toward(self._yaw_ref, _yaw(est.R_ned_frd.tolist()))
+        self._veh_plan = _Plan(Shifted(Brake(_pos(est.p_Q_ned), v, self._yaw_ref, 0.0, T), t), t + T)
+        self._w_taut = 1.0
+        return self._vehicle(t, est, 0.0, seed="vehicle")
+
+    def _level_mass(self) -> float:
+        return self.m.m_T if self._before_lost in SLUNG_PHASES else self.m.m_Q + self._w_taut * self.m.m_L
+
+    def _start_handover(self, t: float, est, then: str = "goto_start") -> Demand:
+        self._after_handover = then
+        self._enter(t, "handover")
+        p = _pos(est.p_L_ned)
+        self._plan(self._load_plan, t, p, p, self.cfg.move_speed)
+        return self._blend(t, est, 0.0, 0.0, seed="slungload")
+
+    def _release_height(self) -> float:
+        """Vehicle height above the resting load [m] from which the side-step keeps the cable
+        slack by 8 cm: sqrt((ℓ − 0.08)² − offset²), at most ℓ − 0.1."""
+        ell, off = self.m.cable_length, self.cfg.land_offset_m
+        r = ell - 0.08
+        h = math.sqrt(r * r - off * off) if r > off else 0.1
+        return max(0.1, min(ell - 0.1, h))
+
+    def _plan_land(self, t: float, p_from) -> None:
+        above = (self.p_L0[0], self.p_L0[1], self.ground_L_z - self.cfg.takeoff_lift_m)
+        if self.hover_start:
+            above = (self.p_L0[0], self.p_L0[1], self.p_L0[2])
+        self._plan(self._load_plan, t, p_from, above, self.cfg.move_speed)
+
+    def _slung(self, t: float, seed: str | None = None) -> Demand:
+        return Demand(self.phase, "slungload", ref_load=self._load_plan.traj, mass_ff=self.m.m_T,
+                      seed=seed)
+
+    def _vehicle(self, t: float, est, dt: float, seed: str | None = None) -> Demand:
+        return Demand(self.phase, "vehicle", ref_vehicle=self._veh_plan.traj, mass_ff=self._mass(est, dt),
+                      seed=seed)
+
+    def _blend(self, t: float, est, dt: float, b: float, seed: str | None = None) -> Demand:
+        return Demand(self.phase, "blend", ref_load=self._load_plan.traj,
+                      ref_vehicle=self._veh_plan.traj, blend=b, mass_ff=self._mass(est, dt), seed=seed)

@@ -1,0 +1,246 @@
+"""`companion sitl`: fly the whole mission through a separate `sim-bridge` process and score it.
+
+  1. start ``sim-bridge run`` (same config files, the profile, ``--start landed``, the chosen
+     autopilot personality, faults, ``--speed``, its own ports), wait for its status line;
+  2. fly `companion.runtime.app.fly` against it exactly as in the arena (zenoh mocap in,
+     MAVLink out), the companion clock scaled by the same speed;
+  3. stop the bridge, read its ground truth (sim_bridge.truthlog) and compute the DESIGN.md §8
+     metrics of the track phase against the reference the companion flew (`truth_metrics`).
+
+If the bridge dies mid-flight the companion stops within the link/mocap timeouts and this
+returns a non-"completed" exit naming the bridge's exit code.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from companion.runtime.metrics import compute_metrics, window_start_for
+
+
+@dataclass(frozen=True, slots=True)
+class SitlOptions:
+    config_paths: tuple[Path, ...] = ()
+    profile: str = "paper-lab"
+    autopilot: str = "px4"
+    link_backend: str = "pymavlink"
+    faults: tuple[str, ...] = ()
+    speed: float = 1.0
+    out_dir: Path = Path("out/sitl")
+    mavlink_remote_port: int = 14540  # the bridge sends here; the companion listens
+    mavlink_bind_port: int = 14580
+    zenoh_port: int = 7447
+    seed: int = 0
+    bridge_params: tuple[str, ...] = ()  # NAME=VALUE autopilot parameter overrides
+    bridge_args: tuple[str, ...] = ()
+    ready_timeout_s: float = 20.0
+    pin_cpus: bool = True  # bridge on one core, companion on the others (as two machines would be)
+
+
+class BridgeProcess:
+    """``sim-bridge run`` as a child process; its stderr goes to ``<out>/bridge.log``."""
+
+    def __init__(self, args: list[str], log_path: Path, *, cpus: set[int] | None = None) -> None:
+        self.log_path = log_path
+        log_path.parent.mkdir(parents=True, exist_ok=True)
+        self._log = log_path.open("w", encoding="utf-8")
+        exe = Path(sys.executable).with_name("sim-bridge")
+        cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "sim_bridge.cli"]
+        self.cmd = cmd + ["run", *args]
+        pin = (lambda: os.sched_setaffinity(0, cpus)) if cpus else None
+        self.proc = subprocess.Popen(self.cmd, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     preexec_fn=pin)
+
+    def wait_ready(self, timeout_s: float) -> str:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            text = self.log_path.read_text(encoding="utf-8", errors="replace")
+            for line in text.splitlines():
+                if line.startswith("sim-bridge:") and "vehicle(s)" in line:
+                    return line
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"sim-bridge exited with code {self.proc.returncode} before it was ready:\n"
+                                   + text[-2000:])
+            time.sleep(0.05)
+        raise RuntimeError(f"sim-bridge not ready after {timeout_s:.0f} s (see {self.log_path})")
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, timeout_s: float = 5.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+
+def bridge_args(o: SitlOptions, truth_dir: Path) -> list[str]:
+    a = ["--profile", o.profile, "--autopilot", o.autopilot, "--start", "landed", "--speed", f"{o.speed:g}",
+         "--truth-dir", str(truth_dir), "--zenoh-listen", f"tcp/127.0.0.1:{o.zenoh_port}",
+         "--mavlink-bind-base", str(o.mavlink_bind_port), "--mavlink-remote-base", str(o.mavlink_remote_port),
+         "--seed", str(o.seed)]
+    for p in o.config_paths:
+        a += ["--config", str(p)]
+    for f in o.faults:
+        a += ["--fault", f]
+    if o.bridge_params:  # autopilot parameters go through the bridge's [bridge] params table
+        path = truth_dir.parent / "bridge-params.toml"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        items = []
+        for p in o.bridge_params:
+            name, sep, value = p.partition("=")
+            if not sep or not name.strip():
+                raise ValueError(f"autopilot parameter: expected NAME=VALUE, got {p!r}")
+            float(value)  # a number, or ValueError naming it below
+            items.append(f"{name.strip()} = {value.strip()}")
+        path.write_text(f"[bridge]\npersonality = \"{o.autopilot}\"\nparams = {{ " + ", ".join(items) + " }\n",
+                        encoding="utf-8")
+        a += ["--config", str(path)]
+    return a + list(o.bridge_args)
+
+
+def truth_metrics(truth: dict, ref_traj, *, t_map_offset: float, track_t0: float, track_t1: float,
+                  kind: str, cable_length: float, control: dict | None) -> dict:
+    """DESIGN.md §8 accuracy metrics of the track phase from the bridge's ground truth.
+
+    ``truth``: sim_bridge.truthlog.read_truth arrays on the bridge's clock; ``t_map_offset``:
+    companion time − bridge time; ``ref_traj``: the trajectory as flown (started at
+    ``track_t0`` companion time); ``control``: the companion log's /control (q_d, psi_att) or
+    None. The RMS window starts ``window_start_for(kind)`` after the track start, as in the sim.
+    """
+    t_loc = np.asarray(truth["t"]) + t_map_offset
+    sel = (t_loc >= track_t0) & (t_loc <= track_t1)
+    if not np.any(sel):
+        return {"load_rmse_m": None, "note": "no ground truth inside the track phase"}
+    t_rel = t_loc[sel] - track_t0
+    refs = [ref_traj.sample(float(t)) for t in t_rel]
+    p_ref = np.array([r.p_ned[0] for r in refs])
+    a_ref = np.array([r.p_ned[2] for r in refs])
+    p_L = np.column_stack([truth["p_L_n"], truth["p_L_e"], truth["p_L_d"]])[sel]
+    p_Q = np.column_stack([truth["p_Q_n"], truth["p_Q_e"], truth["p_Q_d"]])[sel]
+    d = p_L - p_Q
+    q = d / np.linalg.norm(d, axis=1, keepdims=True)
+    quat = np.column_stack([truth["q_w"], truth["q_x"], truth["q_y"], truth["q_z"]])[sel]
+    from companion.geometry.so3 import quat_to_R
+
+    R = np.array([quat_to_R(v) for v in quat]) if len(quat) else np.zeros((0, 3, 3))
+    if control is not None and len(control.get("t", [])):
+        tc = np.asarray(control["t"]) - track_t0
+        qd = np.column_stack([np.interp(t_rel, tc, np.asarray(control["q_d"])[:, i]) for i in range(3)])
+        qd /= np.linalg.norm(qd, axis=1, keepdims=True)
+        psi = np.interp(t_rel, tc, np.asarray(control["psi_att"]))
+    else:
+        qd, psi = q.copy(), np.zeros(len(t_rel))
+    log = {"t": t_rel, "p_L": p_L, "p_L_ref": p_ref, "a_L_ref": a_ref, "p_Q": p_Q, "q": q, "q_d": qd,
+           "psi_att": psi, "R_ned_frd": R, "saturated": np.zeros(len(t_rel), bool)}
+    return compute_metrics(log, window_start_s=window_start_for(kind), cable_length=cable_length)
+
+
+def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
+    """Fly ``cfg`` through a sim-bridge process; returns the metrics dict (``exit``, ``code``)."""
+    from companion.runtime.app import fly, trajectory_of
+    from companion.runtime.clock import ScaledClock
+    from companion.runtime.flightlog_read import read_log
+    from sim_bridge.truthlog import read_truth
+
+    out = Path(opts.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    truth_dir = out / "truth"
+    wall0 = time.perf_counter()
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    split = opts.pin_cpus and len(cpus) >= 2
+    bridge = BridgeProcess(bridge_args(opts, truth_dir), out / "bridge.log", cpus={cpus[0]} if split else None)
+    if split:
+        own = set(cpus)
+        os.sched_setaffinity(0, set(cpus[1:]))
+    try:
+        try:
+            say(bridge.wait_ready(opts.ready_timeout_s))
+        except RuntimeError as exc:
+            return {"exit": f"sim-bridge did not start: {exc}", "code": 6, "wall_s": time.perf_counter() - wall0}
+        clock = ScaledClock(opts.speed)
+        port = opts.mavlink_remote_port
+        url = f"udpin:127.0.0.1:{port}" if opts.link_backend == "pymavlink" else f"udpin://127.0.0.1:{port}"
+        died = []
+
+        def abort():
+            if bridge.alive():
+                return None
+            died.append(bridge.proc.returncode)
+            return f"sim-bridge exited with code {bridge.proc.returncode} mid-flight"
+
+        app = fly(cfg, clock=clock, log_path=out / "flight.mcap", backend=opts.link_backend, url=url, profile=opts.profile,
+                  connect=(f"tcp/127.0.0.1:{opts.zenoh_port}",), on_progress=say, abort=abort)
+    finally:
+        bridge_code = bridge.stop()
+        if split:
+            os.sched_setaffinity(0, own)
+    wall = time.perf_counter() - wall0
+    kind = cfg.trajectory.kind
+    m = {"trajectory": kind, "controller": "slungload", "profile": opts.profile, "seed": opts.seed,
+         "autopilot": opts.autopilot, "link": opts.link_backend, "speed": opts.speed,
+         "window_start_s": window_start_for(kind), "exit": app.exit, "code": app.code,
+         "bridge_exit_code": bridge_code, "wall_s": wall}
+    res = app.result
+    if res is not None:
+        m["counters"], m["timing"] = res.counters, res.timing
+        m["duration_total_s"] = res.t_end
+        m["disturbance_est_n"] = res.delta_hat_frd
+    if app.link_stats is not None:
+        m["link_stats"] = {k: getattr(app.link_stats, k) for k in app.link_stats.__slots__}
+    if app.mocap_stats is not None:
+        m["mocap_stats"] = app.mocap_stats
+    truth_path = truth_dir / "truth0.csv"
+    if res is None or res.track_t0 is None or not truth_path.exists():
+        return m
+    meta, truth = read_truth(truth_path)
+    m["disturbance_true_n"] = meta.get("disturbance_body", meta.get("delta_true_frd"))
+    flog = read_log(out / "flight.mcap")
+    control = flog.get("/control")
+    offset = time_offset(truth_dir, clock, app.mocap_stats)
+    t1 = res.track_t1 if res.track_t1 is not None else res.track_t0
+    m.update(truth_metrics(truth, trajectory_of(cfg), t_map_offset=offset, track_t0=res.track_t0, track_t1=t1,
+                           kind=kind, cable_length=cfg.cable.length, control=control))
+    m["duration_s"] = t1 - res.track_t0
+    m["realtime_factor"] = (float(truth["t"][-1]) if len(truth["t"]) else 0.0) / wall
+    final = {k: truth[k][-1] for k in ("armed", "p_Q_d")} if len(truth["t"]) else {}
+    m["vehicle_final"] = {"armed": bool(final.get("armed", 1)), "mode": str(truth["mode"][-1]) if len(truth["t"]) else "",
+                          "p_Q_d": float(final.get("p_Q_d", math.nan))}
+    if control is not None and len(control.get("t", [])):
+        tn = np.asarray(control["thrust_norm"], float)
+        tt = np.asarray(control["t"], float) - res.track_t0
+        w = (tt >= window_start_for(kind)) & (tt <= t1 - res.track_t0)
+        m["thrust_saturation_fraction"] = float(np.mean(tn[w] >= 0.999)) if np.any(w) else 0.0
+    return m
+
+
+def time_offset(truth_dir: Path, clock, mocap_stats: dict | None) -> float:
+    """Companion time − bridge time. Exact when the bridge logged its clock origin (a
+    ``clock`` event with the monotonic time of its t = 0); else the mocap clock-sync offset."""
+    ev = truth_dir / "truth0.events.csv"
+    if ev.exists():
+        import json
+
+        for line in ev.read_text(encoding="utf-8").splitlines()[1:]:
+            t, kind, detail = line.split(",", 2)
+            if kind == "clock":
+                d = json.loads(detail)
+                d = json.loads(d) if isinstance(d, str) else d
+                return (float(d["monotonic_t0"]) - clock.origin) * clock.scale
+    if mocap_stats and mocap_stats.get("offset_s") is not None:
+        return float(mocap_stats["offset_s"])
+    raise RuntimeError("cannot map the bridge's clock onto the companion's (no clock event, no mocap offset)")

@@ -1,0 +1,126 @@
+"""Point-to-point moves and time-shifted references for the flight sequence.
+
+``make_segment(p0, p1, duration, yaw)``: a straight move from ``p0`` to ``p1`` (NED [m]) that
+starts and ends at rest with derivatives 1..6 zero, flown through the same C^6 time warp as the
+trajectories (``timewarp.py``) with ``blend_time = duration / 2``: the path speed ramps up over
+the first half and down over the second, so tau runs 0 → duration/2 and the line is
+``p(tau) = p0 + (p1 − p0) · tau / (duration/2)``. Peak speed ``2‖p1 − p0‖ / duration``.
+Used for take-off climbs, moves to the trajectory start, the landing approach and descents.
+
+``Shifted(traj, t0)``: ``traj`` started at time ``t0`` of the caller's clock (its
+``sample(t)`` is ``traj.sample(t − t0)`` relabelled with ``t``), so a mission can start a
+trajectory at whatever time the previous phase ended.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from companion.trajectory.reference import RefJet, Trajectory
+from companion.trajectory.timewarp import TimeWarp
+from companion.trajectory.warped import WarpedTrajectory
+
+_Z6 = (0.0,) * 6
+
+
+class LinePath:
+    """``p0 + (p1 − p0) tau / L`` and heading ``yaw0 + (yaw1 − yaw0) tau / L`` [rad] (jets in tau)."""
+
+    __slots__ = ("_p0", "_u", "_yaw0", "_w")
+
+    def __init__(self, p0, p1, length_tau: float, yaw0: float, yaw1: float) -> None:
+        self._p0 = tuple(float(v) for v in p0)
+        self._u = tuple((float(b) - float(a)) / length_tau for a, b in zip(p0, p1))
+        self._yaw0, self._w = float(yaw0), (float(yaw1) - float(yaw0)) / length_tau
+
+    def jet(self, tau: float):
+        p0, u = self._p0, self._u
+        yaw = (self._yaw0 + self._w * tau, self._w) + _Z6[:5]
+        return tuple((p0[i] + u[i] * tau, u[i], 0.0, 0.0, 0.0, 0.0, 0.0) for i in range(3)) + (yaw,)
+
+
+def wrap_toward(yaw_from: float, yaw_to: float) -> float:
+    """``yaw_to`` shifted by a multiple of 2π to within π of ``yaw_from`` (turn the short way)."""
+    return yaw_from + math.remainder(yaw_to - yaw_from, 2.0 * math.pi)
+
+
+def make_segment(p0, p1, duration: float, yaw: float, yaw1: float | None = None) -> WarpedTrajectory:
+    """A rest-to-rest move p0 → p1 [m NED] in ``duration`` [s] (> 0), the heading turning from
+    ``yaw`` to ``yaw1`` [rad] (None: constant) along the same warp, so it too starts and ends at rest."""
+    p0 = np.asarray(p0, float)
+    p1 = np.asarray(p1, float)
+    if p0.shape != (3,) or p1.shape != (3,) or not (np.isfinite(p0).all() and np.isfinite(p1).all()):
+        raise ValueError(f"segment: expected finite 3-vectors p0, p1, got {p0.tolist()}, {p1.tolist()}")
+    if not (math.isfinite(duration) and duration > 0.0):
+        raise ValueError(f"segment duration: expected > 0 s, got {duration!r}")
+    yaw1 = yaw if yaw1 is None else yaw1
+    if not (math.isfinite(yaw) and math.isfinite(yaw1)):
+        raise ValueError(f"segment yaw: expected finite headings [rad], got {yaw!r}, {yaw1!r}")
+    half = 0.5 * duration
+    return WarpedTrajectory("segment", LinePath(p0, p1, half, yaw, yaw1), TimeWarp(duration, half))
+
+
+def segment_duration(p0, p1, speed: float, min_duration: float = 0.5) -> float:
+    """Duration [s] of a segment whose *mean* speed is ``speed`` [m/s] (peak is twice that)."""
+    d = float(np.linalg.norm(np.asarray(p1, float) - np.asarray(p0, float)))
+    return max(min_duration, d / speed)
+
+
+class Shifted:
+    """``traj`` started at ``t0`` [s] of the caller's clock."""
+
+    __slots__ = ("traj", "t0", "duration", "kind")
+
+    def __init__(self, traj: Trajectory, t0: float) -> None:
+        self.traj, self.t0 = traj, float(t0)
+        self.duration = traj.duration
+        self.kind = getattr(traj, "kind", "")
+
+    def sample(self, t: float) -> RefJet:
+        r = self.traj.sample(t - self.t0)
+        return RefJet(t, r.p_ned, r.yaw)
+
+    def end_time(self) -> float:
+        return self.t0 + self.duration
+
+
+class Brake:
+    """A stop from motion: starts at ``p0`` [m NED] moving at ``v0`` [m/s] (heading ``yaw0``
+    turning at ``yaw_rate0`` [rad/s]) and comes to rest after ``duration`` T [s], having covered
+    ``v0 T / 2``. With s = t/T and S = ∫σ the C^6 smoothstep integral (timewarp.py):
+    p(t) = p0 + v0 T β(s), β(s) = s − S(s), so ṗ = v0 (1 − σ(s)) — the velocity starts at v0 and
+    every higher derivative starts and ends at zero. Used after a mocap outage: the reference
+    picks the load up where it is, as it moves, instead of snapping back to a trajectory."""
+
+    __slots__ = ("p0", "v0", "yaw0", "r0", "T", "duration", "kind")
+
+    def __init__(self, p0, v0, yaw0: float, yaw_rate0: float, duration: float) -> None:
+        if not (math.isfinite(duration) and duration > 0.0):
+            raise ValueError(f"brake duration: expected > 0 s, got {duration!r}")
+        self.p0 = tuple(float(v) for v in p0)
+        self.v0 = tuple(float(v) for v in v0)
+        self.yaw0, self.r0 = float(yaw0), float(yaw_rate0)
+        self.T = self.duration = float(duration)
+        self.kind = "brake"
+
+    def _beta(self, t: float) -> tuple[float, ...]:
+        """(β T, β', β''/T, ..., β^(6)/T^5): the time-derivative weights of v0."""
+        from companion.trajectory.timewarp import _s_jet
+
+        T = self.T
+        if t <= 0.0:
+            return (0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        if t >= T:
+            return (0.5 * T, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        s = t / T
+        S = _s_jet(s)  # S, S' = σ, S'' = σ', ..., S^(6)
+        return (T * (s - S[0]), 1.0 - S[1]) + tuple(-S[k] * T ** (1 - k) for k in range(2, 7))
+
+    def sample(self, t: float) -> RefJet:
+        b = self._beta(t)
+        p = [[self.p0[i] + self.v0[i] * b[0] for i in range(3)]]
+        p += [[self.v0[i] * b[k] for i in range(3)] for k in range(1, 7)]
+        yaw = [self.yaw0 + self.r0 * b[0]] + [self.r0 * b[k] for k in range(1, 7)]
+        return RefJet(t, np.array(p), np.array(yaw))
