@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Bootstrap for the two Quickstart commands; needs only python3 >= 3.11 and the package index.
 
-    python3 dev.py sim [companion sim args...]   # the paper-lab Lissajous flight -> out/
+    python3 dev.py sitl [companion sitl args...] # a SITL mission through sim-bridge -> out/sitl/
     python3 dev.py test [pytest args...]         # the test suite
+    python3 dev.py sim [companion sim args...]   # the in-process paper-lab Lissajous -> out/
 
 Creates .venv/ at the repo root if it is missing, (re)installs the project editable with its
 test extra (``pip install -e .[test]``) when the venv is new, pyproject.toml changed since the
@@ -10,8 +11,9 @@ last install (a sha256 stamp in .venv/) or a console script is missing, then run
 from the repo root and exits with its exit code.  Progress lines go to stderr so that the
 command's stdout (e.g. ``--json`` metrics) stays clean.
 
-``sim`` always passes ``--profile paper-lab --trajectory lissajous --baseline --out out`` first; extra
-arguments follow, so ``python3 dev.py sim --profile ideal --json`` overrides the profile.
+``sitl`` passes ``--trajectory lissajous --out out/sitl`` first, ``sim`` passes ``--profile
+paper-lab --trajectory lissajous --baseline --out out``; extra arguments follow, so ``python3
+dev.py sim --profile ideal --json`` overrides the profile.
 """
 
 import hashlib
@@ -25,7 +27,9 @@ ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
 STAMP = VENV / ".slungload-install-stamp"
 SIM_DEFAULTS = ["--profile", "paper-lab", "--trajectory", "lissajous", "--baseline", "--out", "out"]
-USAGE = "usage: python3 dev.py {sim,test} [args...]\n" \
+SITL_DEFAULTS = ["--trajectory", "lissajous", "--out", "out/sitl"]
+USAGE = "usage: python3 dev.py {sitl,test,sim} [args...]\n" \
+        "  sitl  fly the whole mission through a sim-bridge process (companion sitl); args are passed on\n" \
         "  sim   run the in-process closed-loop flight (companion sim); args are passed on\n" \
         "  test  run the test suite (pytest); args are passed on\n"
 
@@ -102,12 +106,14 @@ def main(argv):
         sys.stderr.write(USAGE)
         sys.exit(0 if argv else 2)
     command, args = argv[0], argv[1:]
-    if command not in ("sim", "test"):
+    if command not in ("sim", "sitl", "test"):
         sys.stderr.write(f"dev.py: unknown command {command!r}\n" + USAGE)
         sys.exit(2)
     ensure_installed(ensure_venv())
     if command == "sim":
         run([str(venv_bin("companion")), "sim"] + SIM_DEFAULTS + args)
+    if command == "sitl":
+        run([str(venv_bin("companion")), "sitl"] + SITL_DEFAULTS + args)
     run([str(venv_bin("python")), "-m", "pytest"] + args)
 
 

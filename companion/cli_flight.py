@@ -136,7 +136,8 @@ def cmd_sitl(args) -> int:
     opts = SitlOptions(config_paths=tuple(extra), profile=args.profile, autopilot=args.autopilot,
                        link_backend=args.link, faults=tuple(args.fault), speed=args.speed, out_dir=out,
                        mavlink_remote_port=args.mavlink_port, mavlink_bind_port=args.mavlink_port + 40,
-                       zenoh_port=args.zenoh_port, seed=cfg.sim.seed, bridge_params=tuple(params))
+                       zenoh_port=args.zenoh_port, seed=cfg.sim.seed, bridge_params=tuple(params),
+                       mocap_also=tuple(args.mocap_also))
     quiet = args.json
     say = (lambda m: None) if quiet else _say
     say(f"sitl: {args.profile} / {cfg.trajectory.kind} / {args.autopilot} via {args.link}, speed {args.speed:g}x; "
@@ -230,4 +231,6 @@ def add_commands(sub) -> None:
     s.add_argument("--no-plots", dest="plots", action="store_false")
     s.add_argument("--mavlink-port", type=int, default=14540, help="companion's MAVLink port (bridge sends here)")
     s.add_argument("--zenoh-port", type=int, default=7447, help="bridge's zenoh listen port")
+    s.add_argument("--mocap-also", action="append", default=[], metavar="LOCATOR",
+                   help="also connect the mocap input to this zenoh endpoint (a second publisher)")
     s.set_defaults(func=cmd_sitl)

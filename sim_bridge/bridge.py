@@ -21,6 +21,7 @@ Ground truth goes to a CSV per vehicle (sim_bridge.truthlog) for ``companion sit
 from __future__ import annotations
 
 import gc
+import json
 import logging
 import math
 import time
@@ -168,6 +169,11 @@ class Bridge:
     def run(self) -> dict:
         o = self.opts
         wall0 = time.monotonic()
+        for v in self.vehicles:  # lets `companion sitl` map sim time onto its own clock exactly
+            if v.truth is not None:
+                v.truth.event(self.t, "clock", json.dumps({"monotonic_t0": wall0 - self.t / o.speed if o.speed > 0
+                                                           else wall0, "speed": o.speed}))
+                v.truth.flush()
         behind_max = 0.0
         gc_old = gc.get_threshold()
         gc.collect()

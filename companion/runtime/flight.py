@@ -236,7 +236,7 @@ class Flight:
             d.action_result(t, *res)
         view = self._vehicle_view()
         age = self._mocap_age(t)
-        est = self.est if age <= self.safety.mocap_timeout_s else None
+        est = self.est  # the director judges freshness from the age
         dem = d.step(t, est, view, age)
         if dem.action is not None:
             self.actions.start(dem.action)

@@ -286,11 +286,16 @@ class FlightDirector:
             return Demand(ph, "none")
 
         # mocap lost while airborne
-        if ph in AIRBORNE_PHASES and ph not in ("mocap_lost", "recover") and not fresh:
+        stale = ph in AIRBORNE_PHASES and ph not in ("mocap_lost", "recover") and not fresh
+        # lost = stale on two steps >= 5 ms apart: a loop that was itself held up (the first
+        # frame it sees afterwards is the last one from before) catches up instead of failing safe
+        if stale and (est is None or self._held("stale", True, t, 0.005)):
             self.event(t, "mocap_lost", f"no complete mocap frame for {mocap_age_s * 1e3:.0f} ms")
             self._before_lost = ph
             self._enter(t, "mocap_lost")
             ph = "mocap_lost"
+        elif not stale:
+            self._since.pop("stale", None)
         if ph == "mocap_lost":
             if fresh:
                 self.event(t, "mocap_back", f"after {t - self.t_phase:.2f} s")

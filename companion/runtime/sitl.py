@@ -44,6 +44,7 @@ class SitlOptions:
     bridge_args: tuple[str, ...] = ()
     ready_timeout_s: float = 20.0
     pin_cpus: bool = True  # bridge on one core, companion on the others (as two machines would be)
+    mocap_also: tuple[str, ...] = ()  # further zenoh endpoints the companion connects to
 
 
 class BridgeProcess:
@@ -59,6 +60,7 @@ class BridgeProcess:
         pin = (lambda: os.sched_setaffinity(0, cpus)) if cpus else None
         self.proc = subprocess.Popen(self.cmd, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                      preexec_fn=pin)
+        log_path.with_name("bridge.pid").write_text(str(self.proc.pid), encoding="utf-8")
 
     def wait_ready(self, timeout_s: float) -> str:
         deadline = time.monotonic() + timeout_s
@@ -184,7 +186,7 @@ def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
             return f"sim-bridge exited with code {bridge.proc.returncode} mid-flight"
 
         app = fly(cfg, clock=clock, log_path=out / "flight.mcap", backend=opts.link_backend, url=url, profile=opts.profile,
-                  connect=(f"tcp/127.0.0.1:{opts.zenoh_port}",), on_progress=say, abort=abort)
+                  connect=(f"tcp/127.0.0.1:{opts.zenoh_port}", *opts.mocap_also), on_progress=say, abort=abort)
     finally:
         bridge_code = bridge.stop()
         if split:

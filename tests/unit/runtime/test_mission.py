@@ -114,11 +114,14 @@ def test_mocap_lost_levels_then_autolands_after_land_after_s():
     r = Run(duration=20.0)
     r.to_track()
     t_lost = r.t
-    dem = r.step(None, age=0.2)
+    old = hanging(r.t)
+    dem = r.step(old, age=0.2)
+    assert r.d.phase == "track"  # one late step: the loop may have been held up, not the mocap
+    dem = r.step(old, age=0.21)
     assert r.d.phase == "mocap_lost" and dem.mode == "level" and dem.mass_ff == pytest.approx(MODEL.m_T)
     while r.d.phase == "mocap_lost":
         r.step(None, age=0.2 + r.t - t_lost)
-    assert r.d.phase == "autoland" and r.t - t_lost == pytest.approx(1.0, abs=0.02)
+    assert r.d.phase == "autoland" and r.t - t_lost == pytest.approx(1.0 + 2 * DT, abs=0.015)  # confirm step
     assert r.actions[-1] == "autoland"
     r.step(None, view=OFF, age=5.0)
     assert r.d.exit.startswith("autoland")
