@@ -319,7 +319,10 @@ class Flight:
         plus the vertical part of the learned disturbance (an attitude setpoint: without mocap
         the companion cannot close the attitude loop; the autopilot's own estimator can)."""
         e = self.est
-        yaw = 0.0 if e is None else math.atan2(float(e.R_ned_frd[1, 0]), float(e.R_ned_frd[0, 0]))
+        if dem.ref_load is not None:
+            yaw = float(dem.ref_load.sample(t).yaw[0])
+        else:
+            yaw = 0.0 if e is None else math.atan2(float(e.R_ned_frd[1, 0]), float(e.R_ned_frd[0, 0]))
         q = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
         thrust = dem.mass_ff * G + float(self.slung.delta_hat_frd[2] if self.observer_on else 0.0)
         thrust = min(self.safety.thrust_max_n, max(self.safety.thrust_min_n, thrust))

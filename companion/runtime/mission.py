@@ -305,15 +305,15 @@ class FlightDirector:
                 self._autoland(t, f"mocap lost for {t - self.t_phase:.2f} s")
                 return Demand("autoland", "none", action=self._action("autoland"))
             else:
-                return Demand(ph, "level", mass_ff=self._level_mass())
+                return self._level(ph)
         if ph == "recover":
             # still level while the estimator re-converges on the new frames, then resume the
             # phase we were in (its reference kept running: a track resumes where it is now)
             if not fresh:
                 self._enter(t, "mocap_lost")
-                return Demand("mocap_lost", "level", mass_ff=self._level_mass())
+                return self._level("mocap_lost")
             if t - self.t_phase < c.recover_settle_s:
-                return Demand(ph, "level", mass_ff=self._level_mass())
+                return self._level(ph)
             back = self._before_lost
             self.event(t, "resume", back)
             self._enter(t, back)
@@ -513,6 +513,12 @@ class FlightDirector:
         self._veh_plan = _Plan(Shifted(Brake(_pos(est.p_Q_ned), v, self._yaw_ref, 0.0, T), t), t + T)
         self._w_taut = 1.0
         return self._vehicle(t, est, 0.0, seed="vehicle")
+
+    def _level(self, phase: str) -> Demand:
+        """Level at hover thrust; the heading follows the interrupted reference (so that a
+        tangent-heading trajectory has no yaw error to recover from afterwards)."""
+        ref = self._load_plan.traj if self._before_lost in SLUNG_PHASES else None
+        return Demand(phase, "level", ref_load=ref, mass_ff=self._level_mass())
 
     def _level_mass(self) -> float:
         return self.m.m_T if self._before_lost in SLUNG_PHASES else self.m.m_Q + self._w_taut * self.m.m_L
