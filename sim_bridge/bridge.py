@@ -177,6 +177,7 @@ class Bridge:
         behind_max = 0.0
         gc_old = gc.get_threshold()
         gc.collect()
+        gc.freeze()  # the startup heap is never scanned again: no long full collections mid-flight
         gc.set_threshold(100_000, gc_old[1], gc_old[2])  # no collector pauses mid-flight (see companion.runtime.gcmode)
         try:
             while not self._stop and self.t < o.duration:
@@ -196,6 +197,7 @@ class Bridge:
                         behind_max = lag
         finally:
             gc.set_threshold(*gc_old)
+            gc.unfreeze()
             self.close()
         return {"sim_time_s": self.t, "wall_s": time.monotonic() - wall0, "behind_max_s": behind_max,
                 "vehicles": [self._summary(v) for v in self.vehicles]}

@@ -17,10 +17,15 @@ LOOP_GEN0_THRESHOLD = 100_000
 
 @contextlib.contextmanager
 def loop_gc():
+    """Collect once, freeze everything that exists (``gc.freeze``: the startup heap — modules,
+    zenoh/MAVSDK/pymavlink objects — is never scanned again, so a rare full collection stays
+    short instead of stalling the loop for tens of milliseconds), raise the gen-0 threshold."""
     old = gc.get_threshold()
     gc.collect()
+    gc.freeze()
     gc.set_threshold(LOOP_GEN0_THRESHOLD, old[1], old[2])
     try:
         yield
     finally:
         gc.set_threshold(*old)
+        gc.unfreeze()

@@ -46,6 +46,12 @@ def sitl(tmp_path: Path, i: int, *args: str, timeout: float = 240.0) -> tuple[di
     return json.loads(lines[-1]), p
 
 
+def speed_scaled_freshness(tmp_path: Path) -> str:
+    p = tmp_path / "freshness.toml"
+    p.write_text(f"[safety]\nmocap_timeout_s = {0.1 * SPEED!r}\n[mocap]\nmax_age = {0.05 * SPEED!r}\n")
+    return str(p)
+
+
 def landed_and_disarmed(m: dict) -> None:
     vf = m["vehicle_final"]
     assert not vf["armed"], m
@@ -60,7 +66,7 @@ CASES = [("px4", "pymavlink"), ("px4", "mavsdk"), ("ardupilot", "pymavlink")]
 def test_mission_from_the_ground_meets_the_accuracy_bar(tmp_path, autopilot, link, traj):
     i = CASES.index((autopilot, link)) * 2 + (traj == "lissajous")
     m, p = sitl(tmp_path, i, "--trajectory", traj, "--autopilot", autopilot, "--link", link,
-                "--duration", str(DUR[traj]))
+                "--duration", str(DUR[traj]), "--config", speed_scaled_freshness(tmp_path))
     assert m["exit"] == "completed", (m["exit"], p.stderr[-3000:])
     assert m["load_rmse_m"] <= BAR[traj], m["load_rmse_m"]
     landed_and_disarmed(m)
