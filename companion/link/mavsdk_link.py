@@ -48,6 +48,7 @@ from companion.link.vehicle_state import MAX_TEXTS
 log = logging.getLogger("companion.link")
 _mlog = logging.getLogger("companion.link.mavsdk")
 STREAM_MIN_S = 1.2
+WATCHDOG_S = 0.8                         # [s] no submit() this long with offboard on -> stop MAVSDK's resend
 _DEG = 180.0 / math.pi
 # MAVSDK Telemetry.FlightMode -> normalized name (`companion.link.modes`)
 _FLIGHT_MODES = {0: "unknown", 1: "ready", 2: "takeoff", 3: "hold", 4: "mission", 5: "rtl",
@@ -103,6 +104,8 @@ class MavsdkLink:
         self._stream_t0 = math.inf
         self._AttitudeRate = None
         self._cache: dict[str, object] = {}      # telemetry written by MAVSDK's callbacks
+        self._offboard_on = False
+        self.watchdog_trips = 0
 
     # ------------------------------------------------------------------ connect / close
 
@@ -155,7 +158,33 @@ class MavsdkLink:
             log.info("link (mavsdk): sending as sysid %d (MAVSDK needs the id before it sees "
                      "the vehicle %d; set source_system to match)", src, self._info.sysid)
         log.info("link (mavsdk): connected to %s sysid %d on %s", ap, self._info.sysid, url)
+        threading.Thread(target=self._watchdog, name="mavsdk-watchdog", daemon=True).start()
         return self._info
+
+    def _watchdog(self) -> None:
+        """MAVSDK's Offboard plugin resends the last setpoint every 50 ms by itself, so a
+        companion loop that hangs would never trip PX4's offboard-loss failsafe
+        (COM_OF_LOSS_T). If offboard is on and no submit() came for ``WATCHDOG_S`` (companion
+        clock) while the vehicle is still in OFFBOARD, stop the plugin (MAVSDK then puts PX4 in
+        Hold), as PX4's own offboard-loss failsafe would have. A mode the vehicle is in for
+        another reason (LAND) is left alone."""
+        while not self._closed:
+            time.sleep(0.05)
+            if not self._offboard_on:
+                continue
+            with self._lock:
+                idle = self._clock() - self._model.last_set
+            if idle > WATCHDOG_S:
+                self._offboard_on = False
+                if self._mode() != "offboard":  # e.g. LAND by the companion or a failsafe: leave it
+                    continue
+                self.watchdog_trips += 1
+                log.error("link (mavsdk): no setpoint from the companion for %.2f s: stopping MAVSDK's "
+                          "offboard resend so the vehicle's offboard-loss failsafe can act", idle)
+                try:
+                    self._offboard.stop()
+                except Exception as e:  # noqa: BLE001 - the failsafe goal is met either way
+                    log.warning("link (mavsdk): offboard.stop() failed: %r", e)
 
     def _find_system(self, timeout_s: float):
         want = self.cfg.target_system
@@ -356,6 +385,7 @@ class MavsdkLink:
                                 f"{STREAM_MIN_S:g} s, then retry")
         self._call("start_offboard", self._offboard.start)
         self._verify_mode("offboard", "start_offboard")
+        self._offboard_on = True
 
     def set_mode(self, name: str) -> None:
         """"hold" (Action.hold), "land" (Action.land), "offboard"/"external" (start_offboard)."""

@@ -36,20 +36,18 @@ from companion.config import Config
 from companion.control.quad_only import QuadOnlyController
 from companion.control.slungload import SlungLoadController
 from companion.estimation.estimator import StateEstimator
-from companion.geometry.so3 import R_to_quat as _quat_from_R
 from companion.estimation.observer import ModelObserver, ObserverParams
 from companion.estimation.types import BadSampleError
 from companion.runtime.gcmode import loop_gc
 from companion.runtime.mission import FlightDirector, MissionConfig, SafetyConfig, VehicleView
+from companion.runtime.recorder import FlightRecorder
+from companion.geometry.so3 import R_to_quat
 from companion.runtime.sim import estimate_control_state, predicted_control_state, slungload_gains, vehicle_model
 from companion.runtime.timing import TimingStats
 
 log = logging.getLogger("companion.flight")
 SWITCH_INTERVAL_S = 0.0005
 G = 9.81
-
-
-_LANDED = {"undefined": 0, "on_ground": 1, "in_air": 2, "takeoff": 3, "landing": 4}  # MAV_LANDED_STATE
 
 
 class VehicleLost(RuntimeError):
@@ -159,7 +157,8 @@ class Flight:
         self._abort = abort
         from companion.link.thrust import ThrustCurve
 
-        self._curve = ThrustCurve.from_config(cfg)
+        self.rec = FlightRecorder(flightlog, ThrustCurve.from_config(cfg),
+                                  frame_bytes=64 if cfg.link.signing_key_file else 51)
         self._last_phase = ""
 
     # ---- control from other threads (signal handlers) -----------------------------------------
@@ -284,7 +283,7 @@ class Flight:
         I = np.array(self.vctrl.integral_ned)
         delta_ned = self.model.m_T * self.cfg.quad_only.k_i * I
         self.slung.reset(R.T @ delta_ned)
-        quat = _quat_from_R(R)
+        quat = R_to_quat(R)
         self.observer.reset(e.t, e.p_L_ned, e.v_L_ned, e.q, e.omega_L, quat, e.omega_frd, self._last_thrust)
         self.observer_on = True
 
@@ -372,58 +371,17 @@ class Flight:
 
     # ---- logging ----------------------------------------------------------------------------
     def _log_events(self) -> None:
-        if self.flog is None:
-            return
-        ev = self.director.events
-        i = getattr(self, "_ev_logged", 0)
-        for (t, kind, text) in ev[i:]:
-            self.flog.write("/event", t, {"t": t, "kind": kind, "text": text})
-        self._ev_logged = len(ev)
+        self.rec.events(self.director.events)
 
     def _log(self, t, dem, est, out, w, thrust_n, sent, compute, a2s) -> None:
         self._log_events()
-        f = self.flog
-        if f is None:
-            return
-        if est is not None:
-            f.write("/state", t, {
-                "t": t, "phase": dem.phase, "p_L_ned": est.p_L_ned.tolist(), "v_L_ned": est.v_L_ned.tolist(),
-                "p_Q_ned": est.p_Q_ned.tolist(), "v_Q_ned": est.v_Q_ned.tolist(), "q": est.q.tolist(),
-                "omega_L": est.omega_L.tolist(), "quat_ned_frd": _quat_from_R(est.R_ned_frd).tolist(),
-                "omega_frd": est.omega_frd.tolist()})
-        if dem.ref_load is not None:
-            r = dem.ref_load.sample(t)
-            f.write("/reference", t, {"t": t, "p_L_ref_ned": r.p_ned[0].tolist(), "v_L_ref_ned": r.p_ned[1].tolist(),
-                                      "a_L_ref_ned": r.p_ned[2].tolist(), "yaw_ref": float(r.yaw[0])})
-        if out is not None:
-            f.write("/control", t, {
-                "t": t, "phase": dem.phase, "controller": dem.mode, "thrust_n": thrust_n,
-                "thrust_norm": self._norm(thrust_n), "omega_cmd_frd": list(w), "omega_d_frd": out.omega_d_frd.tolist(), "q_d": out.q_d.tolist(),
-                "R_d_quat": _quat_from_R(out.R_d_ned_frd).tolist(), "delta_hat_frd": out.delta_hat_frd.tolist(),
-                "psi_att": float(out.psi_att), "e_x": out.e_x.tolist(), "e_q": out.e_q.tolist(),
-                "taut": bool(est.taut) if est is not None else False})
-        f.write("/timing", t, {"t": t, "compute_s": compute, "arrival_to_send_s": a2s,
-                               "period_s": self.timing.last_period, "overrun": compute > self.dt_ctrl,
-                               "frame_age_s": self._mocap_age(t) if self._last_frame_t is not None else None})
-        f.write("/setpoint", t, {"t": t, "seq": self.counters["steps"], "omega_frd": list(w),
-                                 "thrust_norm": self._norm(thrust_n),
-                                 "sent": bool(sent), "bytes": 51 if sent else 0})
+        self.rec.step(t, dem, est, out, w, thrust_n, sent, seq=self.counters["steps"], compute_s=compute, a2s=a2s,
+                      period_s=self.timing.last_period, overrun=compute > self.dt_ctrl,
+                      frame_age_s=self._mocap_age(t) if self._last_frame_t is not None else None)
         if self.counters["steps"] % 10 == 0:
-            self._flush_vehicle(t)
-
-    def _norm(self, thrust_n: float) -> float:
-        return float(self._curve.to_norm(thrust_n))
+            self.rec.vehicle(t, self.link.status())
 
     def flush_log(self) -> None:
         """Write what the log still lacks (events, the last vehicle record)."""
-        self._flush_vehicle(self.clock())
-
-    def _flush_vehicle(self, t: float) -> None:
-        if self.flog is None:
-            return
-        st = self.link.status()
-        self.flog.write("/vehicle", t, {"t": t, "armed": bool(st.armed), "mode": str(st.mode),
-                                        "landed_state": _LANDED.get(str(st.landed_state), 0),
-                                        "battery_v": float(getattr(st, "battery_v", 0.0) or 0.0),
-                                        "link_alive": bool(st.link_alive)})
+        self.rec.vehicle(self.clock(), self.link.status())
         self._log_events()

@@ -118,3 +118,22 @@ def test_that_mavsdk_refuses_ardupilot_and_names_the_pymavlink_backend():
     finally:
         link.close()
         v.stop()
+
+
+def test_that_a_hung_companion_does_not_hide_behind_mavsdks_resends(px4):
+    """MAVSDK repeats the last setpoint on its own; if submit() stops (a hung loop) the link's
+    watchdog stops that stream so the vehicle leaves OFFBOARD, as PX4's offboard loss would."""
+    v, link, relay = px4
+    link.connect(5.0)
+    stream(link, 1.3, 0.0)
+    link.arm()
+    link.start_offboard()
+    stream(link, 1.0, hover_n(v) * 1.15)
+    assert v.ap.mode_name == "OFFBOARD"
+    t0 = time.monotonic()
+    assert wait_for(lambda: v.ap.mode_name != "OFFBOARD", 3.0), v.ap.mode_name
+    waited = time.monotonic() - t0
+    assert link.watchdog_trips == 1
+    assert 0.7 < waited < 1.6, waited  # the 0.8 s watchdog, not PX4's own loss timer
+    assert v.ap.armed  # hold, not a disarm
+    link.kill()

@@ -1,0 +1,264 @@
+"""The config sections: one frozen dataclass per TOML section, the schema of each key in its
+field metadata (companion.config_spec); defaults live only in configs/default.toml."""
+
+import dataclasses
+import difflib
+import math
+import numbers
+import re
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, ClassVar
+
+import numpy as np
+
+from companion.config_spec import (_POS, _NONNEG, _FRAC, _G, _SPEC, _OVERRIDES, ConfigError, Spec, _spec, _num, _vec, _enum, _str, _table, _Invalid, _is_real, _got, _check_number, _coerce, _key, _fmt, _to_plain, _entry_key, _Section, _section)  # noqa: F401
+
+# --------------------------------------------------------------------------- sections
+@_section("vehicle")
+class VehicleConfig(_Section):
+    """Quadrotor (m_Q, J, geometry, actuators)."""
+    mass: float = _num("kg", _POS)
+    inertia: np.ndarray = _vec("kg m^2", _POS)  # diag(J), FRD
+    arm_length: float = _num("m", _POS)
+    max_thrust: float = _num("N", _POS)  # total, all motors at full throttle
+    motor_time_constant: float = _num("s", "[0, 1]")  # 0 = ideal motors
+    thrust_curve: str = _enum("linear", "quadratic")
+    hover_throttle: float = _num("", _FRAC)  # 0 = derive from max_thrust
+    yaw_moment_coeff: float = _num("m", _NONNEG)
+    drag_coeff: float = _num("N/(m/s)^2", _NONNEG)
+
+
+@_section("load")
+class LoadConfig(_Section):
+    """Point-mass load (m_L)."""
+    mass: float = _num("kg", _POS)
+    drag_coeff: float = _num("N/(m/s)^2", _NONNEG)
+
+
+@_section("cable")
+class CableConfig(_Section):
+    """Massless cable of length l."""
+    length: float = _num("m", _POS)
+
+
+@_section("gains")
+class GainsConfig(_Section):
+    """Slung-load controller gains (seed paper symbols)."""
+    k_x: float = _num("1/s^2", _POS)
+    k_v: float = _num("1/s", _POS)
+    k_q: float = _num("1/s^2", _POS)
+    k_omega: float = _num("1/s", _POS)
+    k_R: float = _num("1/s", _POS)
+    k_omega_b: float = _num("1/s", _POS)
+    p: float = _num("", "(1, 2)")
+    lambda_: np.ndarray = _vec("", _POS, distinct=True, key="lambda")
+    g_I: float = _num("N/m", _NONNEG)
+    k_xI: float = _num("1/s", _NONNEG)
+    k_qI: float = _num("1/s", _NONNEG)
+    delta_max: float = _num("N", _NONNEG)
+    force_floor: float = _num("N", _POS)
+    delta_gate_x: float = _num("m", _NONNEG)  # 0 = no gate
+    delta_gate_v: float = _num("m/s", _NONNEG)
+    delta_gate_q: float = _num("rad", _NONNEG)  # 0 = no gate
+    delta_gate_omega: float = _num("rad/s", _NONNEG)
+
+
+@_section("quad_only")
+class QuadOnlyConfig(_Section):
+    """Geometric position controller of the vehicle alone (baseline)."""
+    k_x: float = _num("1/s^2", _POS)
+    k_v: float = _num("1/s", _POS)
+    k_R: float = _num("1/s", _POS)
+    k_omega_b: float = _num("1/s", _POS)
+    k_i: float = _num("1/s^3", _NONNEG)
+    i_max: float = _num("m s", _NONNEG)
+
+
+@_section("trajectory")
+class TrajectoryConfig(_Section):
+    """Load reference trajectory."""
+    kind: str = _enum("lissajous", "circle", "hover")
+    a: float = _num("m", _NONNEG)
+    b: float = _num("rad/s", _NONNEG)
+    radius: float = _num("m", _NONNEG)
+    omega: float = _num("rad/s", _NONNEG)
+    altitude: float = _num("m", _POS)  # of the load, above the NED origin (z_ned = -altitude)
+    heading: float | str = _spec("float_or_enum", "deg", "[-360, 360]",
+                                 choices=("tangent",))
+    duration: float = _num("s", _POS)
+    blend_time: float = _num("s", _NONNEG)
+
+
+@_section("impairments")
+class ImpairmentsConfig(_Section):
+    """Sensing, link, actuation and environment impairments of the simulated world."""
+    mocap_rate: float = _num("Hz", _POS)
+    mocap_pos_noise: float = _num("m", _NONNEG)
+    mocap_att_noise_deg: float = _num("deg", _NONNEG)
+    mocap_latency: float = _num("s", _NONNEG)
+    mocap_latency_jitter: float = _num("s", _NONNEG)
+    mocap_drop: float = _num("", _FRAC)
+    link_rate: float = _num("Hz", _NONNEG)  # 0 = every control step
+    link_latency: float = _num("s", _NONNEG)
+    link_latency_jitter: float = _num("s", _NONNEG)
+    link_loss: float = _num("", _FRAC)
+    thrust_gain: float = _num("", "(0, 2]")
+    battery_sag: float = _num("", _FRAC)  # thrust fraction lost per 120 s
+    disturbance_body: np.ndarray = _vec("N")  # FRD
+    attachment_offset: np.ndarray = _vec("m")  # FRD, from the CoM
+    wind: np.ndarray = _vec("m/s")  # NED
+
+
+@_section("autopilot")
+class AutopilotConfig(_Section):
+    """Emulated autopilot body-rate PID (units set by the plant's rate loop)."""
+    rate_kp: np.ndarray = _vec("", _NONNEG)
+    rate_ki: np.ndarray = _vec("", _NONNEG)
+    rate_kd: np.ndarray = _vec("", _NONNEG)
+    rate_i_limit: float = _num("", _NONNEG)
+    idle_throttle: float = _num("", _FRAC)  # armed motors' floor; disarmed they stop
+
+
+@_section("sim")
+class SimConfig(_Section):
+    """In-process simulation."""
+    control_rate: float = _num("Hz", _POS)
+    plant_rate: float = _num("Hz", _POS)
+    control_law: str = _enum("rate", "torque")
+    integrator: str = _enum("rk4", "rk2")
+    mocap_triggered: bool = _spec("bool")
+    start: str = _enum("offset", "hover")
+    start_load_offset: float = _num("m", _NONNEG)
+    start_tilt_deg: float = _num("deg", "[0, 90)")
+    start_cable_deg: float = _num("deg", "[0, 90)")
+    seed: int = _spec("int", rng=_NONNEG)
+
+
+@_section("estimation")
+class EstimationConfig(_Section):
+    """State estimation from mocap samples."""
+    source: str = _enum("truth", "mocap")
+    vel_filter: str = _enum("kalman", "lowpass")
+    lowpass_cutoff_hz: float = _num("Hz", _POS)
+    accel_sigma: float = _num("m/s^2", _POS)
+
+
+@_section("prediction")
+class PredictionConfig(_Section):
+    """Forward prediction over the known latencies."""
+    enabled: bool = _spec("bool")
+    horizon_extra: float = _num("s", _NONNEG)
+    tau_omega: float = _num("s", _NONNEG)  # rate-loop stand-in
+    alpha: float = _num("", "(0, 1]")
+    beta: float = _num("", "[0, 1)")
+    gamma: float = _num("", "[0, 1)")
+    substep: float = _num("s", "(0, 0.02]")
+
+
+@_section("world")
+class WorldConfig(_Section):
+    """Ground plane and contact of the simulated world."""
+    ground: bool = _spec("bool")
+    ground_z_ned: float = _num("m", "(-inf, inf)")
+    ground_friction: float = _num("", _NONNEG)
+    landing_gear_height: float = _num("m", _NONNEG)
+    cable_restitution: float = _num("", "[0, 1)")
+
+
+_LOOPBACK = r"(127\.0\.0\.1|localhost|\[::1\])"
+_HOSTPORT = r"(udp://)?([A-Za-z0-9.\-]+|\[[0-9A-Fa-f:]+\]):[0-9]{1,5}"
+
+
+@_section("bridge")
+class BridgeConfig(_Section):
+    """`sim-bridge run`: the emulated autopilot, its MAVLink endpoint and the zenoh session
+    (command-line flags override these). Parameter names and stream names are checked
+    against the personality's tables (`_check_bridge`)."""
+    personality: str = _enum("px4", "ardupilot")
+    start: str = _enum("hover", "landed")
+    vehicles: int = _spec("int", rng="[1, 100]")
+    namespace: str = _str(r"[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*",
+                          "key-expression chunks of [A-Za-z0-9_-] joined by '/'")
+    zenoh_listen: str = _str(r"(tcp|udp)/" + _LOOPBACK + r":[0-9]{1,5}",
+                             "a loopback zenoh locator 'tcp/127.0.0.1:PORT'")
+    mavlink_bind: str = _str(_HOSTPORT, "a UDP address 'host:port'")
+    mavlink_remote: str = _str(f"({_HOSTPORT})?", "a UDP address 'host:port' or ''")
+    link_scope: str = _enum("setpoints", "all")
+    params: Mapping[str, float] = _table("", "(-inf, inf)", r"[A-Z][A-Z0-9_]{0,15}",
+                                         "autopilot parameters NAME")
+    telemetry_rates: Mapping[str, float] = _table("Hz", "[0, inf)", r"[A-Z][A-Z0-9_]*",
+                                                  "MAVLink stream names MESSAGE")
+
+
+_URL = r"(udpin|udpout|udp|tcp|tcpin):[^\s]+|serial:[^\s]+|/dev/[^\s]+|(udpin|udp|tcpout|tcp|serial)://[^\s]+"
+
+
+@_section("link")
+class LinkSection(_Section):
+    """The companion's MAVLink link (companion.link.LinkConfig; DESIGN.md §6)."""
+    backend: str = _enum("pymavlink", "mavsdk")
+    url: str = _str(_URL, "a MAVLink URL like 'udpin:127.0.0.1:14540', 'tcp:127.0.0.1:5760' or '/dev/ttyUSB0'")
+    baud: int = _spec("int", rng="[1, 10000000]")
+    rate_hz: float = _num("Hz", "(0, 500]")
+    latency: float = _num("s", "[0, 1]")
+    budget_bytes_s: float = _num("B/s", "(0, inf)")
+    signing_key_file: str = _str(r".*", "a path to a file of 64 hex digits, or '' (no signing)")
+    command_timeout: float = _num("s", "(0, 60]")
+    command_retries: int = _spec("int", rng="[0, 20]")
+    source_system: int = _spec("int", rng="[0, 255]")
+    target_system: int = _spec("int", rng="[0, 255]")
+
+
+@_section("mocap")
+class MocapSection(_Section):
+    """Mocap input over zenoh (companion.mocap.input.MocapInputConfig; DESIGN.md §6)."""
+    frame: str = _enum("enu", "ned")
+    quad_body: str = _str(r"[A-Za-z0-9_\-]+", "a body name of [A-Za-z0-9_-]")
+    load_body: str = _str(r"[A-Za-z0-9_\-]+", "a body name of [A-Za-z0-9_-]")
+    namespace: str = _str(r"[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*", "key-expression chunks joined by '/'")
+    connect: str = _str(r"(tcp|udp)/[^\s,]+:[0-9]{1,5}(,(tcp|udp)/[^\s,]+:[0-9]{1,5})*",
+                        "zenoh endpoints 'tcp/HOST:PORT', comma-separated")
+    mode: str = _enum("peer", "client", "router")
+    allow_remote: bool = _spec("bool")
+    max_age: float = _num("s", "(0, 1]")
+    max_speed: float = _num("m/s", "(0, inf)")
+    jump_margin: float = _num("m", "[0, inf)")
+    latency_min: float = _num("s", "[0, 0.5)")
+
+
+@_section("mission")
+class MissionSection(_Section):
+    """Flight sequence (companion.runtime.mission.MissionConfig)."""
+    stream_before_s: float = _num("s", "[0, 10]")
+    takeoff_lift_m: float = _num("m", "[0.02, 1]")
+    climb_speed: float = _num("m/s", "(0, 2]")
+    move_speed: float = _num("m/s", "(0, 3]")
+    taut_ramp_s: float = _num("s", "(0, 5]")
+    liftoff_settle_s: float = _num("s", "[0, 10]")
+    handover_s: float = _num("s", "(0, 10]")
+    release_s: float = _num("s", "(0, 10]")
+    land_offset_m: float = _num("m", "[0, 5]")
+    touchdown_hold_s: float = _num("s", "[0, 10]")
+    recover_settle_s: float = _num("s", "[0, 5]")
+    slack_timeout_s: float = _num("s", "[0, 5]")
+    phase_timeout_s: float = _num("s", "(0, 600]")
+
+
+@_section("safety")
+class SafetySection(_Section):
+    """Failsafes and limits (companion.runtime.mission.SafetyConfig)."""
+    mocap_timeout_s: float = _num("s", "(0, 5]")
+    land_after_s: float = _num("s", "[0, 60]")
+    link_timeout_s: float = _num("s", "(0, 60]")
+    vehicle_lost_s: float = _num("s", "(0, 60]")
+    fence_min_ned: tuple[float, float, float] = _vec("m")
+    fence_max_ned: tuple[float, float, float] = _vec("m")
+    fence_margin_m: float = _num("m", "[0, inf)")
+    max_tilt_deg: float = _num("deg", "(0, 90)")
+    max_rate_rad_s: float = _num("rad/s", "(0, 20]")
+    thrust_min_n: float = _num("N", "[0, inf)")
+    thrust_max_n: float = _num("N", "(0, inf)")

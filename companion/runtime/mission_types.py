@@ -1,0 +1,85 @@
+"""What the flight director (companion.runtime.mission) takes and returns: its parameters
+(`MissionConfig`, `SafetyConfig`, from the [mission] and [safety] config sections), what the
+vehicle reports (`VehicleView`) and what flies each step (`Demand`); and the phase groups."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from companion.trajectory.reference import Trajectory
+
+SLUNG_PHASES = ("handover", "goto_start", "track", "goto_land", "lower")
+VEHICLE_PHASES = ("takeoff", "liftoff", "release", "sidestep", "descend", "slack_hold", "brake", "lower_vehicle")
+AIRBORNE_PHASES = SLUNG_PHASES + VEHICLE_PHASES + ("mocap_lost", "recover")
+
+
+@dataclass(frozen=True, slots=True)
+class MissionConfig:
+    """Flight-sequence parameters (units in the names' comments; validated)."""
+
+    stream_before_s: float = 1.5  # [s] idle setpoints before the mode switch
+    takeoff_lift_m: float = 0.15  # [m] load height above its resting point at hand-over
+    climb_speed: float = 0.25  # [m/s] mean speed of vehicle-only climbs and descents
+    move_speed: float = 0.3  # [m/s] mean speed of load moves
+    taut_ramp_s: float = 0.3  # [s] feedforward mass ramp when the cable takes/loses the load
+    liftoff_settle_s: float = 1.0  # [s] taut and off the ground before the hand-over
+    handover_s: float = 1.0  # [s] blend vehicle → slung-load
+    release_s: float = 0.6  # [s] blend slung-load → vehicle at landing
+    land_offset_m: float = 0.3  # [m] the vehicle lands this far north of the load
+    touchdown_hold_s: float = 0.5  # [s] on the ground and still before disarming
+    recover_settle_s: float = 0.05  # [s] level after mocap returns, then resume the phase
+    slack_timeout_s: float = 0.15  # [s] slack in a slung-load phase → vehicle-only hold
+    phase_timeout_s: float = 20.0  # [s] extra time a move may take beyond its plan → land
+
+    def __post_init__(self) -> None:
+        for name in self.__slots__:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"mission.{name}: expected a finite number >= 0, got {v!r}")
+        for name in ("climb_speed", "move_speed", "handover_s", "release_s"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"mission.{name}: expected > 0, got {getattr(self, name)!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyConfig:
+    mocap_timeout_s: float = 0.1  # [s] no complete frame for this long → mocap_lost
+    land_after_s: float = 1.0  # [s] in mocap_lost before the autopilot lands
+    link_timeout_s: float = 1.5  # [s] no vehicle heartbeat → link lost
+    vehicle_lost_s: float = 1.0  # [s] link and mocap both lost this long → exit
+    fence_min_ned: tuple[float, float, float] = (-3.0, -3.0, -3.0)  # [m] geofence box, NED
+    fence_max_ned: tuple[float, float, float] = (3.0, 3.0, 0.5)
+    fence_margin_m: float = 0.5  # [m] beyond the fence by this → autoland
+    max_tilt_deg: float = 45.0  # [deg] tilt beyond this → land (beyond 1.5x → autoland)
+    max_rate_rad_s: float = 6.0  # [rad/s] body-rate command norm clamp
+    thrust_min_n: float = 0.0  # [N] thrust command clamp
+    thrust_max_n: float = 5.5  # [N]
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleView:
+    """What the vehicle reports, as the director needs it."""
+
+    link_alive: bool
+    armed: bool
+    offboard: bool  # in the mode that obeys our setpoints (PX4 OFFBOARD / ArduPilot GUIDED_NOGPS)
+    mode: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Demand:
+    """What flies this step. ``mode``: "idle" (zero rates and thrust), "vehicle", "slungload",
+    "blend" (``blend`` 0 = vehicle, 1 = slung-load), "level" (level attitude, hover thrust) or
+    "none" (send nothing). ``action``: one-shot request for the runtime ("offboard", "arm",
+    "disarm", "autoland") or None. ``seed``: on hand-over/release, the controller the runtime
+    must (re)initialise ("slungload" / "vehicle"), once."""
+
+    phase: str
+    mode: str
+    ref_load: Trajectory | None = None  # sample at the time the setpoint takes effect
+    ref_vehicle: Trajectory | None = None
+    blend: float = 0.0
+    mass_ff: float = 0.0
+    action: str | None = None
+    seed: str | None = None
