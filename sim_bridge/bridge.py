@@ -21,6 +21,7 @@ Ground truth goes to a CSV per vehicle (sim_bridge.truthlog) for ``companion sit
 from __future__ import annotations
 
 import gc
+import struct
 import json
 import logging
 import math
@@ -37,7 +38,9 @@ from sim_bridge.plant.plant import Plant
 from sim_bridge.truthlog import TruthLog
 
 log = logging.getLogger("sim_bridge")
-SPIN_S = 0.0002  # [s] the loop sleeps to within this of a step's wall time, then spins
+SPIN_S = 0.0002
+CLOCK_EVERY = 2  # [steps] sim-clock publication period (2 ms of simulated time)
+_CLOCK = struct.Struct("<d")  # <ns>/sim/clock payload: simulated time [s], float64 LE  # [s] the loop sleeps to within this of a step's wall time, then spins
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,6 +54,7 @@ class BridgeOptions:
     speed: float = 1.0  # × real time; 0 = as fast as possible
     lockstep: bool = False
     lockstep_timeout: float = 0.2  # [s wall]
+    slip_after: float | None = None  # [s wall] behind pace by more: re-anchor (slip) instead of catching up
     duration: float = math.inf  # [s sim]
     faults: tuple[Fault, ...] = ()
     namespace: str = "mocap"
@@ -120,11 +124,19 @@ class Bridge:
         self.dt = 1e-3
         self.t = 0.0
         self.steps = 0
+        self.slips = 0
         self._stop = False
         self.session = open_session(listen=opts.zenoh_listen)
         from sim_bridge.zenoh_session import FaultListener
 
         self._fault_listener = FaultListener(self.session, opts.namespace)
+        import zenoh
+
+        # the simulation clock, as ROS's /clock: `companion sitl` runs its clock on it, so a
+        # stalled or sped-up simulator is the same flight (sim_bridge.zenoh_session.clock_key)
+        self._clock_pub = self.session.declare_publisher(
+            f"{opts.namespace}/sim/clock", congestion_control=zenoh.CongestionControl.DROP,
+            priority=zenoh.Priority.REAL_TIME, express=True)
         rng = np.random.default_rng(opts.seed)
         imp = impairments
         self.link = LinkProfile(latency=imp.link_latency, jitter=imp.link_latency_jitter, loss=imp.link_loss,
@@ -182,6 +194,8 @@ class Bridge:
         try:
             while not self._stop and self.t < o.duration:
                 frame_out = self.step()
+                if self.steps % CLOCK_EVERY == 0:
+                    self._clock_pub.put(_CLOCK.pack(self.t))
                 if o.lockstep:
                     if frame_out:
                         self._wait_for_setpoints(wall0)
@@ -193,13 +207,21 @@ class Bridge:
                     if lag < 0:
                         while time.monotonic() < target:
                             pass
-                    elif lag > behind_max:
-                        behind_max = lag
+                    else:
+                        if lag > behind_max:
+                            behind_max = lag
+                        if o.slip_after is not None and lag > o.slip_after:
+                            # a process stall: continue at pace from here instead of running the
+                            # missed time at full speed (a companion on <ns>/sim/clock then sees
+                            # a pause, not a fast-forward)
+                            wall0 += lag
+                            self.slips += 1
         finally:
             gc.set_threshold(*gc_old)
             gc.unfreeze()
             self.close()
         return {"sim_time_s": self.t, "wall_s": time.monotonic() - wall0, "behind_max_s": behind_max,
+                "slips": self.slips,
                 "vehicles": [self._summary(v) for v in self.vehicles]}
 
     def step(self) -> bool:
@@ -299,6 +321,10 @@ class Bridge:
                     log.exception("closing %r", obj)
             if v.truth is not None:
                 v.truth.close()
+        try:
+            self._clock_pub.undeclare()
+        except Exception:  # noqa: BLE001
+            log.exception("closing the clock publisher")
         if self._fault_listener is not None and hasattr(self._fault_listener, "close"):
             self._fault_listener.close()
         try:

@@ -39,6 +39,9 @@ def _build_parser() -> argparse.ArgumentParser:
                       help="times real time (default 1; 0 = as fast as possible)")
     pace.add_argument("--lockstep", action="store_true",
                       help="after each mocap frame wait for the companion's setpoint (deterministic SITL)")
+    r.add_argument("--slip-after", type=float, metavar="MS",
+                   help="when the loop falls more than MS ms (wall) behind its pace, continue at pace from "
+                        "there instead of catching up (for companions on <ns>/sim/clock)")
     r.add_argument("--autopilot", choices=["px4", "ardupilot"], help="personality (default bridge.personality)")
     r.add_argument("--fault", action="append", default=[], metavar="KIND[=V]@T[:D]",
                    help="inject a fault: mocap_blackout, load_occlusion, link_loss, thrust_loss=F, gust=FX,FY,FZ")
@@ -96,7 +99,8 @@ def _run(args: argparse.Namespace) -> int:
             cfg, vehicles=args.vehicles, personality=args.autopilot, speed=0.0 if args.lockstep else args.speed,
             lockstep=args.lockstep, duration=args.duration, faults=faults, namespace=args.namespace,
             zenoh_listen=listen, signing_key=key, truth_dir=args.truth_dir, start=args.start, seed=args.seed,
-            mavlink_bind_base=args.mavlink_bind_base, mavlink_remote_base=args.mavlink_remote_base)
+            mavlink_bind_base=args.mavlink_bind_base, mavlink_remote_base=args.mavlink_remote_base,
+            slip_after=None if args.slip_after is None else args.slip_after / 1e3)
         bridge = Bridge(plant_params(cfg), cfg.impairments, opts, altitude=cfg.trajectory.altitude)
     except (ConfigError, FaultSpecError) as exc:
         print(f"sim-bridge: {exc}", file=sys.stderr)

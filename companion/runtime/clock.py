@@ -14,6 +14,7 @@ import time
 
 class ScaledClock:
     __slots__ = ("scale", "_t0")
+    is_sim = False
 
     def __init__(self, scale: float = 1.0, *, origin: float | None = None) -> None:
         if not (scale > 0.0 and scale < 1e3):
@@ -32,3 +33,68 @@ class ScaledClock:
     def wall(self, dt: float) -> float:
         """Wall seconds of ``dt`` clock seconds (for sleeps and timeouts)."""
         return dt / self.scale
+
+
+class SimClock:
+    """The simulator's clock (``<namespace>/sim/clock``, float64 simulated seconds, published by
+    sim-bridge every 2 ms), for `companion sitl`: like ROS's use_sim_time, every duration the
+    companion measures is then in simulated seconds, whatever the speed-up — and a simulator
+    that stalls for a moment stalls the companion's clock with it, so its trajectory does not
+    run ahead of a paused world. Between ticks the clock interpolates at ``speed`` x wall time
+    for at most ``hold_s`` [s simulated]; if ticks stop for longer than ``dead_after_wall_s`` [s
+    wall] (the simulator died) it runs on at ``speed`` x wall time, continuously, so the
+    companion's timeouts still expire. Before the first tick it runs from 0 at ``speed``."""
+
+    __slots__ = ("scale", "hold_s", "dead_after", "_sub", "_t", "_mono", "_lock", "ticks", "_last")
+    is_sim = True
+
+    def __init__(self, session, namespace: str = "mocap", *, speed: float = 1.0, hold_s: float = 0.01,
+                 dead_after_wall_s: float = 0.5) -> None:
+        import struct
+        import threading
+
+        self.scale = float(speed)
+        self.hold_s, self.dead_after = float(hold_s), float(dead_after_wall_s)
+        self._t, self._mono = 0.0, time.monotonic()
+        self._last = 0.0  # never run backwards (a tick may land just behind the interpolation)
+        self._lock = threading.Lock()
+        self.ticks = 0
+        unpack = struct.Struct("<d").unpack
+
+        def on_tick(sample) -> None:
+            try:
+                (t,) = unpack(sample.payload.to_bytes())
+            except Exception:  # noqa: BLE001 - a bad tick is ignored
+                return
+            now = time.monotonic()
+            with self._lock:
+                if t >= self._t:
+                    self._t, self._mono = t, now
+                    self.ticks += 1
+
+        self._sub = session.declare_subscriber(f"{namespace}/sim/clock", on_tick)
+
+    def __call__(self) -> float:
+        with self._lock:
+            t, mono = self._t, self._mono
+            el = (time.monotonic() - mono) * self.scale
+            dead = self.dead_after * self.scale
+            v = t + min(el, self.hold_s) if el <= dead else t + self.hold_s + (el - dead)
+            if v < self._last:
+                v = self._last
+            self._last = v
+        return v
+
+    @property
+    def origin(self) -> float:
+        """Sim time is the bridge's own time: the offset to it is zero (see `sitl.time_offset`)."""
+        return float("nan")
+
+    def wall(self, dt: float) -> float:
+        return dt / self.scale
+
+    def close(self) -> None:
+        try:
+            self._sub.undeclare()
+        except Exception:  # noqa: BLE001
+            pass

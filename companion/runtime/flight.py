@@ -357,6 +357,8 @@ class Flight:
 
     def _check_geofence(self, t: float) -> None:
         e = self.est
+        if not self.link.status().link_alive:  # the vehicle flies its own failsafe: do not add ours
+            return
         if e is None or self.director.phase not in ("track", "goto_start", "goto_land", "takeoff", "liftoff"):
             return
         s = self.safety

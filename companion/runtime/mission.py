@@ -93,6 +93,7 @@ class FlightDirector:
         self._land_requests = 0
         self._land_reasons: list[str] = []
         self._retry_at = 0.0
+        self._link_lost = False
         self._before_lost = ""
         self._yaw0 = 0.0
         self._yaw_ref = 0.0  # heading [rad] at the end of the last planned reference
@@ -196,6 +197,11 @@ class FlightDirector:
             return Demand("done", "none")
         fresh = est is not None and mocap_age_s <= s.mocap_timeout_s
 
+        # link lost / back: report it (the vehicle's own failsafe acts; we keep streaming)
+        if ph in AIRBORNE_PHASES and vehicle.link_alive == self._link_lost:
+            self._link_lost = not vehicle.link_alive
+            self.event(t, "link_lost" if self._link_lost else "link_back",
+                       "no vehicle heartbeat: its own failsafe is in charge" if self._link_lost else "")
         # vehicle took over (its own failsafe) while we were flying it
         if ph in AIRBORNE_PHASES and self._done_actions >= {"offboard", "arm"}:
             if vehicle.link_alive and (not vehicle.offboard or not vehicle.armed):

@@ -45,6 +45,7 @@ class SitlOptions:
     ready_timeout_s: float = 20.0
     pin_cpus: bool = True  # bridge on one core, companion on the others (as two machines would be)
     mocap_also: tuple[str, ...] = ()  # further zenoh endpoints the companion connects to
+    sim_clock: bool = True  # run the companion on the bridge's <ns>/sim/clock (as use_sim_time)
 
 
 class BridgeProcess:
@@ -95,6 +96,8 @@ def bridge_args(o: SitlOptions, truth_dir: Path) -> list[str]:
          "--truth-dir", str(truth_dir), "--zenoh-listen", f"tcp/127.0.0.1:{o.zenoh_port}",
          "--mavlink-bind-base", str(o.mavlink_bind_port), "--mavlink-remote-base", str(o.mavlink_remote_port),
          "--seed", str(o.seed)]
+    if o.sim_clock:
+        a += ["--slip-after", "20"]  # the companion follows <ns>/sim/clock: a stall is a pause
     for p in o.config_paths:
         a += ["--config", str(p)]
     for f in o.faults:
@@ -174,7 +177,11 @@ def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
             say(bridge.wait_ready(opts.ready_timeout_s))
         except RuntimeError as exc:
             return {"exit": f"sim-bridge did not start: {exc}", "code": 6, "wall_s": time.perf_counter() - wall0}
-        clock = ScaledClock(opts.speed)
+        from companion.mocap.zenoh_source import open_mocap_session
+        from companion.runtime.clock import SimClock
+
+        clock_session = open_mocap_session(connect=(f"tcp/127.0.0.1:{opts.zenoh_port}",))
+        clock = SimClock(clock_session, speed=opts.speed) if opts.sim_clock else ScaledClock(opts.speed)
         port = opts.mavlink_remote_port
         url = f"udpin:127.0.0.1:{port}" if opts.link_backend == "pymavlink" else f"udpin://127.0.0.1:{port}"
         died = []
@@ -189,6 +196,10 @@ def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
                   connect=(f"tcp/127.0.0.1:{opts.zenoh_port}", *opts.mocap_also), on_progress=say, abort=abort)
     finally:
         bridge_code = bridge.stop()
+        if clock_session is not None:
+            if hasattr(clock, "close"):
+                clock.close()
+            clock_session.close()
         if split:
             os.sched_setaffinity(0, own)
     wall = time.perf_counter() - wall0
@@ -231,8 +242,11 @@ def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
 
 
 def time_offset(truth_dir: Path, clock, mocap_stats: dict | None) -> float:
-    """Companion time − bridge time. Exact when the bridge logged its clock origin (a
-    ``clock`` event with the monotonic time of its t = 0); else the mocap clock-sync offset."""
+    """Companion time − bridge time: 0 on the bridge's sim clock; else exact when the bridge
+    logged its clock origin (a ``clock`` event with the monotonic time of its t = 0); else the
+    mocap clock-sync offset."""
+    if getattr(clock, "is_sim", False):
+        return 0.0
     ev = truth_dir / "truth0.events.csv"
     if ev.exists():
         import json

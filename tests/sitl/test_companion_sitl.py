@@ -46,12 +46,6 @@ def sitl(tmp_path: Path, i: int, *args: str, timeout: float = 240.0) -> tuple[di
     return json.loads(lines[-1]), p
 
 
-def speed_scaled_freshness(tmp_path: Path) -> str:
-    p = tmp_path / "freshness.toml"
-    p.write_text(f"[safety]\nmocap_timeout_s = {0.1 * SPEED!r}\n[mocap]\nmax_age = {0.05 * SPEED!r}\n")
-    return str(p)
-
-
 def landed_and_disarmed(m: dict) -> None:
     vf = m["vehicle_final"]
     assert not vf["armed"], m
@@ -66,7 +60,7 @@ CASES = [("px4", "pymavlink"), ("px4", "mavsdk"), ("ardupilot", "pymavlink")]
 def test_mission_from_the_ground_meets_the_accuracy_bar(tmp_path, autopilot, link, traj):
     i = CASES.index((autopilot, link)) * 2 + (traj == "lissajous")
     m, p = sitl(tmp_path, i, "--trajectory", traj, "--autopilot", autopilot, "--link", link,
-                "--duration", str(DUR[traj]), "--config", speed_scaled_freshness(tmp_path))
+                "--duration", str(DUR[traj]))
     assert m["exit"] == "completed", (m["exit"], p.stderr[-3000:])
     assert m["load_rmse_m"] <= BAR[traj], m["load_rmse_m"]
     landed_and_disarmed(m)
@@ -112,7 +106,8 @@ def test_mocap_blackout_mid_track_levels_then_recovers_and_lands(tmp_path):
 def test_link_loss_lets_the_vehicle_failsafe_act_and_is_reported(tmp_path):
     m, p = sitl(tmp_path, 8, "--trajectory", "circle", "--duration", "20", "--fault", "link_loss@19:3")
     assert m["exit"].startswith("vehicle_failsafe"), m["exit"]
-    assert any(k == "vehicle_failsafe" for _, k, _ in _events(tmp_path / "out"))
+    kinds = [k for _, k, _ in _events(tmp_path / "out")]
+    assert "link_lost" in kinds and "vehicle_failsafe" in kinds, kinds
     landed_and_disarmed(m)
     truth = _truth(tmp_path)
     assert "AUTO.LAND" in set(truth["mode"])  # PX4's COM_OBL_RC_ACT failsafe landed it
