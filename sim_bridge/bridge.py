@@ -39,7 +39,7 @@ from sim_bridge.truthlog import TruthLog
 
 log = logging.getLogger("sim_bridge")
 SPIN_S = 0.0002
-CLOCK_EVERY = 2  # [steps] sim-clock publication period (2 ms of simulated time)
+CLOCK_EVERY = 10  # [steps] sim-clock publication period (10 ms of simulated time, 100 Hz)
 _CLOCK = struct.Struct("<d")  # <ns>/sim/clock payload: simulated time [s], float64 LE  # [s] the loop sleeps to within this of a step's wall time, then spins
 
 

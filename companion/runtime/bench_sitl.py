@@ -3,7 +3,8 @@ time (speed 1): mocap arrival → setpoint bytes sent, setpoint age when sent, c
 compute time, link bytes/s against the budget — medians and p99 over whole flights.
 
 Each flight is a `companion sitl` mission (paper-lab, circle, from the ground) through a
-sim-bridge process on ports of its own; the figures come from the flight's own timing
+sim-bridge process on ports of its own, the companion on its own monotonic clock as in the arena
+(not on the bridge's sim clock the tests use); the figures come from the flight's own timing
 statistics (companion.runtime.timing), so they include the zenoh callback hand-over, the
 estimator, observer, controller and the link's send, i.e. everything between a frame's
 arrival and its setpoint's bytes leaving.
@@ -37,7 +38,8 @@ def run_bench_sitl(progress: bool = False, *, duration_s: float = 30.0,
             opts = SitlOptions(config_paths=(trajectory_path("circle"), dpath), autopilot=autopilot,
                                link_backend=link, speed=1.0, out_dir=Path(d) / "out",
                                mavlink_remote_port=14900 + 2 * i, mavlink_bind_port=14940 + 2 * i,
-                               zenoh_port=7490 + i, bridge_params=("GUID_OPTIONS=8",) if autopilot == "ardupilot" else ())
+                               zenoh_port=7490 + i, bridge_params=("GUID_OPTIONS=8",) if autopilot == "ardupilot" else (),
+                               sim_clock=False)  # as in the arena: the companion on its own monotonic clock
             m = run_sitl(cfg, opts)
         t = m.get("timing", {})
         ls = m.get("link_stats", {})

@@ -37,7 +37,7 @@ class ScaledClock:
 
 class SimClock:
     """The simulator's clock (``<namespace>/sim/clock``, float64 simulated seconds, published by
-    sim-bridge every 2 ms), for `companion sitl`: like ROS's use_sim_time, every duration the
+    sim-bridge every 10 ms), for `companion sitl`: like ROS's use_sim_time, every duration the
     companion measures is then in simulated seconds, whatever the speed-up — and a simulator
     that stalls for a moment stalls the companion's clock with it, so its trajectory does not
     run ahead of a paused world. Between ticks the clock interpolates at ``speed`` x wall time
@@ -48,7 +48,7 @@ class SimClock:
     __slots__ = ("scale", "hold_s", "dead_after", "_sub", "_t", "_mono", "_lock", "ticks", "_last")
     is_sim = True
 
-    def __init__(self, session, namespace: str = "mocap", *, speed: float = 1.0, hold_s: float = 0.01,
+    def __init__(self, session, namespace: str = "mocap", *, speed: float = 1.0, hold_s: float = 0.025,
                  dead_after_wall_s: float = 0.5) -> None:
         import struct
         import threading

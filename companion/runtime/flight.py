@@ -219,7 +219,7 @@ class Flight:
             self.observer.correct(frame.t_capture, frame.p_quad_ned, frame.quat_ned_frd, frame.p_load_ned)
 
     def _vehicle_view(self) -> VehicleView:
-        st = self.link.status()
+        st = self._st = self.link.status()  # one snapshot per step (also for the checks below)
         return VehicleView(link_alive=st.link_alive, armed=st.armed, offboard=st.mode in ("offboard", "guided_nogps"),
                            mode=st.mode)
 
@@ -347,7 +347,7 @@ class Flight:
         return thrust_n, w
 
     def _check_vehicle_lost(self, t: float) -> None:
-        st = self.link.status()
+        st = self._st
         lost = self.safety.vehicle_lost_s
         if self._mocap_age(t) > lost and st.heartbeat_age_s > lost:
             self.director.event(t, "vehicle_lost", "no heartbeat and no mocap")
@@ -357,7 +357,7 @@ class Flight:
 
     def _check_geofence(self, t: float) -> None:
         e = self.est
-        if not self.link.status().link_alive:  # the vehicle flies its own failsafe: do not add ours
+        if not self._st.link_alive:  # the vehicle flies its own failsafe: do not add ours
             return
         if e is None or self.director.phase not in ("track", "goto_start", "goto_land", "takeoff", "liftoff"):
             return
@@ -381,7 +381,7 @@ class Flight:
                       period_s=self.timing.last_period, overrun=compute > self.dt_ctrl,
                       frame_age_s=self._mocap_age(t) if self._last_frame_t is not None else None)
         if self.counters["steps"] % 10 == 0:
-            self.rec.vehicle(t, self.link.status())
+            self.rec.vehicle(t, self._st)
 
     def flush_log(self) -> None:
         """Write what the log still lacks (events, the last vehicle record)."""
