@@ -418,9 +418,12 @@ def _run_child(path: Path, interval_s: float, mode: str, sig: int, after_lines: 
     """Start the writer child, wait for ``after_lines`` records (+ ``extra_s``), send ``sig``.
     Returns (exit code, [(arrival time, index)], signal time)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    # SIG_DFL for SIGINT in the child: a suite started in the background by a non-interactive
+    # shell inherits SIGINT *ignored*, and the child would then never see the signal under test
     proc = subprocess.Popen([sys.executable, "-c", _CHILD, str(path), str(interval_s), mode],
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env,
-                            cwd=ROOT, start_new_session=True)
+                            cwd=ROOT, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     lines: list[tuple[float, int]] = []
     try:
         deadline = time.monotonic() + 30.0
