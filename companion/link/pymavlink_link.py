@@ -164,47 +164,41 @@ class PymavlinkLink:
         """Send a body-rate + thrust setpoint now if the rate budget has a token, else drop it
         (returns False; nothing is kept). t [s] companion clock, omega_frd [rad/s] FRD,
         thrust_n [N] total. Non-finite input raises LinkError and sends nothing."""
-        c0 = time.perf_counter()
         wx, wy, wz = omega_frd
         if not _finite(wx, wy, wz, thrust_n, t):
             self._acc.rejected += 1
             raise LinkError(f"submit: non-finite setpoint t={t!r} omega_frd={tuple(omega_frd)!r} "
                             f"thrust_n={thrust_n!r} (not sent)")
-        if self._info is None or self._closed:
-            raise LinkError("submit: not connected (call connect() first)")
-        if not self._bucket.take(t):
-            self._acc.suppressed += 1
-            return False
-        info, u = self._info, self._curve.to_norm(thrust_n)
-        now = self._clock()
-        n = self._tx.send_setpoint(now, int(t * 1000.0) & 0xFFFFFFFF, (info.sysid, info.compid),
-                                   TYPE_MASK, wx, wy, wz, u)
-        if now - self._stream_last > STREAM_GAP_S:
-            self._stream_t0 = now
-        self._stream_last = now
-        self._acc.setpoint(t, n, time.perf_counter() - c0)
-        return True
+        return self._send_setpoint("submit", t, TYPE_MASK, (wx, wy, wz), thrust_n, (1.0, 0.0, 0.0, 0.0))
 
     def submit_attitude(self, t: float, quat_ned_frd: tuple[float, float, float, float],
                         thrust_n: float) -> bool:
         """An attitude + thrust setpoint (type_mask 7: rates ignored), under the same rate
         budget as `submit`; for the failsafe "level at hover thrust" when mocap is lost (the
         companion can no longer close the attitude loop itself)."""
-        c0 = time.perf_counter()
         qw, qx, qy, qz = quat_ned_frd
         if not _finite(qw, qx, qy, qz, thrust_n, t) or abs(qw * qw + qx * qx + qy * qy + qz * qz - 1.0) > 1e-3:
             self._acc.rejected += 1
             raise LinkError(f"submit_attitude: non-finite or non-unit setpoint q={tuple(quat_ned_frd)!r} "
                             f"thrust_n={thrust_n!r} (not sent)")
+        return self._send_setpoint("submit_attitude", t, TYPE_MASK_ATTITUDE, (0.0, 0.0, 0.0), thrust_n,
+                                   (qw, qx, qy, qz))
+
+    def _send_setpoint(self, what: str, t: float, type_mask: int, rates: tuple, thrust_n: float,
+                       q: tuple) -> bool:
+        """The one SET_ATTITUDE_TARGET path: token, pack, send, stream timing, accounting."""
+        c0 = time.perf_counter()
         if self._info is None or self._closed:
-            raise LinkError("submit_attitude: not connected (call connect() first)")
+            raise LinkError(f"{what}: not connected (call connect() first)")
         if not self._bucket.take(t):
             self._acc.suppressed += 1
             return False
         info, u = self._info, self._curve.to_norm(thrust_n)
         now = self._clock()
         n = self._tx.send_setpoint(now, int(t * 1000.0) & 0xFFFFFFFF, (info.sysid, info.compid),
-                                   TYPE_MASK_ATTITUDE, 0.0, 0.0, 0.0, u, (qw, qx, qy, qz))
+                                   type_mask, rates[0], rates[1], rates[2], u, q)
+        if now - self._stream_last > STREAM_GAP_S:
+            self._stream_t0 = now
         self._stream_last = now
         self._acc.setpoint(t, n, time.perf_counter() - c0)
         return True
