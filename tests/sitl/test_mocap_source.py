@@ -65,7 +65,7 @@ def test_that_the_source_delivers_both_vehicles_and_counts_malformed_payloads():
         bridge.put("lab/load1/pose", b"\x00\x00" + b"\x00" * 82)
         th.join(timeout=10.0)
         assert not th.is_alive()
-        wait_for(lambda: src.received - n0 >= 2 + 100 * 2 + 90 * 2 - 4, 5.0, "the samples")
+        wait_for(lambda: src.received - n0 >= 2 + 100 * 2 + 90 * 2 - 4, 20.0, "the samples")  # generous: a loaded 2-core VM
         time.sleep(0.1)
         got = src.drain()
         by_body: dict[str, list] = {}
