@@ -73,3 +73,36 @@ def test_that_the_compiled_controller_step_equals_the_interpreted_one(law):
         np.testing.assert_allclose(a.omega_cmd_frd, b.omega_cmd_frd, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(a.torque_frd, b.torque_frd, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(a.delta_hat_frd, b.delta_hat_frd, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("law", ["rate", "torque"])
+@pytest.mark.parametrize("mass", [None, 0.21, 0.137])
+def test_that_the_compiled_vehicle_only_step_equals_the_interpreted_one(law, mass):
+    """The vehicle-only law (take-off, landing, slack hold) through jetcode: same outputs as
+    the node graph, for the carried masses the flight ramps through and a running integral."""
+    from types import SimpleNamespace
+
+    from companion.control.quad_only import QuadOnlyController
+    from companion.control.types import ControlState
+
+    kw = dict(k_x=3.0, k_v=2.5, k_R=5.0, k_omega_b=25.0, k_i=0.8, i_max=0.3, law=law)
+    fast = QuadOnlyController(MODEL, GAINS, **kw)
+    slow = QuadOnlyController(MODEL, GAINS, compiled=False, **kw)
+    rng = np.random.default_rng(11)
+    for n in range(30):
+        fast.ref_is_vehicle = slow.ref_is_vehicle = n % 2 == 0
+        fast.mass_ff = slow.mass_ff = mass
+        x0, v0, q0, wL0, R, om, _, t = random_case(rng)
+        p_Q = np.array(x0) - MODEL.cable_length * np.array(q0)
+        s = ControlState(t, x0, v0, q0, wL0, np.array(R), om, p_Q, np.array(v0) * 0.5)
+        ref = SimpleNamespace(p_ned=np.array(lissajous_derivs(t)), yaw=np.array(yaw_derivs(t)))
+        a, b = fast.update(s, ref, 0.01), slow.update(s, ref, 0.01)
+        assert a.thrust_n == pytest.approx(b.thrust_n, rel=1e-12)
+        np.testing.assert_allclose(a.F_ned, b.F_ned, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(a.R_d_ned_frd, b.R_d_ned_frd, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(a.omega_d_frd, b.omega_d_frd, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(a.omega_cmd_frd, b.omega_cmd_frd, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(a.torque_frd, b.torque_frd, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(fast.integral_ned, slow.integral_ned, rtol=1e-12, atol=1e-15)
+        assert a.force_floor_active == b.force_floor_active
+    assert np.linalg.norm(fast.integral_ned) > 0.01  # the integral ran (and was compared)
