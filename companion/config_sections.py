@@ -157,6 +157,7 @@ class PredictionConfig(_Section):
     beta: float = _num("", "[0, 1)")
     gamma: float = _num("", "[0, 1)")
     substep: float = _num("s", "(0, 0.02]")
+    predict_substep: float = _num("s", "(0, 0.02]")
 
 
 @_section("world")

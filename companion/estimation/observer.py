@@ -12,7 +12,11 @@ Model (taut cable, attachment at the CoM; DESIGN.md §4 eqs (2)–(6)):
   q̇ = ω_L × q,  Ṙ = R[ω]^,  ḟ = (f_cmd − f)/τ_f,  ω̇ = (ω_cmd − ω)/τ_ω,
 with the commands (f_cmd, ω_cmd) each taking effect when it reaches the vehicle, Δ̄ the
 controller's disturbance estimate, and τ_f, τ_ω first-order stand-ins for the motors and the
-autopilot's rate loop. Semi-implicit Euler at ``substep`` [s], pure Python floats.
+autopilot's rate loop. Semi-implicit Euler at ``substep`` [s] between frames and at
+``predict_substep`` over the prediction horizon, pure Python floats. Measured (paper-lab,
+in-process, two seeds): the prediction at 10 ms steps flies as well as at 5 ms (circle
+0.52–0.55 cm, Lissajous 0.42–0.43 cm) for half the cost, while 10 ms steps *between frames*
+(the filter's own model) cost 0.2 cm on the circle.
 
 Correction at each mocap frame (a fixed-gain α–β filter on the model's prediction): with the
 innovation of the load position e = x_L,meas − x_L and of the cable direction
@@ -40,7 +44,7 @@ G = 9.81
 class ObserverParams:
     """m_Q, m_L [kg], cable_length [m]; tau_f, tau_omega [s] actuator stand-ins; alpha, beta
     beta, gamma the correction gains (0 < alpha ≤ 1, 0 ≤ beta, gamma < 1); substep [s] of the
-    model integration."""
+    model integration between frames, predict_substep [s] over the prediction horizon."""
 
     m_Q: float
     m_L: float
@@ -51,11 +55,12 @@ class ObserverParams:
     beta: float = 0.05
     gamma: float = 0.005
     substep: float = 0.002
+    predict_substep: float = 0.002
 
     def __post_init__(self) -> None:
         if not (0.0 < self.alpha <= 1.0 and 0.0 <= self.beta < 1.0):
             raise ValueError(f"observer gains need 0 < alpha <= 1, 0 <= beta < 1, got {self.alpha}, {self.beta}")
-        for name in ("m_Q", "m_L", "cable_length", "substep"):
+        for name in ("m_Q", "m_L", "cable_length", "substep", "predict_substep"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ObserverParams.{name} must be > 0, got {getattr(self, name)}")
 
@@ -126,7 +131,7 @@ class ModelObserver:
                 self.reset(t_capture, pl, (0.0, 0.0, 0.0), qm, (0.0, 0.0, 0.0), qw, (0.0, 0.0, 0.0), m_T * G)
             return
         T = t_capture - s[0]
-        s = self._propagate(s, t_capture)
+        s = self._propagate(s, t_capture, self.p.substep)
         a, b = self.p.alpha, self.p.beta
         kb = b / T
         kg = self.p.gamma / (T * T)
@@ -172,7 +177,7 @@ class ModelObserver:
         """The observer state propagated to ``t`` with the commands known so far."""
         if self._s is None:
             raise RuntimeError("ModelObserver.predict before any frame or reset")
-        s = self._propagate(list(self._s), t) if t > self._s[0] else list(self._s)
+        s = self._propagate(list(self._s), t, self.p.predict_substep) if t > self._s[0] else list(self._s)
         ell = self.p.cable_length
         x, v, q, wL = s[1:4], s[4:7], s[7:10], s[10:13]
         qdot = (wL[1] * q[2] - wL[2] * q[1], wL[2] * q[0] - wL[0] * q[2], wL[0] * q[1] - wL[1] * q[0])
@@ -183,16 +188,21 @@ class ModelObserver:
             v_Q_ned=tuple(v[i] - ell * qdot[i] for i in range(3)),
         )
 
-    def _propagate(self, s: list, t_end: float) -> list:
-        """Semi-implicit Euler of the model from s[0] to t_end (commands switch on time)."""
+    def _propagate(self, s: list, t_end: float, substep: float) -> list:
+        """Semi-implicit Euler of the model from s[0] to t_end.
+
+        The span is cut into n = ⌈(t_end − t)/substep⌉ equal steps, and a step that a command
+        switch falls inside is split there, so each command acts from its own time, not from
+        the next step boundary. The first-order lags use their exact discretisation for a
+        command held over the step, f ← f + (f_cmd − f)(1 − e^(−h/τ)), so their response does
+        not depend on where the steps fall either."""
         p = self.p
         m_Q, m_T, ell = p.m_Q, p.m_Q + p.m_L, p.cable_length
         mql = m_Q * ell
-        t = s[0]
-        n = max(1, int(math.ceil((t_end - t) / p.substep - 1e-9)))
-        h = (t_end - t) / n
-        af = min(1.0, h / p.tau_f) if p.tau_f > 0 else 1.0
-        aw = min(1.0, h / p.tau_omega) if p.tau_omega > 0 else 1.0
+        t = t0 = s[0]
+        n = max(1, int(math.ceil((t_end - t) / substep - 1e-9)))
+        h0 = (t_end - t) / n
+        tau_f, tau_w = p.tau_f, p.tau_omega
         dx, dy, dz = self._delta
         x0, x1, x2, v0, v1, v2, q0, q1, q2, l0, l1, l2 = s[1:13]
         qw, qx, qy, qz, w0, w1, w2, f = s[13:21]
@@ -204,7 +214,20 @@ class ModelObserver:
         while ci < nc and cmds[ci][0] <= t + 1e-12:
             cur = cmds[ci]
             ci += 1
-        for _ in range(n):
+        lag_h = -1.0
+        af = aw = 1.0
+        k = 0
+        while k < n:
+            t_next = t_end if k == n - 1 else t0 + (k + 1) * h0
+            if ci < nc and cmds[ci][0] < t_next - 1e-9:  # a command switches inside this step
+                t_next = cmds[ci][0]
+            else:
+                k += 1
+            h = t_next - t
+            if h != lag_h:
+                lag_h = h
+                af = 1.0 - math.exp(-h / tau_f) if tau_f > 0 else 1.0
+                aw = 1.0 - math.exp(-h / tau_w) if tau_w > 0 else 1.0
             if cur is not None:
                 f += (cur[1] - f) * af
                 w0 += (cur[2] - w0) * aw
@@ -251,7 +274,7 @@ class ModelObserver:
                               qy + qw * hy + qz * hx - qx * hz, qz + qw * hz + qx * hy - qy * hx)
             nn = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
             qw, qx, qy, qz = qw * nn, qx * nn, qy * nn, qz * nn
-            t += h
+            t = t_next
             while ci < nc and cmds[ci][0] <= t + 1e-12:
                 cur = cmds[ci]
                 ci += 1

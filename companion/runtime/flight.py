@@ -137,7 +137,7 @@ class Flight:
         self.observer = ModelObserver(ObserverParams(
             m_Q=cfg.vehicle.mass, m_L=cfg.load.mass, cable_length=cfg.cable.length,
             tau_f=cfg.vehicle.motor_time_constant, tau_omega=pc.tau_omega, alpha=pc.alpha, beta=pc.beta,
-            gamma=pc.gamma, substep=pc.substep))
+            gamma=pc.gamma, substep=pc.substep, predict_substep=pc.predict_substep))
         self.observer_on = False
         self.horizon_extra = pc.horizon_extra if pc.enabled else 0.0
         self.predict = pc.enabled

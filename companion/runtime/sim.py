@@ -179,7 +179,7 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
     observer = ModelObserver(ObserverParams(
         m_Q=cfg.vehicle.mass, m_L=cfg.load.mass, cable_length=cfg.cable.length,
         tau_f=cfg.vehicle.motor_time_constant, tau_omega=pc.tau_omega, alpha=pc.alpha, beta=pc.beta, gamma=pc.gamma,
-        substep=pc.substep)) if pc.enabled else None
+        substep=pc.substep, predict_substep=pc.predict_substep)) if pc.enabled else None
 
     dt = 1.0 / sc.plant_rate
 

@@ -96,3 +96,28 @@ def test_that_bad_gains_are_rejected_with_a_clear_error():
         ObserverParams(M_Q, M_L, ELL, alpha=0.0)
     with pytest.raises(RuntimeError, match="before any frame"):
         ModelObserver(ObserverParams(M_Q, M_L, ELL)).predict(0.0)
+
+
+@pytest.mark.parametrize("step", [0.01, 0.0037, 0.001])
+def test_that_a_command_acts_from_its_own_time_whatever_the_integration_step(step):
+    """A thrust step at t = 13 ms, predicted to 60 ms: the modelled thrust is the exact lag
+    response f_cmd (1 − e^(−(t − 0.013)/τ_f)) on any grid, since steps split at command times
+    and the lag uses its exact discretisation (with 10 ms steps and no split, the command would
+    start at 20 ms: 12 % low)."""
+    tau = 0.03
+    obs = ModelObserver(ObserverParams(M_Q, M_L, ELL, tau_f=tau, tau_omega=0.02, substep=step,
+                                       predict_substep=step))
+    obs.reset(0.0, (0.0, 0.0, -0.5), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0),
+              (0.0, 0.0, 0.0), 0.0)
+    obs.command(0.013, 2.0, (0.0, 0.0, 0.5), (0.0, 0.0, 0.0))
+    s = obs._propagate(list(obs._s), 0.060, step)
+    assert s[20] == pytest.approx(2.0 * (1.0 - math.exp(-0.047 / tau)), rel=1e-12)
+    assert s[19] == pytest.approx(0.5 * (1.0 - math.exp(-0.047 / 0.02)), rel=1e-12)
+    # and the vertical velocity (thrust integrated) converges to a 10 µs-step reference at first
+    # order in the step (measured 2.65 h m/s² for h = 1, 3.7, 10 ms)
+    ref = ModelObserver(ObserverParams(M_Q, M_L, ELL, tau_f=tau, tau_omega=0.02, substep=1e-5))
+    ref.reset(0.0, (0.0, 0.0, -0.5), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0),
+              (0.0, 0.0, 0.0), 0.0)
+    ref.command(0.013, 2.0, (0.0, 0.0, 0.5), (0.0, 0.0, 0.0))
+    r = ref._propagate(list(ref._s), 0.060, 1e-5)
+    assert abs(s[6] - r[6]) < 3.0 * step
