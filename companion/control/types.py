@@ -117,6 +117,30 @@ class ControlState:
         if abs(nq - 1.0) > 1e-6:
             raise ValueError(f"`q` must be a unit vector, got norm {nq:.9f}")
 
+    @classmethod
+    def from_floats(cls, t: float, p_L_ned, v_L_ned, q, omega_L_ned, R_rows, omega_frd, p_Q_ned,
+                    v_Q_ned) -> ControlState:
+        """The same state and checks from 3-sequences of floats (``R_rows``: three rows), with
+        one finiteness check over all of them instead of one per field: the control step's
+        path from the observer's prediction (a quarter of the constructor's cost)."""
+        vecs = (p_L_ned, v_L_ned, q, omega_L_ned, omega_frd, p_Q_ned, v_Q_ned, *R_rows)
+        if len(R_rows) != 3 or any(len(v) != 3 for v in vecs):
+            return cls(t, p_L_ned, v_L_ned, q, omega_L_ned, R_rows, omega_frd, p_Q_ned, v_Q_ned)  # the errors
+        total = 0.0
+        for v in vecs:
+            total += v[0] + v[1] + v[2]
+        nq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
+        if not math.isfinite(total) or abs(nq - 1.0) > 1e-6:
+            return cls(t, p_L_ned, v_L_ned, q, omega_L_ned, R_rows, omega_frd, p_Q_ned, v_Q_ned)  # the errors
+        self = object.__new__(cls)
+        arr = np.array
+        for name, v in (("p_L_ned", p_L_ned), ("v_L_ned", v_L_ned), ("q", q), ("omega_L_ned", omega_L_ned),
+                        ("omega_frd", omega_frd), ("p_Q_ned", p_Q_ned), ("v_Q_ned", v_Q_ned)):
+            object.__setattr__(self, name, arr(v, dtype=float))
+        object.__setattr__(self, "R_ned_frd", arr(R_rows, dtype=float))
+        object.__setattr__(self, "t", t)
+        return self
+
 
 @dataclass(frozen=True, slots=True)
 class ControlOutput:

@@ -83,6 +83,10 @@ class PredictedState:
     def R_ned_frd(self) -> np.ndarray:
         return np.array(_quat_to_R(self.quat_ned_frd))
 
+    def R_rows(self) -> list:
+        """R_ned_frd as three lists of floats."""
+        return _quat_to_R(self.quat_ned_frd)
+
 
 class ModelObserver:
     """See the module docstring. Feed ``command`` with every setpoint when it is created

@@ -118,24 +118,26 @@ def R_to_quat(R: object) -> np.ndarray:
 
     Shape (3, 3) -> (4,).  Stable for every rotation (picks the largest of w, x, y, z first).
     """
-    M = as_float_array(R, "R", (3, 3))
-    tr = M[0, 0] + M[1, 1] + M[2, 2]
-    k = int(np.argmax([tr, M[0, 0], M[1, 1], M[2, 2]]))
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = as_float_array(R, "R", (3, 3)).tolist()
+    tr = m00 + m11 + m22
+    cand = (tr, m00, m11, m22)
+    k = cand.index(max(cand))  # first of the largest, as np.argmax
     if k == 0:
         s = 2.0 * math.sqrt(max(1.0 + tr, 0.0))
-        q = [0.25 * s, (M[2, 1] - M[1, 2]) / s, (M[0, 2] - M[2, 0]) / s, (M[1, 0] - M[0, 1]) / s]
+        q = (0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s)
     elif k == 1:
-        s = 2.0 * math.sqrt(max(1.0 + M[0, 0] - M[1, 1] - M[2, 2], 0.0))
-        q = [(M[2, 1] - M[1, 2]) / s, 0.25 * s, (M[0, 1] + M[1, 0]) / s, (M[0, 2] + M[2, 0]) / s]
+        s = 2.0 * math.sqrt(max(1.0 + m00 - m11 - m22, 0.0))
+        q = ((m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s)
     elif k == 2:
-        s = 2.0 * math.sqrt(max(1.0 - M[0, 0] + M[1, 1] - M[2, 2], 0.0))
-        q = [(M[0, 2] - M[2, 0]) / s, (M[0, 1] + M[1, 0]) / s, 0.25 * s, (M[1, 2] + M[2, 1]) / s]
+        s = 2.0 * math.sqrt(max(1.0 - m00 + m11 - m22, 0.0))
+        q = ((m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s)
     else:
-        s = 2.0 * math.sqrt(max(1.0 - M[0, 0] - M[1, 1] + M[2, 2], 0.0))
-        q = [(M[1, 0] - M[0, 1]) / s, (M[0, 2] + M[2, 0]) / s, (M[1, 2] + M[2, 1]) / s, 0.25 * s]
-    out = np.array(q)
-    out /= np.linalg.norm(out)
-    return -out if out[0] < 0.0 else out
+        s = 2.0 * math.sqrt(max(1.0 - m00 - m11 + m22, 0.0))
+        q = ((m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s)
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if q[0] < 0.0:
+        n = -n
+    return np.array((q[0] / n, q[1] / n, q[2] / n, q[3] / n))
 
 
 def quat_mul(p_wxyz: object, q_wxyz: object) -> np.ndarray:

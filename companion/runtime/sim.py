@@ -133,8 +133,8 @@ def estimate_control_state(e) -> ControlState:
 
 
 def predicted_control_state(p) -> ControlState:
-    return ControlState(p.t, p.p_L_ned, p.v_L_ned, p.q, p.omega_L_ned, p.R_ned_frd(), p.omega_frd,
-                        p.p_Q_ned, p.v_Q_ned)
+    return ControlState.from_floats(p.t, p.p_L_ned, p.v_L_ned, p.q, p.omega_L_ned, p.R_rows(), p.omega_frd,
+                                    p.p_Q_ned, p.v_Q_ned)
 
 
 _LOG_VEC = ("p_L", "p_L_ref", "a_L_ref", "p_Q", "q", "q_d", "delta_est_frd", "omega_frd", "omega_cmd_frd",

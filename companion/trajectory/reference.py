@@ -47,6 +47,32 @@ class RefJet:
             if not math.isfinite(float(value.sum())) and not np.isfinite(value).all():
                 raise ValueError(f"{name}: expected finite values, got {value.tolist()}")
 
+    @classmethod
+    def from_rows(cls, t: float, p_flat: list[float], yaw: list[float]) -> RefJet:
+        """A sample from plain floats, ``p_flat`` the 21 entries of p_ned row by row: read-only
+        arrays, the same checks in pure Python (the trajectories' hot path, 100 Hz and more)."""
+        if len(p_flat) != 3 * (JET_ORDER + 1) or len(yaw) != JET_ORDER + 1 or not (
+                math.isfinite(t) and math.isfinite(sum(p_flat)) and math.isfinite(sum(yaw))):
+            return cls(t, np.reshape(p_flat, (-1, 3)) if len(p_flat) % 3 == 0 else p_flat, yaw)  # the errors
+        p, y = np.array(p_flat).reshape(JET_ORDER + 1, 3), np.array(yaw)
+        p.flags.writeable = y.flags.writeable = False
+        return cls._checked(t, p, y)
+
+    def retimed(self, t: float) -> RefJet:
+        """The same jet labelled with another time (a trajectory shifted on the clock)."""
+        if not math.isfinite(t):
+            raise ValueError(f"t: expected a finite time [s], got {t!r}")
+        return RefJet._checked(t, self.p_ned, self.yaw)
+
+    @classmethod
+    def _checked(cls, t: float, p_ned: np.ndarray, yaw: np.ndarray) -> RefJet:
+        """Without __post_init__: for arrays that were already checked."""
+        self = object.__new__(cls)
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "p_ned", p_ned)
+        object.__setattr__(self, "yaw", yaw)
+        return self
+
 
 @runtime_checkable
 class Trajectory(Protocol):

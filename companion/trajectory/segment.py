@@ -79,8 +79,7 @@ class Shifted:
         self.kind = getattr(traj, "kind", "")
 
     def sample(self, t: float) -> RefJet:
-        r = self.traj.sample(t - self.t0)
-        return RefJet(t, r.p_ned, r.yaw)
+        return self.traj.sample(t - self.t0).retimed(t)
 
     def end_time(self) -> float:
         return self.t0 + self.duration

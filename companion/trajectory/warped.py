@@ -80,4 +80,4 @@ class WarpedTrajectory:
             north[5], east[5], down[5],
             north[6], east[6], down[6],
         ]
-        return RefJet(t, _frozen(p, (7, 3)), _frozen(list(psi), (7,)))
+        return RefJet.from_rows(t, p, list(psi))

@@ -180,6 +180,31 @@ def test_that_refjet_validates_shape_and_finiteness():
     assert coerced.p_ned.dtype == np.float64 and coerced.yaw.shape == (7,)
 
 
+def test_that_the_fast_refjet_constructors_check_what_the_dataclass_checks():
+    p = [float(i) for i in range(21)]
+    y = [0.5] * 7
+    r = RefJet.from_rows(2.0, p, y)
+    np.testing.assert_array_equal(r.p_ned, np.reshape(p, (7, 3)))
+    assert r.yaw.tolist() == y and r.t == 2.0
+    with pytest.raises(ValueError):
+        r.p_ned[0, 0] = 1.0  # read-only like every sample
+    s = r.retimed(7.0)
+    assert s.t == 7.0 and s.p_ned is r.p_ned and r.t == 2.0
+    bad = list(p)
+    bad[10] = math.inf
+    with pytest.raises(ValueError, match="p_ned: expected finite"):
+        RefJet.from_rows(0.0, bad, y)
+    with pytest.raises(ValueError, match="yaw: expected finite"):
+        RefJet.from_rows(0.0, p, [math.nan] * 7)
+    with pytest.raises(ValueError, match=r"p_ned: expected shape \(7, 3\), got \(6, 3\)"):
+        RefJet.from_rows(0.0, p[:18], y)
+    for t in (math.nan, math.inf):
+        with pytest.raises(ValueError, match="t: expected a finite"):
+            RefJet.from_rows(t, p, y)
+        with pytest.raises(ValueError, match="t: expected a finite"):
+            r.retimed(t)
+
+
 @settings(max_examples=60, deadline=None)
 @given(kind=st.sampled_from(("hover", "lissajous", "circle")),
        t=st.floats(min_value=-10.0, max_value=60.0))
