@@ -214,16 +214,7 @@ class StateEstimator:
         taut = abs(length - self.cable_length) <= self.taut_tolerance
 
         # ---- pack: one read-only buffer, views per field ----
-        buf = np.array(p + v + a + list(quat_to_rotation(q_est)) + [
+        return EstimatedState.from_floats(t, p + v + a + list(quat_to_rotation(q_est)) + [
             wx, wy, wz, cx, cy, cz, qdx, qdy, qdz,
             cy * qdz - cz * qdy, cz * qdx - cx * qdz, cx * qdy - cy * qdx,  # q x q_dot
-        ])
-        buf.flags.writeable = False
-        return EstimatedState(
-            t=t,
-            p_L_ned=buf[0:3], v_L_ned=buf[6:9], a_L_ned=buf[12:15],
-            p_Q_ned=buf[3:6], v_Q_ned=buf[9:12], a_Q_ned=buf[15:18],
-            R_ned_frd=buf[18:27].reshape(3, 3), omega_frd=buf[27:30],
-            q=buf[30:33], q_dot=buf[33:36], omega_L=buf[36:39],
-            cable_length_measured=length, taut=taut,
-        )
+        ], length, taut)

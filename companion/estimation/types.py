@@ -153,3 +153,29 @@ class EstimatedState:
                              f">= 0 [m], got {length!r}")
         if not isinstance(self.taut, bool):
             raise ValueError(f"EstimatedState.taut: expected bool, got {self.taut!r}")
+
+    @classmethod
+    def from_floats(cls, t: float, values: list[float], cable_length_measured: float, taut: bool) -> EstimatedState:
+        """The state from its 39 floats in the estimator's order (p_L, p_Q, v_L, v_Q, a_L, a_Q,
+        R row by row, ω, q, q̇, ω_L): one read-only buffer, each field a view of it, and the
+        same checks as the constructor with one finiteness test over the buffer (the 100 Hz
+        path; any failure is reported by the constructor itself)."""
+        q = values[30:33]
+        ok = (len(values) == 39 and isinstance(t, float) and math.isfinite(t + sum(values))
+              and abs(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] - 1.0) <= _UNIT_TOL
+              and isinstance(cable_length_measured, float) and math.isfinite(cable_length_measured)
+              and cable_length_measured >= 0.0 and isinstance(taut, bool))
+        buf = np.array(values, dtype=float)
+        buf.flags.writeable = False
+        fields = dict(p_L_ned=buf[0:3], v_L_ned=buf[6:9], a_L_ned=buf[12:15], p_Q_ned=buf[3:6], v_Q_ned=buf[9:12],
+                      a_Q_ned=buf[15:18], R_ned_frd=buf[18:27].reshape(3, 3), omega_frd=buf[27:30], q=buf[30:33],
+                      q_dot=buf[33:36], omega_L=buf[36:39])
+        if not ok:
+            return cls(t=t, cable_length_measured=cable_length_measured, taut=taut, **fields)  # the errors
+        self = object.__new__(cls)
+        for name, value in fields.items():
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "cable_length_measured", cable_length_measured)
+        object.__setattr__(self, "taut", taut)
+        return self

@@ -100,3 +100,33 @@ def test_that_state_rejects_bad_fields(name, value, match):
     kw[name] = value
     with pytest.raises(ValueError, match=match):
         EstimatedState(**kw)
+
+
+FLOATS = [float(i) for i in range(30)] + [0.0, 0.6, 0.8] + [0.5] * 6  # q = (0, 0.6, 0.8) at 30:33
+
+
+def test_that_from_floats_lays_the_fields_out_in_the_estimators_order():
+    s = EstimatedState.from_floats(2.0, FLOATS, 1.0, True)
+    assert s.p_L_ned.tolist() == [0.0, 1.0, 2.0] and s.p_Q_ned.tolist() == [3.0, 4.0, 5.0]
+    assert s.v_L_ned.tolist() == [6.0, 7.0, 8.0] and s.a_Q_ned.tolist() == [15.0, 16.0, 17.0]
+    assert s.R_ned_frd.tolist() == [[18.0, 19.0, 20.0], [21.0, 22.0, 23.0], [24.0, 25.0, 26.0]]
+    assert s.omega_frd.tolist() == [27.0, 28.0, 29.0] and s.q.tolist() == [0.0, 0.6, 0.8]
+    assert s.t == 2.0 and s.taut is True and s.cable_length_measured == 1.0
+    with pytest.raises(ValueError):
+        s.q[0] = 1.0  # read-only, as from the constructor's estimator path
+
+
+@pytest.mark.parametrize("index,value,match", [
+    (27, math.nan, "omega_frd: expected finite"),
+    (4, math.inf, "p_Q_ned: expected finite"),
+    (32, 0.9, "q: expected unit vector"),
+])
+def test_that_from_floats_rejects_what_the_constructor_rejects(index, value, match):
+    values = list(FLOATS)
+    values[index] = value
+    with pytest.raises(ValueError, match=match):
+        EstimatedState.from_floats(2.0, values, 1.0, True)
+    with pytest.raises(ValueError, match="t: expected finite"):
+        EstimatedState.from_floats(math.nan, FLOATS, 1.0, True)
+    with pytest.raises(ValueError, match="taut: expected bool"):
+        EstimatedState.from_floats(2.0, FLOATS, 1.0, 1)
