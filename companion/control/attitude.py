@@ -27,7 +27,15 @@ torque; the seed leaves it unscaled.
 
 φ̇ is analytic: ė_R = −Σ λ_i (e_ωb × R_eᵀe_i) × e_i and, with s = e_R·e_R,
   φ̇ = −k_R (ė_R s^(−β) − 2β s^(−β−1) (e_R·ė_R) e_R),  β = 1 − 1/p.
-Deviation: s is regularised as s + ε² (ε = 1e-9) so φ and φ̇ are finite at e_R = 0.
+Deviation: s is regularised as s + ε², ε = 1e-5, so φ and φ̇ are finite at e_R = 0.
+Why 1e-5 and not smaller: φ is not Lipschitz at 0 and φ̇ grows like ‖ė_R‖ s^(−β) as e_R → 0
+off the sliding manifold. A sampled law acts as the linear law φ ≈ −k_R ε^(−2β) e_R inside
+‖e_R‖ < ε; the sampled loop stops making sense where k_R ‖e_R‖^(−2β) dt ≈ 1, i.e. ‖e_R‖ ≈
+(k_R dt)^(1/(2β)) ≈ 1.5e-5 for the theory profile (k_R 6, p 1.3, 1 kHz). With ε = 1e-9 a sample
+that happened to land at ‖e_R‖ ≈ 3e-8 (Ψ ≈ 1e-15; circle, t = 10.801 s on one machine) gave a
+φ̇ spike, a torque of 0.12 N m (ten times the usual) and Ψ = 1.6e-6 for 5 ms afterwards;
+with ε = 1e-5 the theory flights keep Ψ ≤ 8e-8 after 2 s (circle 4.2e-8, Lissajous 7.9e-8),
+and ideal and paper-lab, whose attitude errors are ~1e-2, fly bit-for-bit the same.
 """
 
 from __future__ import annotations
@@ -35,7 +43,7 @@ from __future__ import annotations
 Mat = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
 Vec = tuple[float, float, float]
 
-_EPS2 = 1e-18
+_EPS2 = 1e-10  # ε², see the module docstring
 
 
 def mat_t_mul(A: Mat, B: Mat) -> Mat:

@@ -216,9 +216,11 @@ def test_that_phi_has_norm_k_R_abs_e_R_to_the_2_over_p_minus_1_and_opposes_e_R(e
     n = float(np.linalg.norm(e_R))
     assume(n > 1e-3)
     ph = np.array(attitude.phi(tup(e_R), k_R, p))
-    assert np.linalg.norm(ph) == pytest.approx(k_R * n ** (2.0 / p - 1.0), rel=1e-9)
+    # away from 0 the regularisation s + ε² changes ‖φ‖ by a relative β ε²/‖e_R‖² at most
+    rel = (1.0 - 1.0 / p) * attitude._EPS2 / (n * n) + 1e-12
+    assert np.linalg.norm(ph) == pytest.approx(k_R * n ** (2.0 / p - 1.0), rel=rel)
     np.testing.assert_allclose(np.cross(ph, e_R), 0.0, atol=1e-12 * max(1.0, np.linalg.norm(ph)) * n)
-    assert float(ph @ e_R) == pytest.approx(-k_R * n ** (2.0 / p), rel=1e-9)  # φ·e_R < 0
+    assert float(ph @ e_R) == pytest.approx(-k_R * n ** (2.0 / p), rel=rel)  # φ·e_R < 0
 
 
 def test_that_phi_is_continuous_at_zero():
