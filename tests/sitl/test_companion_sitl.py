@@ -25,7 +25,7 @@ from sim_bridge.truthlog import read_truth
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
-SPEED = float(os.environ.get("SITL_SPEED", "2"))
+SPEED = float(os.environ.get("SITL_SPEED", "3"))
 VENV_BIN = Path(sys.executable).parent
 BAR = {"circle": 0.030, "lissajous": 0.020}
 DUR = {"circle": 26.0, "lissajous": 40.0}  # the RMS windows start at 20 s / 30 s of tracking
@@ -61,6 +61,7 @@ def test_mission_from_the_ground_meets_the_accuracy_bar(tmp_path, autopilot, lin
     i = CASES.index((autopilot, link)) * 2 + (traj == "lissajous")
     m, p = sitl(tmp_path, i, "--trajectory", traj, "--autopilot", autopilot, "--link", link,
                 "--duration", str(DUR[traj]))
+    print(f"{autopilot}/{link} {traj}: load RMSE {m['load_rmse_m'] * 100:.2f} cm, exit {m['exit']}")  # pytest -rP
     assert m["exit"] == "completed", (m["exit"], p.stderr[-3000:])
     assert m["load_rmse_m"] <= BAR[traj], m["load_rmse_m"]
     landed_and_disarmed(m)
@@ -154,8 +155,8 @@ def test_garbage_nan_and_jumping_mocap_are_dropped_and_counted_while_flying(tmp_
     def attack():
         pub = sess.declare_publisher("mocap/quad/pose")
         k = 0
-        time.sleep(8.0)
-        while not stop.is_set():
+        time.sleep(8.0)  # wall: flying by then at speed 2-3 (take-off is ~15 s simulated)
+        while not stop.is_set() and k < 90:  # 4.5 s wall, ending well before the landing (~45 s simulated)
             k += 1
             now = time.monotonic()
             if k % 3 == 0:
