@@ -6,14 +6,20 @@
     python3 dev.py sim [companion sim args...]   # the in-process paper-lab Lissajous -> out/
 
 Creates .venv/ at the repo root if it is missing, (re)installs the project editable with its
-test extra (``pip install -e .[test]``) when the venv is new, pyproject.toml changed since the
-last install (a sha256 stamp in .venv/) or a console script is missing, then runs the command
+test extra (``pip install -e .[test]``) and MAVProxy for the conformance tests (``MAVPROXY``,
+without its dependencies: see below) when the venv is new, pyproject.toml or that pin changed
+since the last install (a sha256 stamp in .venv/) or a console script is missing, then runs the command
 from the repo root and exits with its exit code.  Progress lines go to stderr so that the
 command's stdout (e.g. ``--json`` metrics) stays clean.
 
 ``sitl`` passes ``--trajectory lissajous --out out/sitl`` first, ``sim`` passes ``--profile
 paper-lab --trajectory lissajous --baseline --out out``; extra arguments follow, so ``python3
 dev.py sim --profile ideal --json`` overrides the profile.
+
+MAVProxy is installed with ``--no-deps``: its declared dependencies include vtk (566 MB) and
+opencv (290 MB) for map and camera modules the tests never load; what the tests use of it
+(mavproxy.py with the link, mode, arm, param and cmdlong modules) needs only pymavlink and
+pyserial, which the project depends on anyway.
 """
 
 import hashlib
@@ -26,6 +32,7 @@ MIN_PYTHON = (3, 11)
 ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
 STAMP = VENV / ".slungload-install-stamp"
+MAVPROXY = "MAVProxy==1.8.75"  # an independent MAVLink client for tests/sitl/test_mavlink_mavproxy.py
 SIM_DEFAULTS = ["--profile", "paper-lab", "--trajectory", "lissajous", "--baseline", "--out", "out"]
 SITL_DEFAULTS = ["--trajectory", "lissajous", "--out", "out/sitl"]
 USAGE = "usage: python3 dev.py {sitl,test,sim} [args...]\n" \
@@ -45,7 +52,7 @@ def venv_bin(name):
 
 
 def pyproject_hash():
-    return hashlib.sha256((ROOT / "pyproject.toml").read_bytes()).hexdigest()
+    return hashlib.sha256((ROOT / "pyproject.toml").read_bytes() + MAVPROXY.encode()).hexdigest()
 
 
 def ensure_venv():
@@ -73,18 +80,18 @@ def ensure_installed(new_venv):
     elif stamp is None:
         reason = "no install stamp"
     elif stamp != digest:
-        reason = "pyproject.toml changed"
+        reason = "pyproject.toml or the MAVProxy pin changed"
     elif missing:
         reason = "missing console script " + ", ".join(missing)
     else:
         return
     say(f"installing slungload-companion editable with [test] into .venv/ ({reason}); "
         "this takes a minute the first time")
-    cmd = [str(venv_bin("python")), "-m", "pip", "install", "--quiet",
-           "--disable-pip-version-check", "-e", ".[test]"]
-    rc = subprocess.call(cmd, cwd=ROOT)
-    if rc != 0:
-        sys.exit(f"dev.py: pip install failed (exit {rc}): {' '.join(cmd)}")
+    pip = [str(venv_bin("python")), "-m", "pip", "install", "--quiet", "--disable-pip-version-check"]
+    for cmd in (pip + ["-e", ".[test]"], pip + ["--no-deps", MAVPROXY]):
+        rc = subprocess.call(cmd, cwd=ROOT)
+        if rc != 0:
+            sys.exit(f"dev.py: pip install failed (exit {rc}): {' '.join(cmd)}")
     STAMP.write_text(digest + "\n")
 
 
