@@ -128,8 +128,8 @@ def truth_control_state(ps: PlantState) -> ControlState:
 
 
 def estimate_control_state(e) -> ControlState:
-    return ControlState(e.t, e.p_L_ned, e.v_L_ned, e.q, e.omega_L, e.R_ned_frd, e.omega_frd,
-                        e.p_Q_ned, e.v_Q_ned)
+    return ControlState.from_floats(e.t, e.p_L_ned.tolist(), e.v_L_ned.tolist(), e.q.tolist(), e.omega_L.tolist(),
+                                    e.R_ned_frd.tolist(), e.omega_frd.tolist(), e.p_Q_ned.tolist(), e.v_Q_ned.tolist())
 
 
 def predicted_control_state(p) -> ControlState:
