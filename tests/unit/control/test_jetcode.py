@@ -69,10 +69,19 @@ def test_that_the_compiled_controller_step_equals_the_interpreted_one(law):
         s = ControlState(t, x0, v0, q0, wL0, np.array(R), om, np.zeros(3), np.zeros(3))
         ref = SimpleNamespace(p_ned=np.array(lissajous_derivs(t)), yaw=np.array(yaw_derivs(t)))
         a, b = fast.update(s, ref, 0.01), slow.update(s, ref, 0.01)
-        assert a.thrust_n == pytest.approx(b.thrust_n, rel=1e-12)
-        np.testing.assert_allclose(a.omega_cmd_frd, b.omega_cmd_frd, rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(a.torque_frd, b.torque_frd, rtol=1e-9, atol=1e-12)
+        assert_same_step(a, b)
         np.testing.assert_allclose(a.delta_hat_frd, b.delta_hat_frd, rtol=1e-12, atol=1e-15)
+
+
+def assert_same_step(a, b) -> None:
+    """A compiled and an interpreted ControlOutput agree (tolerances: rounding through ω_b^d)."""
+    assert a.thrust_n == pytest.approx(b.thrust_n, rel=1e-12)
+    np.testing.assert_allclose(a.F_ned, b.F_ned, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a.R_d_ned_frd, b.R_d_ned_frd, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a.omega_d_frd, b.omega_d_frd, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(a.omega_cmd_frd, b.omega_cmd_frd, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(a.torque_frd, b.torque_frd, rtol=1e-9, atol=1e-12)
+    assert a.force_floor_active == b.force_floor_active
 
 
 @pytest.mark.parametrize("law", ["rate", "torque"])
@@ -97,12 +106,6 @@ def test_that_the_compiled_vehicle_only_step_equals_the_interpreted_one(law, mas
         s = ControlState(t, x0, v0, q0, wL0, np.array(R), om, p_Q, np.array(v0) * 0.5)
         ref = SimpleNamespace(p_ned=np.array(lissajous_derivs(t)), yaw=np.array(yaw_derivs(t)))
         a, b = fast.update(s, ref, 0.01), slow.update(s, ref, 0.01)
-        assert a.thrust_n == pytest.approx(b.thrust_n, rel=1e-12)
-        np.testing.assert_allclose(a.F_ned, b.F_ned, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(a.R_d_ned_frd, b.R_d_ned_frd, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(a.omega_d_frd, b.omega_d_frd, rtol=1e-10, atol=1e-10)
-        np.testing.assert_allclose(a.omega_cmd_frd, b.omega_cmd_frd, rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(a.torque_frd, b.torque_frd, rtol=1e-9, atol=1e-12)
+        assert_same_step(a, b)
         np.testing.assert_allclose(fast.integral_ned, slow.integral_ned, rtol=1e-12, atol=1e-15)
-        assert a.force_floor_active == b.force_floor_active
     assert np.linalg.norm(fast.integral_ned) > 0.01  # the integral ran (and was compared)
