@@ -238,7 +238,12 @@ class PymavlinkLink:
                 if command in (mav2.MAV_CMD_DO_SET_MODE, mav2.MAV_CMD_COMPONENT_ARM_DISARM):
                     self._request(mav2.MAVLINK_MSG_ID_HEARTBEAT)   # status() sees it at once
                 return
-            st.wait(lambda: st.text_seq > text0, 0.2)   # the reason may follow the ack
+            # The reason may follow the ack, in several STATUSTEXTs (PX4: one per failed check,
+            # then "Arming denied: ..."): collect until 50 ms pass without one (0.5 s at most).
+            st.wait(lambda: st.text_seq > text0, 0.2)
+            n, give_up = st.text_seq, time.monotonic() + 0.5
+            while time.monotonic() < give_up and st.wait(lambda: st.text_seq > n, 0.05):
+                n = st.text_seq
             texts = st.texts_since(text0)[-3:]
             result = _RESULTS.get(ack.result, str(ack.result))
             said = " | ".join(x.text for x in texts)
