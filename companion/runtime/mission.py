@@ -41,37 +41,25 @@ slung-load phase → ``slack_hold`` (vehicle-only hold), then land. `request_lan
 geofence, limits) starts the landing from the current state; a second request → autoland.
 The vehicle leaving offboard by itself (its failsafe) → ``vehicle_failsafe``: stop commanding,
 wait for it to disarm. Only `companion kill` disarms in the air (not decided here).
+The landing phases' bodies are in companion.runtime.mission_landing.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 from companion.control.types import VehicleModel
+from companion.runtime.mission_landing import LandingPhases
 from companion.runtime.mission_types import (AIRBORNE_PHASES, SLUNG_PHASES, VEHICLE_PHASES, Demand,  # noqa: F401
-                                             MissionConfig, SafetyConfig, VehicleView)
+                                             MissionConfig, Plan, SafetyConfig, VehicleView, as_xyz, heading_of)
 from companion.trajectory.reference import Trajectory
 from companion.trajectory.segment import Shifted, make_segment, segment_duration, wrap_toward
 from companion.trajectory.timewarp import smoothstep
 
-@dataclass(slots=True)
-class _Plan:
-    traj: Trajectory | None = None
-    t_end: float = 0.0
 
-
-def _pos(v) -> tuple[float, float, float]:
-    a = v.tolist() if hasattr(v, "tolist") else v
-    return (float(a[0]), float(a[1]), float(a[2]))
-
-
-def _yaw(R) -> float:
-    return math.atan2(float(R[1][0]), float(R[0][0]))
-
-
-class FlightDirector:
-    """See the module docstring. ``events`` collects (t, kind, text); ``exit`` is None while
+class FlightDirector(LandingPhases):
+    """See the module docstring (the landing phases: companion.runtime.mission_landing).
+    ``events`` collects (t, kind, text); ``exit`` is None while
     flying, else "completed" or the reason the mission stopped."""
 
     def __init__(self, model: VehicleModel, trajectory: Trajectory, cfg: MissionConfig = MissionConfig(),
@@ -83,8 +71,8 @@ class FlightDirector:
         self.exit: str | None = None
         self.track_t0: float | None = None
         self.track_t1: float | None = None
-        self._load_plan = _Plan()
-        self._veh_plan = _Plan()
+        self._load_plan = Plan()
+        self._veh_plan = Plan()
         self._pending: str | None = None  # action requested, result not yet in
         self._done_actions: set[str] = set()
         self._w_taut = 0.0
@@ -252,7 +240,7 @@ class FlightDirector:
             if back in SLUNG_PHASES:
                 if not est.taut:
                     self._enter(t, "slack_hold")
-                    p = _pos(est.p_Q_ned)
+                    p = as_xyz(est.p_Q_ned)
                     self._plan(self._veh_plan, t, p, p, c.climb_speed)
                     return self._vehicle(t, est, dt, seed="vehicle")
                 if back in ("goto_start", "track", "goto_land"):
@@ -262,10 +250,10 @@ class FlightDirector:
 
         if ph == "preflight":
             if fresh and vehicle.link_alive:
-                d = math.dist(_pos(est.p_L_ned), _pos(est.p_Q_ned))
+                d = math.dist(as_xyz(est.p_L_ned), as_xyz(est.p_Q_ned))
                 R = est.R_ned_frd.tolist()
-                self._yaw0 = self._yaw_ref = _yaw(R)
-                self.p_L0, self.p_Q0 = _pos(est.p_L_ned), _pos(est.p_Q_ned)
+                self._yaw0 = self._yaw_ref = heading_of(R)
+                self.p_L0, self.p_Q0 = as_xyz(est.p_L_ned), as_xyz(est.p_Q_ned)
                 if est.taut and vehicle.armed:
                     self.hover_start = True
                     self.ground_L_z = self.ground_z_ned  # the arena floor (config), not measured
@@ -298,7 +286,7 @@ class FlightDirector:
                 self._plan(self._veh_plan, t, self.p_Q0, self.p_Q0, c.climb_speed)
             else:
                 self._enter(t, "takeoff")
-                p = _pos(est.p_Q_ned)
+                p = as_xyz(est.p_Q_ned)
                 top = (p[0], p[1], self.ground_L_z - self.m.cable_length - c.takeoff_lift_m)
                 self._plan(self._veh_plan, t, p, top, c.climb_speed)
             ph = self.phase
@@ -307,7 +295,7 @@ class FlightDirector:
             if self._held("slack", True, t, c.slack_timeout_s):
                 self.event(t, "slack_cable", f"cable slack in {ph}: vehicle-only hold")
                 self._enter(t, "slack_hold")
-                p = _pos(est.p_Q_ned)
+                p = as_xyz(est.p_Q_ned)
                 self._plan(self._veh_plan, t, p, p, c.climb_speed)
                 return self._vehicle(t, est, dt, seed="vehicle")
         else:
@@ -338,10 +326,10 @@ class FlightDirector:
             if t - self.t_phase >= c.handover_s:
                 nxt = getattr(self, "_after_handover", "goto_start")
                 self._enter(t, nxt)
-                p = _pos(est.p_L_ned)
+                p = as_xyz(est.p_L_ned)
                 if nxt == "goto_start":
                     r0 = self.traj.sample(0.0)
-                    self._plan(self._load_plan, t, p, _pos(r0.p_ned[0]), c.move_speed, yaw1=float(r0.yaw[0]))
+                    self._plan(self._load_plan, t, p, as_xyz(r0.p_ned[0]), c.move_speed, yaw1=float(r0.yaw[0]))
                 else:
                     self._plan_land(t, p)
                 return self._slung(t)
@@ -353,7 +341,7 @@ class FlightDirector:
                 self.track_t0 = t
                 # the segment ended on the start heading mod 2π; continue on the trajectory's own
                 self._yaw_ref = float(self.traj.sample(0.0).yaw[0])
-                self._load_plan = _Plan(Shifted(self.traj, t), t + self.traj.duration)
+                self._load_plan = Plan(Shifted(self.traj, t), t + self.traj.duration)
                 self.event(t, "track_start", f"{getattr(self.traj, 'kind', '')} for {self.traj.duration:.1f} s")
             return self._slung(t)
         if ph == "track":
@@ -362,90 +350,14 @@ class FlightDirector:
                 self._yaw_ref = float(self._load_plan.traj.sample(t).yaw[0])
                 self.event(t, "track_end", "")
                 self._enter(t, "goto_land")
-                self._plan_land(t, _pos(self._load_plan.traj.sample(t).p_ned[0]))
+                self._plan_land(t, as_xyz(self._load_plan.traj.sample(t).p_ned[0]))
             return self._slung(t)
-        if ph == "goto_land":
-            if t >= self._load_plan.t_end:
-                self._enter(t, "lower")
-                p = _pos(self._load_plan.traj.sample(t).p_ned[0])
-                self._plan(self._load_plan, t, p, (p[0], p[1], self.ground_L_z + 0.03), 0.5 * c.climb_speed)
-            elif t > self._load_plan.t_end + c.phase_timeout_s:
-                self._autoland(t, "landing approach timed out")
-            return self._slung(t)
-        if ph == "brake":
-            if t >= self._veh_plan.t_end + 1.0:
-                self.event(t, "land_request", "after a mocap outage: vehicle-only landing")
-                self._land_requests += 1
-                self._land_reasons.append("mocap outage")
-                self._enter(t, "lower_vehicle")
-                p = _pos(est.p_Q_ned)
-                self._plan(self._veh_plan, t, p, (p[0], p[1], self.ground_L_z - self._release_height()),
-                           0.5 * c.climb_speed)
-            return self._vehicle(t, est, dt)
-        if ph == "lower_vehicle":
-            resting = est.p_L_ned[2] > self.ground_L_z - 0.01 or not est.taut
-            if t >= self._veh_plan.t_end and self._held("rest", resting, t, 0.2):
-                self._enter(t, "sidestep")
-                p = _pos(est.p_Q_ned)
-                self._plan(self._veh_plan, t, p, (est.p_L_ned[0] + c.land_offset_m, est.p_L_ned[1], p[2]),
-                           c.climb_speed)
-            return self._vehicle(t, est, dt)
-        if ph == "lower":
-            resting = est.p_L_ned[2] > self.ground_L_z - 0.01
-            if self._held("rest", resting or not est.taut, t, 0.2):
-                self._enter(t, "release")
-                p = _pos(est.p_Q_ned)
-                self._plan(self._veh_plan, t, p, (p[0], p[1], self.ground_L_z - self._release_height()), c.climb_speed)
-                return self._blend(t, est, dt, 1.0, seed="vehicle")
-            if t > self._load_plan.t_end + c.phase_timeout_s:
-                self._autoland(t, "lowering the load timed out")
-            return self._slung(t)
-        if ph == "release":
-            if t - self.t_phase >= c.release_s and t >= self._veh_plan.t_end:
-                self._enter(t, "sidestep")
-                p = _pos(est.p_Q_ned)
-                self._plan(self._veh_plan, t, p, (self.p_L0[0] + c.land_offset_m, self.p_L0[1], p[2]),
-                           c.climb_speed)
-                return self._vehicle(t, est, dt)
-            return self._blend(t, est, dt, 1.0 - smoothstep(min(1.0, (t - self.t_phase) / c.release_s)))
-        if ph in ("sidestep", "descend_direct"):
-            if ph == "descend_direct" or t >= self._veh_plan.t_end:
-                self._enter(t, "descend")
-                p = _pos(est.p_Q_ned)
-                self._plan(self._veh_plan, t, p, (p[0], p[1], self.ground_Q_z + 0.05), c.climb_speed)
-            return self._vehicle(t, est, dt)
-        if ph == "descend":
-            v = est.v_Q_ned.tolist()
-            down = est.p_Q_ned[2] > self.ground_Q_z - 0.03 and math.hypot(*v) < 0.15
-            if self._held("touch", down, t, c.touchdown_hold_s):
-                self._enter(t, "touchdown")
-                return Demand("touchdown", "idle", action=self._action("disarm"))
-            return self._vehicle(t, est, dt)
-        if ph == "touchdown":
-            if "disarm" in self._done_actions or not vehicle.armed:
-                self.finish(t, "completed" if not self._land_reasons else f"landed early: {self._land_reasons[0]}")
-                return Demand("done", "idle")
-            return Demand(ph, "idle", action=self._action("disarm") if t >= self._retry_at else None)
-        raise AssertionError(f"unhandled phase {ph!r}")
+        d = self._landing_step(ph, t, est, vehicle, dt)
+        if d is None:
+            raise AssertionError(f"unhandled phase {ph!r}")
+        return d
 
     # ---- phase bodies -----------------------------------------------------------------------
-    def _start_brake(self, t: float, est) -> Demand:
-        """After an outage mid-move: the vehicle-only controller stops the vehicle from where it
-        is, as it moves (`Brake`), with the load's weight in the feedforward, then lowers the load
-        to the ground vehicle-only (``lower_vehicle``), side-steps and lands. Measured (in-process
-        and SITL, circle, 300 ms blackout): handing the state after the level hover back to the
-        slung-load law (resuming the track, braking the load, or a new hand-over) grew the swing
-        until the thrust saturated; the vehicle-only path does not. Left open: why."""
-        from companion.trajectory.segment import Brake
-
-        self._enter(t, "brake")
-        v = est.v_Q_ned.tolist()
-        T = max(1.0, 1.5 * math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2))
-        self._yaw_ref = wrap_toward(self._yaw_ref, _yaw(est.R_ned_frd.tolist()))
-        self._veh_plan = _Plan(Shifted(Brake(_pos(est.p_Q_ned), v, self._yaw_ref, 0.0, T), t), t + T)
-        self._w_taut = 1.0
-        return self._vehicle(t, est, 0.0, seed="vehicle")
-
     def _level(self, phase: str) -> Demand:
         """Level at hover thrust; the heading follows the interrupted reference (so that a
         tangent-heading trajectory has no yaw error to recover from afterwards)."""
@@ -458,23 +370,9 @@ class FlightDirector:
     def _start_handover(self, t: float, est, then: str = "goto_start") -> Demand:
         self._after_handover = then
         self._enter(t, "handover")
-        p = _pos(est.p_L_ned)
+        p = as_xyz(est.p_L_ned)
         self._plan(self._load_plan, t, p, p, self.cfg.move_speed)
         return self._blend(t, est, 0.0, 0.0, seed="slungload")
-
-    def _release_height(self) -> float:
-        """Vehicle height above the resting load [m] from which the side-step keeps the cable
-        slack by 8 cm: sqrt((ℓ − 0.08)² − offset²), at most ℓ − 0.1."""
-        ell, off = self.m.cable_length, self.cfg.land_offset_m
-        r = ell - 0.08
-        h = math.sqrt(r * r - off * off) if r > off else 0.1
-        return max(0.1, min(ell - 0.1, h))
-
-    def _plan_land(self, t: float, p_from) -> None:
-        above = (self.p_L0[0], self.p_L0[1], self.ground_L_z - self.cfg.takeoff_lift_m)
-        if self.hover_start:
-            above = (self.p_L0[0], self.p_L0[1], self.p_L0[2])
-        self._plan(self._load_plan, t, p_from, above, self.cfg.move_speed)
 
     def _slung(self, t: float, seed: str | None = None) -> Demand:
         return Demand(self.phase, "slungload", ref_load=self._load_plan.traj, mass_ff=self.m.m_T,

@@ -1,6 +1,7 @@
 """What the flight director (companion.runtime.mission) takes and returns: its parameters
 (`MissionConfig`, `SafetyConfig`, from the [mission] and [safety] config sections), what the
-vehicle reports (`VehicleView`) and what flies each step (`Demand`); and the phase groups."""
+vehicle reports (`VehicleView`) and what flies each step (`Demand`); the phase groups, and the
+small types and helpers the director's modules share (`Plan`, `as_xyz`, `heading_of`)."""
 
 from __future__ import annotations
 
@@ -83,3 +84,22 @@ class Demand:
     mass_ff: float = 0.0
     action: str | None = None
     seed: str | None = None
+
+
+@dataclass(slots=True)
+class Plan:
+    """A reference the director follows and when it ends [s, companion clock]."""
+
+    traj: Trajectory | None = None
+    t_end: float = 0.0
+
+
+def as_xyz(v) -> tuple[float, float, float]:
+    """A 3-vector (array or sequence) as a tuple of floats."""
+    a = v.tolist() if hasattr(v, "tolist") else v
+    return (float(a[0]), float(a[1]), float(a[2]))
+
+
+def heading_of(R) -> float:
+    """Heading ψ [rad] of R_ned_frd (rows): the body x axis from North toward East."""
+    return math.atan2(float(R[1][0]), float(R[0][0]))
