@@ -230,6 +230,20 @@ def test_that_a_signing_vehicle_ignores_an_unsigned_or_wrongly_signed_link(fly, 
     assert link.stats().retries == 1
 
 
+def test_that_a_refusal_reason_spread_over_late_statustexts_is_collected_whole(fly):
+    """PX4 names each failed check, then "Arming denied: ..."; here the second STATUSTEXT
+    reaches the link 30 ms after the first (and the ack): the reason is still the last one."""
+    v, link, r = fly("px4", 14, relay=True, battery_soc=0.03)
+    link.connect(5.0)
+    r.hold[mav2.MAVLINK_MSG_ID_STATUSTEXT] = [1, 0.03]   # pass "Preflight Fail: ...", hold the next
+    with pytest.raises(LinkError) as e:
+        link.arm()
+    assert e.value.statustext == "Arming denied: Resolve system health failures firs"  # 50 chars
+    assert "Preflight Fail: low battery | Arming denied" in str(e.value)
+    assert r.hold[mav2.MAVLINK_MSG_ID_STATUSTEXT][0] == -1  # the delay did happen
+    assert not v.ap.armed
+
+
 @pytest.mark.parametrize("slot, personality, result, text", [
     (12, "px4", "MAV_RESULT_TEMPORARILY_REJECTED", "Arming denied: Resolve system health failures first"),
     (13, "ardupilot", "MAV_RESULT_FAILED", "PreArm: Battery 1 below minimum arming voltage")])

@@ -61,7 +61,8 @@ class Relay:
     """UDP relay vehicle <-> link on relay_port(slot) that records every datagram going to
     the vehicle: (arrival monotonic time, size, msgid of the first frame), and decodes the
     SET_ATTITUDE_TARGETs (their yaw rates and thrusts, in order). `drop[msgid] = n` loses
-    the next n datagrams of that message id on the way to the vehicle."""
+    the next n datagrams of that message id on the way to the vehicle; `hold[msgid] = [n, d]`
+    lets n more datagrams of that id through to the link, then delays the next one by d s."""
 
     def __init__(self, slot: int) -> None:
         self.vehicle_addr = ("127.0.0.1", VEHICLE_BASE + slot)
@@ -72,6 +73,7 @@ class Relay:
         self.setpoints: list[tuple[float, float, float]] = []   # (t_arrival, yaw rate, thrust)
         self.bytes_to_link = 0
         self.drop: dict[int, int] = {}
+        self.hold: dict[int, list] = {}
         self.dropped = 0
         self._mav = mav2.MAVLink(None)
         self._mav.robust_parsing = True
@@ -89,6 +91,13 @@ class Relay:
                 return
             if addr == self.vehicle_addr:
                 self.bytes_to_link += len(data)
+                held = self.hold.get(int.from_bytes(data[7:10], "little") if data[:1] == b"\xfd" else -1)
+                if held is not None and held[0] == 0:
+                    held[0] = -1
+                    threading.Timer(held[1], self.sock.sendto, (data, self.link_addr)).start()
+                    continue
+                if held is not None:
+                    held[0] -= 1
                 self.sock.sendto(data, self.link_addr)
                 continue
             t = time.monotonic()
