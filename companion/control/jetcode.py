@@ -234,6 +234,34 @@ class Emitter:
         return aux["flag"]
 
 
+def vec_names(prefix: str) -> tuple[str, str, str]:
+    """Names of a 3-vector leaf: ``prefix0, prefix1, prefix2``."""
+    return (f"{prefix}0", f"{prefix}1", f"{prefix}2")
+
+
+def unpack(prefix: str, arg: str) -> str:
+    """The prologue line that binds the names of ``vec_names(prefix)`` to argument ``arg``."""
+    return f"{prefix}0, {prefix}1, {prefix}2 = {arg}"
+
+
+def reference_leaves(order: int = 6) -> tuple[jet.VConst, jet.SConst, list[str]]:
+    """Named leaves of a reference: the position jet (NED) and the heading jet, and the prologue
+    lines that fill them from the generated function's arguments ``P`` (raw derivatives, rows
+    0..order) and ``Y`` (heading derivatives): Taylor coefficients are derivatives over k!."""
+    fact = [float(math.factorial(i)) for i in range(order + 1)]
+    X = jet.VConst([tuple(f"X{i}_{j}" for j in range(3)) for i in range(order + 1)])
+    psi = jet.SConst([f"Y{i}" for i in range(order + 1)])
+    lines = [f"X{i}_0, X{i}_1, X{i}_2 = P[{i}][0] / {fact[i]!r}, P[{i}][1] / {fact[i]!r}, P[{i}][2] / {fact[i]!r}"
+             for i in range(order + 1)]
+    lines += [f"Y{i} = Y[{i}] / {fact[i]!r}" for i in range(order + 1)]
+    return X, psi, lines
+
+
+def tuple_expr(vectors, flags: str) -> str:
+    """The return expression: one tuple per vector of names, then the flags expression."""
+    return "(" + ", ".join("(" + ", ".join(v) + ")" for v in vectors) + ", " + flags + ")"
+
+
 def compile_function(name: str, args: list[str], prologue: list[str], em: Emitter, returns: str):
     """exec() the emitted lines as ``def name(*args)`` and return the function."""
     body = ["    " + line for line in prologue + em.lines]

@@ -168,10 +168,8 @@ def compile_vehicle_law(g: float, k_x: float, k_v: float, k_i: float, force_floo
     """
     from companion.control import jetcode
 
-    fact = [float(math.factorial(i)) for i in range(7)]
-    X = jet.VConst([tuple(f"X{i}_{j}" for j in range(3)) for i in range(7)])
-    psi = jet.SConst([f"Y{i}" for i in range(7)])
-    names = lambda p: tuple(f"{p}{j}" for j in range(3))  # noqa: E731
+    X, psi, prologue = jetcode.reference_leaves()
+    names = jetcode.vec_names
     G = vehicle_graph(X, names("x"), names("v"), names("i"), jet.SConst(["m"]), g, k_x, k_v, k_i)
     A = attitude_jets(G.F, psi, force_floor)
     em = jetcode.Emitter()
@@ -179,10 +177,7 @@ def compile_vehicle_law(g: float, k_x: float, k_v: float, k_i: float, force_floo
            tuple(em.coef(w, 0) for w in A.w)]
     out.append(tuple(em.coef(w, 1) for w in A.w) if with_rate_derivative else ("0.0", "0.0", "0.0"))
     flags = "(" + ", ".join(em.flag(n) for n in (A.force_guard, A.heading_guard)) + ")"
-    prologue = [f"X{i}_0, X{i}_1, X{i}_2 = P[{i}][0] / {fact[i]!r}, P[{i}][1] / {fact[i]!r}, P[{i}][2] / {fact[i]!r}"
-                for i in range(7)]
-    prologue += [f"Y{i} = Y[{i}] / {fact[i]!r}" for i in range(7)]
-    prologue += [f"{p}0, {p}1, {p}2 = {a}" for p, a in (("x", "x0"), ("v", "v0"), ("i", "i0"))]
-    ret = "(" + ", ".join("(" + ", ".join(v) + ")" for v in out) + ", " + flags + ")"
+    prologue += [jetcode.unpack(p, a) for p, a in (("x", "x0"), ("v", "v0"), ("i", "i0"))]
+    ret = jetcode.tuple_expr(out, flags)
     G.release()
     return jetcode.compile_function("vehicle_law", ["P", "Y", "x0", "v0", "i0", "m"], prologue, em, ret)

@@ -248,10 +248,8 @@ def compile_law(m: VehicleModel, k: SlungLoadGains, *, with_rate_derivative: boo
     from companion.control import jetcode
     from companion.control.desired import attitude_jets
 
-    fact = [float(math.factorial(i)) for i in range(7)]
-    X = jet.VConst([tuple(f"X{i}_{j}" for j in range(3)) for i in range(7)])
-    psi = jet.SConst([f"Y{i}" for i in range(7)])
-    names = lambda p: tuple(f"{p}{j}" for j in range(3))  # noqa: E731
+    X, psi, prologue = jetcode.reference_leaves()
+    names = jetcode.vec_names
     RD = jet.Rotating(names("u"), names("w"))
     G = closed_loop_graph(m, k, X, names("x"), names("v"), names("q"), names("l"), RD)
     A = attitude_jets(G.F, psi, k.force_floor)
@@ -260,12 +258,9 @@ def compile_law(m: VehicleModel, k: SlungLoadGains, *, with_rate_derivative: boo
            em.coef(A.b1, 0), em.coef(A.b2, 0), em.coef(A.r3, 0), tuple(em.coef(w, 0) for w in A.w)]
     out.append(tuple(em.coef(w, 1) for w in A.w) if with_rate_derivative else ("0.0", "0.0", "0.0"))
     flags = "(" + ", ".join(em.flag(n) for n in (G.floor_c, A.force_guard, A.heading_guard)) + ")"
-    prologue = [f"X{i}_0, X{i}_1, X{i}_2 = P[{i}][0] / {fact[i]!r}, P[{i}][1] / {fact[i]!r}, P[{i}][2] / {fact[i]!r}"
-                for i in range(7)]
-    prologue += [f"Y{i} = Y[{i}] / {fact[i]!r}" for i in range(7)]
-    prologue += [f"{p}0, {p}1, {p}2 = {a}" for p, a in (("x", "x0"), ("v", "v0"), ("q", "q0"), ("l", "wL0"),
-                                                       ("u", "u0"), ("w", "w"))]
-    ret = "(" + ", ".join("(" + ", ".join(v) + ")" for v in out) + ", " + flags + ")"
+    prologue += [jetcode.unpack(p, a) for p, a in (("x", "x0"), ("v", "v0"), ("q", "q0"), ("l", "wL0"),
+                                                  ("u", "u0"), ("w", "w"))]
+    ret = jetcode.tuple_expr(out, flags)
     G.release()
     return jetcode.compile_function("slungload_law", ["P", "Y", "x0", "v0", "q0", "wL0", "u0", "w"],
                                     prologue, em, ret)

@@ -35,8 +35,6 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-import numpy as np
-
 G = 9.81
 
 
@@ -79,9 +77,6 @@ class PredictedState:
     omega_frd: tuple
     p_Q_ned: tuple
     v_Q_ned: tuple
-
-    def R_ned_frd(self) -> np.ndarray:
-        return np.array(_quat_to_R(self.quat_ned_frd))
 
     def R_rows(self) -> list:
         """R_ned_frd as three lists of floats."""
