@@ -14,6 +14,16 @@ Layering (later wins, per key within a section; vectors are replaced whole, tabl
 Every problem raises :class:`ConfigError` naming the file and ``section.key`` with what was
 expected and what arrived.  Nothing here ever writes a config file.
 
+Truth vs model (DESIGN.md §9): ``[plant.vehicle]``, ``[plant.load]`` and ``[plant.cable]`` hold
+*overrides* of keys of ``[vehicle]``, ``[load]``, ``[cable]`` for the simulated plant only
+(``companion sim`` and ``sim-bridge run``, through ``sim_bridge.from_config.plant_params``;
+companion.config_plant, which also says why ``vehicle.hover_throttle`` is refused there); the
+controller, observer and estimator read the unprefixed sections as their model.  They layer per
+key like every section, and a key they leave out follows the model section (whichever layer set
+it).  ``cfg.plant.vehicle`` / ``cfg.plant.load`` / ``cfg.plant.cable`` are the full, merged
+plant sections (:class:`PlantConfig`); ``cfg.plant_overrides`` (and ``to_dict()["plant"]``) only
+what the tables set.  Without them the plant equals the model.
+
 Units are SI unless the key carries a suffix (``_deg``, ``_hz``).  Vectors are read-only
 ``float64`` arrays of shape (3,): ``inertia`` is the diagonal of J [kg m^2] in FRD,
 ``disturbance_body`` and ``attachment_offset`` are FRD, ``wind`` is NED.
@@ -37,13 +47,17 @@ CONFIG_DIR: Path = Path(__file__).resolve().parent.parent / "configs"
 DEFAULT_CONFIG_PATH: Path = CONFIG_DIR / "default.toml"
 PROFILE_DIR: Path = CONFIG_DIR / "sim"
 
-from companion.config_spec import (_POS, _NONNEG, _FRAC, _G, _SPEC, _OVERRIDES, ConfigError, Spec, _spec, _num, _vec, _enum, _str, _table, _Invalid, _is_real, _got, _check_number, _coerce, _key, _fmt, _to_plain, _entry_key, _Section, _section)  # noqa: E402,F401
+from companion.config_spec import (_POS, _NONNEG, _FRAC, _G, _SPEC, _OVERRIDES, ConfigError, Spec, _spec, _num, _vec, _enum, _str, _table, _Invalid, _is_real, _got, _check_number, _coerce, _key, _fmt, _to_plain, _entry_key, _Section, _section, _suggest)  # noqa: E402,F401
+from companion.config_plant import PLANT_SECTIONS, PlantConfig, check_plant_key, check_plant_table, plant_config  # noqa: E402,F401
 from companion.config_sections import (VehicleConfig, LoadConfig, CableConfig, GainsConfig, QuadOnlyConfig, TrajectoryConfig, ImpairmentsConfig, AutopilotConfig, SimConfig, EstimationConfig, PredictionConfig, WorldConfig, _LOOPBACK, _HOSTPORT, BridgeConfig, _URL, LinkSection, MocapSection, MissionSection, SafetySection)  # noqa: E402,F401
 
 
 @dataclass(frozen=True, slots=True, eq=False)
 class Config:
-    """The effective configuration: one frozen dataclass per TOML section."""
+    """The effective configuration: one frozen dataclass per TOML section, plus the simulated
+    plant (``plant``: the vehicle, load and cable sections with ``plant_overrides`` on top;
+    computed, so ``dataclasses.replace(cfg, vehicle=...)`` moves the plant's inherited keys too).
+    """
     vehicle: VehicleConfig
     load: LoadConfig
     cable: CableConfig
@@ -61,14 +75,24 @@ class Config:
     mocap: MocapSection
     mission: MissionSection
     safety: SafetySection
+    plant_overrides: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
+    plant: PlantConfig = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         _check_consistency(self.vehicle, self.load, self.sim, None, self.trajectory)
         _check_bridge(self.bridge, None)
+        plant = plant_config({s: getattr(self, s) for s in PLANT_SECTIONS}, self.plant_overrides)
+        _check_plant(plant, None)
+        object.__setattr__(self, "plant_overrides", plant.overrides)
+        object.__setattr__(self, "plant", plant)
 
     def to_dict(self) -> dict[str, dict[str, object]]:
-        """{section: {toml_key: value}}, vectors as lists: for logging the effective config."""
-        return {f.name: getattr(self, f.name).to_dict() for f in dataclasses.fields(self)}
+        """{section: {toml_key: value}}, vectors as lists: for logging the effective config.
+        ``"plant"`` is ``{"vehicle": {...}, "load": {...}, "cable": {...}}`` with only the
+        overrides (empty: plant = model); the dict loads back as overrides."""
+        d: dict[str, dict[str, object]] = {name: getattr(self, name).to_dict() for name in SECTIONS}
+        d["plant"] = {s: {k: _to_plain(v) for k, v in o.items()} for s, o in self.plant_overrides.items()}
+        return d
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Config):
@@ -78,18 +102,16 @@ class Config:
     __hash__ = None  # type: ignore[assignment]
 
 
-SECTIONS: dict[str, type[_Section]] = {f.name: f.type for f in dataclasses.fields(Config)}
+SECTIONS: dict[str, type[_Section]] = {f.name: f.type for f in dataclasses.fields(Config)
+                                        if isinstance(f.type, type) and issubclass(f.type, _Section)}
 
 
 def _check_consistency(vehicle: VehicleConfig, load: LoadConfig, sim: SimConfig,
                        merged: "_Merged | None", trajectory: "TrajectoryConfig | None" = None) -> None:
     """Cross-key checks.  With merged (the loader's layers) the error names the file of the
     latest layer that set any of the keys involved."""
-    weight = (vehicle.mass + load.mass) * _G
     problems = [
-        (("vehicle", "max_thrust"), vehicle.max_thrust <= weight,
-         f"more than the total weight (vehicle.mass + load.mass) * {_G} = {weight:.4g} N",
-         vehicle.max_thrust, [("vehicle", "mass"), ("load", "mass")]),
+        _hover_problem(vehicle, load, ""),
         (("sim", "plant_rate"), sim.plant_rate < sim.control_rate,
          f">= sim.control_rate = {sim.control_rate:g} Hz", sim.plant_rate,
          [("sim", "control_rate")]),
@@ -98,13 +120,40 @@ def _check_consistency(vehicle: VehicleConfig, load: LoadConfig, sim: SimConfig,
         problems.append((("trajectory", "duration"), trajectory.duration < 2.0 * trajectory.blend_time,
                          f">= 2 * trajectory.blend_time = {2.0 * trajectory.blend_time:g} s (start and stop blends)",
                          trajectory.duration, [("trajectory", "blend_time")]))
+    _raise_first(problems, merged)
+
+
+def _hover_problem(vehicle: VehicleConfig, load: LoadConfig, prefix: str) -> tuple:
+    """max_thrust > (m_Q + m_L) g, of the model (prefix "") or of the plant ("plant.")."""
+    weight = (vehicle.mass + load.mass) * _G
+    return ((f"{prefix}vehicle", "max_thrust"), vehicle.max_thrust <= weight,
+            f"more than the total weight ({prefix}vehicle.mass + {prefix}load.mass) * {_G} = {weight:.4g} N",
+            vehicle.max_thrust, [(f"{prefix}vehicle", "mass"), (f"{prefix}load", "mass")])
+
+
+def _check_plant(plant: PlantConfig, merged: "_Merged | None") -> None:
+    """The plant's own cross-key checks: it must be able to hover (as the model must)."""
+    _raise_first([_hover_problem(plant.vehicle, plant.load, "plant.")], merged)
+
+
+def _raise_first(problems: list, merged: "_Merged | None") -> None:
+    """ConfigError for the first problem whose flag is set.  With merged (the loader's layers)
+    it names the file of the latest layer that set any of the keys involved; a plant key the
+    [plant.*] tables leave out counts as its model key."""
     for (section, key), bad, expected, got, involved in problems:
         if bad:
             source = None
             if merged:
-                layers = [merged[s][k] for s, k in [(section, key)] + involved]
+                layers = [_layer_of(merged, s, k) for s, k in [(section, key)] + involved]
                 source = max(layers, key=lambda entry: entry[2])[1]
             raise ConfigError(_fmt(source, section, key, expected, repr(got)))
+
+
+def _layer_of(merged: "_Merged", section: str, key: str) -> tuple[object, str, int]:
+    entry = merged.get(section, {}).get(key)
+    if entry is None and section.startswith("plant."):
+        return merged[section.removeprefix("plant.")][key]
+    return entry  # type: ignore[return-value]
 
 
 def _check_bridge(bridge: BridgeConfig, merged: "_Merged | None") -> None:
@@ -172,11 +221,6 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
 
 
-def _suggest(name: str, known: Sequence[str]) -> str:
-    close = difflib.get_close_matches(name, list(known), n=1)
-    return f"; did you mean {close[0]!r}?" if close else ""
-
-
 _Merged = dict[str, dict[str, tuple[object, str, int]]]  # section -> key -> (value, source, layer)
 
 
@@ -189,20 +233,33 @@ class _Table(dict):
 
 
 def _overlay(merged: _Merged, data: Mapping[str, object], source: str, layer: int) -> None:
-    """Per-key merge of one layer into merged, rejecting unknown sections and keys."""
+    """Per-key merge of one layer into merged, rejecting unknown sections and keys.
+
+    The plant tables come as ``{"plant": {"vehicle": {...}, ...}}`` (TOML ``[plant.vehicle]``)
+    or, in overrides, as ``{"plant.vehicle": {...}}``; merged keeps them as sections
+    ``"plant.vehicle"`` etc., per key like any other."""
     for section, table in data.items():
         if not isinstance(table, Mapping):
             raise ConfigError(f"{source}: top-level key {section!r} is not a [section] table, "
                               f"got {_got(table)}")
-        cls = SECTIONS.get(section)
+        if section == "plant":
+            for name, sub in table.items():
+                check_plant_table(source, name, sub)
+                _overlay(merged, {f"plant.{name}": sub}, source, layer)
+            continue
+        plant = section.removeprefix("plant.") if section.startswith("plant.") else None
+        cls = SECTIONS.get(plant if plant in PLANT_SECTIONS else section)
         if cls is None:
+            known = [*SECTIONS, *(f"plant.{s}" for s in PLANT_SECTIONS)]
             raise ConfigError(f"{source}: unknown section [{section}]"
-                              f"{_suggest(section, list(SECTIONS))} "
-                              f"known: {', '.join(SECTIONS)}")
+                              f"{_suggest(section, known)} "
+                              f"known: {', '.join(known)}")
         fields = {_key(f): f for f in dataclasses.fields(cls)}
         keys = list(fields)
         for key, value in table.items():
-            if key not in keys:
+            if plant is not None:
+                check_plant_key(source, plant, key, keys)
+            elif key not in keys:
                 raise ConfigError(f"{source}: unknown key {section}.{key}"
                                   f"{_suggest(key, keys)} known in [{section}]: "
                                   f"{', '.join(keys)}")
@@ -242,7 +299,12 @@ def _build(merged: _Merged) -> Config:
         sections[section] = cls(**kwargs)
     _check_consistency(sections["vehicle"], sections["load"], sections["sim"], merged, sections["trajectory"])
     _check_bridge(sections["bridge"], merged)
-    return Config(**sections)
+    tables = {name: merged.get(f"plant.{name}", {}) for name in PLANT_SECTIONS}
+    plant = plant_config(sections, {n: {k: e[0] for k, e in t.items()} for n, t in tables.items()},
+                         sources={n: {k: e[1] for k, e in t.items()} for n, t in tables.items()})
+    _check_plant(plant, merged)
+    overrides = plant.overrides
+    return Config(**sections, plant_overrides=overrides)
 
 
 def load_config(paths: Sequence[Path | str] = (),

@@ -204,6 +204,11 @@ def _to_plain(v: object) -> object:
     return dict(v) if isinstance(v, Mapping) else v
 
 
+def _suggest(name: str, known: Sequence[str]) -> str:
+    close = difflib.get_close_matches(name, list(known), n=1)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
 def _entry_key(key: str, exc: "_Invalid") -> str:
     return key if exc.entry is None else f"{key}.{exc.entry}"
 
