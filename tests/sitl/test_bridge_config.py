@@ -153,3 +153,33 @@ def test_that_a_bad_bridge_entry_is_refused_naming_the_file_and_the_key(tmp_path
                        cwd=REPO, capture_output=True, text=True, timeout=30)
     assert r.returncode == 2
     assert re.search(re.escape(str(conf)) + ": " + message, r.stderr), r.stderr
+
+
+PLANT_FILE = """
+[bridge]
+zenoh_listen = "tcp/127.0.0.1:7490"
+mavlink_bind = "127.0.0.1:14791"
+mavlink_remote = "127.0.0.1:14790"
+
+[plant.vehicle]
+mass = 0.252                         # true vehicle 20 % heavier than the model's 0.21 kg
+
+[plant.cable]
+length = 0.55
+"""
+
+
+@pytest.mark.timeout(60)
+def test_that_the_plant_tables_of_a_config_file_are_the_bridges_true_vehicle(tmp_path):
+    p = run_bridge(tmp_path, PLANT_FILE, "--duration", "3")     # hover start: holds itself
+    finish(p, 30.0)
+    meta, cols = read_truth(tmp_path / "truth0.csv")
+    assert (meta["m_Q"], meta["m_L"], meta["cable_length"]) == (0.252, 0.05, 0.55)
+    p_Q = np.column_stack([cols["p_Q_n"], cols["p_Q_e"], cols["p_Q_d"]])
+    p_L = np.column_stack([cols["p_L_n"], cols["p_L_e"], cols["p_L_d"]])
+    assert np.linalg.norm(p_L - p_Q, axis=1) == pytest.approx(0.55, abs=1e-3)      # the plant's cable
+    late = cols["t"] > 1.0
+    thrust = float(np.mean(cols["thrust_n"][late]))
+    assert thrust == pytest.approx((0.252 + 0.05) * 9.81, abs=0.05)              # holds the true weight
+    print(f"\n[bridge] [plant.vehicle] mass 0.252, [plant.cable] length 0.55: truth meta {meta['m_Q']}, "
+          f"{meta['cable_length']}; hover thrust {thrust:.3f} N")
