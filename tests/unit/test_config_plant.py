@@ -143,3 +143,21 @@ def test_that_replace_keeps_the_overrides_and_moves_inherited_plant_keys():
         dataclasses.replace(c, plant_overrides={"load": {"masss": 0.1}})
     with pytest.raises(TypeError):
         c.plant_overrides["vehicle"]["mass"] = 0.3  # type: ignore[index]
+
+
+def test_that_the_commented_example_in_default_toml_is_a_valid_overlay(tmp_path):
+    from companion.config import DEFAULT_CONFIG_PATH
+
+    lines = DEFAULT_CONFIG_PATH.read_text().splitlines()
+    start = lines.index(next(ln for ln in lines if ln.startswith("# [plant.vehicle]")))
+    example = []
+    for ln in lines[start:]:
+        if not ln.startswith("# "):
+            break
+        example.append(ln[2:])
+    c = load_config([write(tmp_path, "\n".join(example) + "\n")])
+    assert {s: set(o) for s, o in c.plant_overrides.items()} == {
+        "vehicle": {"mass", "drag_coeff"}, "load": {"mass", "drag_coeff"}, "cable": {"length"}}
+    assert c.plant.vehicle.mass == pytest.approx(1.2 * c.vehicle.mass)
+    assert c.plant.load.mass == pytest.approx(1.3 * c.load.mass)
+    assert c.plant.cable.length == pytest.approx(1.1 * c.cable.length)
