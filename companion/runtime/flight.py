@@ -353,23 +353,7 @@ class Flight:
             self.director.event(t, "vehicle_lost", "no heartbeat and no mocap")
             raise VehicleLost(f"vehicle lost: no heartbeat for {st.heartbeat_age_s:.1f} s and no mocap for "
                               f"{min(self._mocap_age(t), 1e3):.1f} s (autopilot or sim-bridge gone?)")
-        self._check_geofence(t)
-
-    def _check_geofence(self, t: float) -> None:
-        e = self.est
-        if not self._st.link_alive:  # the vehicle flies its own failsafe: do not add ours
-            return
-        if e is None or self.director.phase not in ("track", "goto_start", "goto_land", "takeoff", "liftoff"):
-            return
-        s = self.safety
-        for name, p in (("load", e.p_L_ned), ("vehicle", e.p_Q_ned)):
-            for i in range(3):
-                if not (s.fence_min_ned[i] <= p[i] <= s.fence_max_ned[i]):
-                    self.director.request_land(t, f"geofence: {name} at {np.round(p, 2).tolist()} m NED")
-                    return
-        tilt = math.degrees(math.acos(max(-1.0, min(1.0, float(e.R_ned_frd[2, 2])))))
-        if tilt > s.max_tilt_deg:
-            self.director.request_land(t, f"tilt {tilt:.0f} deg > {s.max_tilt_deg:.0f} deg")
+        # geofence, tilt, ground contact, load error: the director's exit rules (runtime.exits)
 
     # ---- logging ----------------------------------------------------------------------------
     def _log_events(self) -> None:

@@ -42,6 +42,13 @@ geofence, limits) starts the landing from the current state; a second request â†
 The vehicle leaving offboard by itself (its failsafe) â†’ ``vehicle_failsafe``: stop commanding,
 wait for it to disarm. Only `companion kill` disarms in the air (not decided here).
 The landing phases' bodies are in companion.runtime.mission_landing.
+
+Exit rules (companion.runtime.exits): ground contact while the load is carried, the geofence,
+``safety.max_tilt_deg`` and the load-error bound, judged each step on fresh mocap. The first
+breach is the mission's ``exit`` (``crashed: ...`` / ``diverged: ...``) whatever follows: the
+director lands (`request_land`; a land request mid-move first brakes the load's reference from
+its motion), and how the landing went (``completed``, ``landed early: ...``) is ``ended`` and a
+``mission_end`` event. With the vehicle link lost the verdict is recorded, nothing commanded.
 """
 
 from __future__ import annotations
@@ -49,6 +56,7 @@ from __future__ import annotations
 import math
 
 from companion.control.types import VehicleModel
+from companion.runtime.exits import ExitJudging, LoadErrorWatch
 from companion.runtime.mission_landing import LandingPhases
 from companion.runtime.mission_types import (AIRBORNE_PHASES, SLUNG_PHASES, VEHICLE_PHASES, Demand,  # noqa: F401
                                              MissionConfig, Plan, SafetyConfig, VehicleView, as_xyz, heading_of)
@@ -57,10 +65,12 @@ from companion.trajectory.segment import Shifted, make_segment, segment_duration
 from companion.trajectory.timewarp import smoothstep
 
 
-class FlightDirector(LandingPhases):
+class FlightDirector(LandingPhases, ExitJudging):
     """See the module docstring (the landing phases: companion.runtime.mission_landing).
-    ``events`` collects (t, kind, text); ``exit`` is None while
-    flying, else "completed" or the reason the mission stopped."""
+    ``events`` collects (t, kind, text); ``exit`` is None while flying, else "completed", the
+    first ``crashed: ...`` / ``diverged: ...`` ``verdict`` of the exit rules, or the reason the
+    mission stopped; ``ended``: how the mission itself ended (equal to ``exit`` without a
+    verdict)."""
 
     def __init__(self, model: VehicleModel, trajectory: Trajectory, cfg: MissionConfig = MissionConfig(),
                  safety: SafetyConfig = SafetyConfig()) -> None:
@@ -69,6 +79,11 @@ class FlightDirector(LandingPhases):
         self.t_phase = 0.0
         self.events: list[tuple[float, str, str]] = []
         self.exit: str | None = None
+        self.verdict: str | None = None
+        self.ended: str | None = None
+        self._carried = False  # the load has been carried to the trajectory and not yet lowered
+        self._err_watch = LoadErrorWatch()
+        self._brake_then_land = False
         self.track_t0: float | None = None
         self.track_t1: float | None = None
         self._load_plan = Plan()
@@ -119,15 +134,21 @@ class FlightDirector(LandingPhases):
         elif self._land_requests > 1 or self.phase in ("mocap_lost", "recover"):
             self._autoland(t, reason)
         elif self.phase in SLUNG_PHASES:
+            if self.phase in ("goto_start", "track"):
+                self._brake_load(t)
             self._enter(t, "goto_land")
         elif self.phase in ("takeoff", "liftoff", "slack_hold"):
             self._enter(t, "descend_direct")
 
     # ---- helpers ----------------------------------------------------------------------------
     def finish(self, t: float, reason: str) -> None:
+        """End the mission: ``exit`` = the verdict if there is one, else ``reason``."""
         if self.exit is None:
-            self.exit = reason
-            self.event(t, "exit", reason)
+            self.ended = reason
+            if self.verdict is not None:
+                self.event(t, "mission_end", reason)
+            self.exit = self.verdict if self.verdict is not None else reason
+            self.event(t, "exit", self.exit)
             self.phase = "done"
 
     def _autoland(self, t: float, reason: str) -> None:
@@ -139,6 +160,7 @@ class FlightDirector(LandingPhases):
         self.event(t, "phase", f"{self.phase} -> {phase}")
         self.phase, self.t_phase = phase, t
         self._since.clear()
+        self._carry_update(phase)
 
     def _held(self, key: str, cond: bool, t: float, dur: float) -> bool:
         """True once ``cond`` has held continuously for ``dur`` [s]."""
@@ -247,6 +269,12 @@ class FlightDirector(LandingPhases):
                     return self._start_brake(t, est)
                 return self._slung(t)  # the observer kept running (and its learned biases)
             ph = back
+
+        if fresh and ph in AIRBORNE_PHASES:
+            self._judge(t, est, vehicle)
+            if self.phase == "autoland":
+                return Demand("autoland", "none", action=self._action("autoland"))
+            ph = self.phase
 
         if ph == "preflight":
             if fresh and vehicle.link_alive:

@@ -17,12 +17,16 @@ from companion.trajectory.timewarp import smoothstep
 
 
 class LandingPhases:
-    """goto_land → lower → release → sidestep → descend → touchdown, and brake → lower_vehicle."""
+    """goto_land → lower → release → sidestep → descend → touchdown, and brake → lower_vehicle;
+    `_brake_load` for a land request mid-move."""
 
     def _landing_step(self, ph: str, t: float, est, vehicle: VehicleView, dt: float) -> Demand | None:
         """The step of a landing phase; None if ``ph`` is not one."""
         c = self.cfg
         if ph == "goto_land":
+            if t >= self._load_plan.t_end and self._brake_then_land:  # a land request braked the load
+                self._brake_then_land = False
+                self._plan_land(t, as_xyz(self._load_plan.traj.sample(t).p_ned[0]))
             if t >= self._load_plan.t_end:
                 self._enter(t, "lower")
                 p = as_xyz(self._load_plan.traj.sample(t).p_ned[0])
@@ -100,6 +104,21 @@ class LandingPhases:
         self._veh_plan = Plan(Shifted(Brake(as_xyz(est.p_Q_ned), v, self._yaw_ref, 0.0, T), t), t + T)
         self._w_taut = 1.0
         return self._vehicle(t, est, 0.0, seed="vehicle")
+
+    def _brake_load(self, t: float) -> None:
+        """A land request mid-move: the load's reference stops from its current motion (`Brake`,
+        C^6 in velocity, over 1.5 × speed s, at least 1 s), then the landing approach is planned
+        from where it stopped (goto_land), instead of flying the rest of the
+        trajectory first."""
+        if self.phase == "track":
+            self.track_t1 = t
+        r = self._load_plan.traj.sample(t)
+        v = r.p_ned[1].tolist()
+        T = max(1.0, 1.5 * math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2))
+        self._yaw_ref = float(r.yaw[0])
+        self._load_plan = Plan(Shifted(Brake(as_xyz(r.p_ned[0]), v, self._yaw_ref, float(r.yaw[1]), T), t), t + T)
+        self._yaw_ref = float(self._load_plan.traj.sample(t + T).yaw[0])
+        self._brake_then_land = True
 
     def _release_height(self) -> float:
         """Vehicle height above the resting load [m] from which the side-step keeps the cable

@@ -14,6 +14,16 @@ SLUNG_PHASES = ("handover", "goto_start", "track", "goto_land", "lower")
 VEHICLE_PHASES = ("takeoff", "liftoff", "release", "sidestep", "descend", "slack_hold", "brake", "lower_vehicle")
 AIRBORNE_PHASES = SLUNG_PHASES + VEHICLE_PHASES + ("mocap_lost", "recover")
 
+# Where the director judges the exit rules (companion.runtime.metrics; on fresh mocap only):
+# geofence and tilt in every phase it flies before the landing's release (the release, side-step
+# and descent put the vehicle down next to the resting load)...
+GUARDED_PHASES = ("takeoff", "liftoff") + SLUNG_PHASES + ("slack_hold", "brake", "lower_vehicle")
+# ... ground contact of either body once the load has been carried to the trajectory, until the
+# landing lowers it (in slack_hold / brake / handover only if the flight got there from these) ...
+CARRY_PHASES = ("goto_start", "track", "goto_land")
+# ... and the load-error bound where the load follows a planned reference.
+LOAD_REF_PHASES = CARRY_PHASES
+
 
 @dataclass(frozen=True, slots=True)
 class MissionConfig:
@@ -51,8 +61,8 @@ class SafetyConfig:
     vehicle_lost_s: float = 1.0  # [s] link and mocap both lost this long → exit
     fence_min_ned: tuple[float, float, float] = (-3.0, -3.0, -3.0)  # [m] geofence box, NED
     fence_max_ned: tuple[float, float, float] = (3.0, 3.0, 0.5)
-    fence_margin_m: float = 0.5  # [m] beyond the fence by this → autoland
-    max_tilt_deg: float = 45.0  # [deg] tilt beyond this → land (beyond 1.5x → autoland)
+    fence_margin_m: float = 0.5  # [m] outside the fence → crashed, land; beyond it by this → autoland
+    max_tilt_deg: float = 45.0  # [deg] tilt beyond this → crashed, land (beyond 1.5x → autoland)
     max_rate_rad_s: float = 6.0  # [rad/s] body-rate command norm clamp
     thrust_min_n: float = 0.0  # [N] thrust command clamp
     thrust_max_n: float = 5.5  # [N]
