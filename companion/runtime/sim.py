@@ -12,6 +12,11 @@ One stepped clock at the plant rate (≥ 1 kHz). Per plant step, in order:
   5. the plant steps with the held setpoint (rates + thrust through the emulated rate loop,
      or thrust + torque for the torque law).
 The controller never sees the plant's internals in paper-lab: only stamped, noisy, late mocap.
+
+The flight is all track (no take-off or landing phase): it stops at the first breach of the
+exit rules of companion.runtime.exits (`flight_judge`), judged on the plant's truth at each
+control step — ground contact of the load or the vehicle, the geofence, ``safety.max_tilt_deg``,
+the load-error bound — with ``exit`` ``crashed: ...`` / ``diverged: ...``; else ``completed``.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from companion.control.types import ControlState, SlungLoadGains, VehicleModel
 from companion.estimation.estimator import StateEstimator
 from companion.estimation.types import BadSampleError, MocapFrame
 from companion.runtime.gcmode import loop_gc
+from companion.runtime.exits import LoadErrorWatch, crashed, fence_breach, tilt_deg
 from companion.runtime.metrics import compute_metrics, window_start_for
 from companion.estimation.observer import ModelObserver, ObserverParams
 from companion.trajectory import make_trajectory
@@ -105,20 +111,65 @@ def _rot(axis, angle):
 
 
 def start_state(cfg: Config, params: PlantParams, p_ref0: np.ndarray, yaw0: float) -> PlantState:
-    """Hover at the reference start, or off it (load offset, vehicle tilt, cable angle)."""
+    """Hover at the reference start, or off it (load offset, vehicle tilt, cable angle); the
+    cable length and load mass are the plant's (``params``: the truth), not the model's."""
     if cfg.sim.start == "hover":
         return Plant.hover_state(params, p_ref0, yaw=yaw0)
     s = cfg.sim
     off = s.start_load_offset * np.array([2.0, -1.0, 2.0]) / 3.0
     p_L = np.asarray(p_ref0, float) + off
     q = _rot([1.0, 1.0, 0.0], math.radians(s.start_cable_deg)) @ np.array([0.0, 0.0, 1.0])
-    p_Q = p_L - cfg.cable.length * q
+    p_Q = p_L - params.cable_length * q
     R = _rot([0, 0, 1], yaw0) @ _rot([1.0, -0.5, 0.0], math.radians(s.start_tilt_deg))
     hover = params.m_T * G / 4.0
     return PlantState(
         t=0.0, p_Q_ned=p_Q, v_Q_ned=np.zeros(3), R_ned_frd=R, omega_frd=np.zeros(3), p_L_ned=p_L,
-        v_L_ned=np.zeros(3), motor_thrust_n=np.full(4, hover), cable_taut=True, tension_n=cfg.load.mass * G,
+        v_L_ned=np.zeros(3), motor_thrust_n=np.full(4, hover), cable_taut=True, tension_n=params.m_L * G,
     )
+
+
+def flight_judge(cfg: Config, plant: Plant) -> Callable[[float, PlantState, np.ndarray], str | None]:
+    """The exit rules (companion.runtime.exits) on the plant's truth: ``judge(t, ps, p_ref)``
+    → ``crashed: ...`` / ``diverged: ...`` or None, called once per control step.
+
+    Ground contact: with a ground plane, any touchdown of either body since the last call (the
+    plant's ground events, located inside its step) or a body resting on it; the plane holds
+    the load at ``ground_z_ned`` exactly and the vehicle at ``ground_z_ned −
+    landing_gear_height``, so a ``z > ground`` test never fires. Without a ground plane, a body
+    below where the plane would be. Then the geofence (``safety.fence_*``, both bodies),
+    ``safety.max_tilt_deg`` and the load-error bound (`LoadErrorWatch`)."""
+    s, w = cfg.safety, cfg.world
+    lo, hi, max_tilt = tuple(s.fence_min_ned), tuple(s.fence_max_ned), float(s.max_tilt_deg)
+    z_ground = plant.params.ground_z_ned
+    z_free = float(w.ground_z_ned)
+    gear = float(plant.params.landing_gear_height)
+    watch = LoadErrorWatch()
+    seen = [0]
+
+    def judge(t: float, ps: PlantState, p_ref: np.ndarray) -> str | None:
+        e = float(np.linalg.norm(ps.p_L_ned - p_ref))
+        if not math.isfinite(e):
+            return watch.update(t, e)
+        if z_ground is not None:
+            events = plant.ground_events
+            for ev in events[seen[0]:]:
+                if ev.kind == "touchdown":
+                    return crashed(f"{'vehicle' if ev.body == 'quad' else 'load'} touched the ground", ev.t)
+            seen[0] = len(events)
+            if plant.load_on_ground or plant.quad_landed:
+                return crashed(f"{'load' if plant.load_on_ground else 'vehicle'} touched the ground", t)
+        elif ps.p_L_ned[2] >= z_free or ps.p_Q_ned[2] >= z_free - gear:
+            return crashed(f"{'load' if ps.p_L_ned[2] >= z_free else 'vehicle'} touched the ground "
+                           f"(z = {max(ps.p_L_ned[2], ps.p_Q_ned[2] + gear):.2f} m, no ground plane)", t)
+        out = fence_breach({"load": ps.p_L_ned, "vehicle": ps.p_Q_ned}, lo, hi)
+        if out is not None:
+            return crashed(out[0], t)
+        tilt = tilt_deg(ps.R_ned_frd)
+        if tilt > max_tilt:
+            return crashed(f"tilt {tilt:.1f} deg > safety.max_tilt_deg {max_tilt:g} deg", t)
+        return watch.update(t, e)
+
+    return judge
 
 
 def truth_control_state(ps: PlantState) -> ControlState:
@@ -213,6 +264,7 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
     cols: dict[str, list] = {k: [] for k in _LOG_VEC}
     cols.update(t=[], psi_att=[], thrust_n=[], R_ned_frd=[], saturated=[], delta_true_frd=[])
     exit_reason = "completed"
+    judge = flight_judge(cfg, plant)
     delta_true = np.array(imp.disturbance_body, float)
     next_progress = 0.0
     last_stamp = -math.inf
@@ -291,15 +343,9 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
             cols["thrust_n"].append(out.thrust_n)
             cols["R_ned_frd"].append(ps.R_ned_frd)
             cols["saturated"].append(bool(plant.saturated))
-            e = float(np.linalg.norm(ps.p_L_ned - refn.p_ned[0]))
-            if not math.isfinite(e):
-                exit_reason = "non-finite state"
-                break
-            if e > 5.0:
-                exit_reason = f"diverged: load error {e:.1f} m at t={t:.2f} s"
-                break
-            if ps.p_L_ned[2] > 0.0 or ps.p_Q_ned[2] > 0.0:
-                exit_reason = f"ground contact at t={t:.2f} s"
+            verdict = judge(t, ps, refn.p_ned[0])
+            if verdict is not None:
+                exit_reason = verdict
                 break
             if progress is not None and t >= next_progress:
                 progress(t, duration)
