@@ -5,7 +5,11 @@
   2. fly `companion.runtime.app.fly` against it exactly as in the arena (zenoh mocap in,
      MAVLink out), the companion clock scaled by the same speed;
   3. stop the bridge, read its ground truth (sim_bridge.truthlog) and compute the DESIGN.md §8
-     metrics of the track phase against the reference the companion flew (`truth_metrics`).
+     metrics of the track phase against the reference the companion flew (`truth_metrics`);
+  4. judge the exit on the truth too (`truth_verdict`): either body on the ground while the
+     load was carried (the director's ``CARRY_PHASES``, from its events) makes a flight that the
+     companion saw as ``completed`` or ``landed early: ...`` ``crashed: <body> touched the ground
+     at t=<s> s`` (``mission_exit`` keeps what the companion reported), exit code 1.
 
 If the bridge dies mid-flight the companion stops within the link/mocap timeouts and this
 returns a non-"completed" exit naming the bridge's exit code.
@@ -24,7 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
+from companion.runtime.exits import truth_ground_contact
 from companion.runtime.metrics import compute_metrics, window_start_for
+from companion.runtime.mission_types import CARRY_PHASES
 
 
 @dataclass(frozen=True, slots=True)
@@ -155,6 +161,37 @@ def truth_metrics(truth: dict, ref_traj, *, t_map_offset: float, track_t0: float
     return compute_metrics(log, window_start_s=window_start_for(kind), cable_length=cable_length)
 
 
+def carry_windows(events, t_end: float) -> list[tuple[float, float]]:
+    """[t_start, t_stop] companion-clock intervals [s] the director spent in ``CARRY_PHASES``,
+    from its ("phase", "a -> b") events; an interval still open at the end closes at ``t_end``."""
+    windows: list[tuple[float, float]] = []
+    start = None
+    for t, kind, text in events:
+        if kind != "phase":
+            continue
+        new = text.rpartition(" -> ")[2]
+        if new in CARRY_PHASES and start is None:
+            start = float(t)
+        elif new not in CARRY_PHASES and start is not None:
+            windows.append((start, float(t)))
+            start = None
+    if start is not None:
+        windows.append((start, float(t_end)))
+    return windows
+
+
+def truth_verdict(truth: dict, windows, *, t_map_offset: float, ground_z_ned: float, landing_gear_m: float) -> str | None:
+    """The first ground contact of either body in the truth log inside ``windows`` (companion
+    time; ``t_map_offset`` = companion − bridge time) as ``crashed: ...``, or None."""
+    t = np.asarray(truth["t"], float) + t_map_offset
+    for t0, t1 in windows:
+        v = truth_ground_contact(t, truth["p_L_d"], truth["p_Q_d"], ground_z_ned=ground_z_ned,
+                                 landing_gear_m=landing_gear_m, t0=t0, t1=t1)
+        if v is not None:
+            return v
+    return None
+
+
 def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
     """Fly ``cfg`` through a sim-bridge process; returns the metrics dict (``exit``, ``code``)."""
     from companion.runtime.app import fly, trajectory_of
@@ -218,13 +255,27 @@ def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
     if app.mocap_stats is not None:
         m["mocap_stats"] = app.mocap_stats
     truth_path = truth_dir / "truth0.csv"
-    if res is None or res.track_t0 is None or not truth_path.exists():
+    if res is not None:
+        ends = [text for _, k, text in res.events if k == "mission_end"]
+        if ends:  # the director's verdict is the exit; this is how the landing after it went
+            m["mission_end"] = ends[0]
+    if res is None or not truth_path.exists():
+        return m
+    windows = carry_windows(res.events, res.t_end)
+    if not windows and res.track_t0 is None:
         return m
     meta, truth = read_truth(truth_path)
+    offset = time_offset(truth_dir, clock, app.mocap_stats)
+    if cfg.world.ground and not str(m["exit"]).startswith(("crashed:", "diverged:")):
+        v = truth_verdict(truth, windows, t_map_offset=offset, ground_z_ned=cfg.world.ground_z_ned,
+                          landing_gear_m=cfg.world.landing_gear_height)
+        if v is not None:
+            m["mission_exit"], m["exit"], m["code"] = m["exit"], v, 1
+    if res.track_t0 is None:
+        return m
     m["disturbance_true_n"] = meta.get("disturbance_body", meta.get("delta_true_frd"))
     flog = read_log(out / "flight.mcap")
     control = flog.get("/control")
-    offset = time_offset(truth_dir, clock, app.mocap_stats)
     t1 = res.track_t1 if res.track_t1 is not None else res.track_t0
     m.update(truth_metrics(truth, trajectory_of(cfg), t_map_offset=offset, track_t0=res.track_t0, track_t1=t1,
                            kind=kind, cable_length=cfg.cable.length, control=control))
