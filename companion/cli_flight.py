@@ -17,6 +17,12 @@ def _say(msg: str) -> None:
     print(f"companion: {msg}", file=sys.stderr, flush=True)
 
 
+def exit_code(exit_reason: str, code: int) -> int:
+    """The process exit code of a flight: 0 only for ``completed`` (DESIGN.md §9), else the
+    flight's own non-zero code (1 when it has none)."""
+    return 0 if exit_reason == "completed" else (code or 1)
+
+
 def _flight_config(args, *, trajectory: str | None = None, duration: float | None = None):
     from companion.cli import config_paths, trajectory_path
 
@@ -45,10 +51,13 @@ def cmd_run(args) -> int:
     app = fly(cfg, clock=ScaledClock(1.0), log_path=log, on_progress=_say)
     _say(f"exit: {app.exit}")
     if app.result is not None:
+        for _, kind, text in app.result.events:
+            if kind == "mission_end":  # after a crashed/diverged verdict: how the failsafe landing went
+                _say(f"then the landing: {text}")
         t = app.result.timing
         _say(f"control step p50 {t['compute_s']['p50'] * 1e3:.2f} ms, p99 {t['compute_s']['p99'] * 1e3:.2f} ms; "
              f"mocap arrival -> sent p99 {t['arrival_to_send_s']['p99'] * 1e3:.2f} ms")
-    return app.code
+    return exit_code(app.exit, app.code)
 
 
 def _link(args, cfg):
@@ -155,11 +164,14 @@ def cmd_sitl(args) -> int:
         print(json.dumps(m, default=str))
     else:
         _print_sitl(m)
-    return int(m.get("code", 1))
+    return exit_code(str(m.get("exit")), int(m.get("code", 1)))
 
 
 def _print_sitl(m: dict) -> None:
     print(f"exit                 {m['exit']}")
+    for key, label in (("mission_exit", "companion reported"), ("mission_end", "then the landing")):
+        if key in m:
+            print(f"  {label:19s}{m[key]}")
     if "load_rmse_m" in m:
         print(f"load RMSE            {m['load_rmse_m'] * 100:.2f} cm  (track t >= {m['window_start_s']:g} s; max "
               f"{m['load_max_err_m'] * 100:.2f} cm)  vs the bridge's ground truth")
