@@ -30,9 +30,10 @@ once started; the default config's start 0.2 m off the reference swings the load
 above 0.5 m for at most 2.5 s. A load 0.5 m off its reference for 5 s has failed to fly the
 trajectory in a 6 m arena, whatever the cause.
 
-The real loop does not stop at a verdict: the vehicle is in the air, so the director lands
-(its own landing; the autopilot's LAND beyond the fence by ``safety.fence_margin_m`` or tilted
-beyond 1.5 ``max_tilt_deg``); the verdict stays the exit however the landing goes.
+The real loop does not stop at a verdict: the vehicle is in the air, so the director lands — from
+a slung-load phase by the vehicle-only brake-and-land path of a mocap outage, the autopilot's LAND
+beyond the fence by ``safety.fence_margin_m`` or tilted beyond 1.5 ``max_tilt_deg`` — and the
+verdict stays the exit however the landing goes.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from companion.runtime.mission_types import CARRY_PHASES, GUARDED_PHASES, LOAD_REF_PHASES, VehicleView
+from companion.runtime.mission_types import CARRY_PHASES, GUARDED_PHASES, LOAD_REF_PHASES, SLUNG_PHASES, Demand, VehicleView
 
 GROUND_TOL_M = 0.02  # [m] real loop: a body this close to its resting height is on the ground
 LOAD_ERR_BOUND_M = 0.5  # [m] load error bound ...
@@ -146,22 +147,33 @@ class ExitJudging:
         elif phase not in ("slack_hold", "brake", "handover", "mocap_lost", "recover"):
             self._carried = False
 
-    def _judge(self, t: float, est, vehicle: VehicleView) -> None:
-        """Check the rules on a fresh estimate; on the first breach record the verdict and land
-        (the autopilot's LAND for a severe one); a later severe breach → autoland."""
+    def _judge(self, t: float, est, vehicle: VehicleView):
+        """Check the rules on a fresh estimate; on the first breach record the verdict and land:
+        the autopilot's LAND for a severe one; from a slung-load phase the vehicle-only brake and
+        landing (`LandingPhases._start_brake`, the path that lands after a mocap outage);
+        otherwise `request_land`. A later severe breach → autoland. Returns the Demand to fly
+        now when the landing starts with one (autoland, or the brake's controller seed), else
+        None."""
         found, severe = self._breach(t, est)
-        if found is None:
-            return
-        if self.verdict is None:
+        if found is None or not vehicle.link_alive:  # link lost: the vehicle flies its own failsafe
+            if found is not None and self.verdict is None:
+                self.verdict = found
+                self.event(t, found.partition(":")[0], found)
+            return None
+        first = self.verdict is None
+        if first:
             self.verdict = found
             self.event(t, found.partition(":")[0], found)
-            if vehicle.link_alive:  # else the vehicle flies its own failsafe: add nothing
-                if severe:
-                    self._autoland(t, found)
-                else:
-                    self.request_land(t, found)
-        elif severe and vehicle.link_alive:
+        if severe and self.phase != "autoland":
             self._autoland(t, found)
+        elif first and self.phase in SLUNG_PHASES:
+            self.event(t, "land_request", found)
+            return self._start_brake(t, est, why=found)
+        elif first:
+            self.request_land(t, found)
+        if self.phase == "autoland":
+            return Demand("autoland", "none", action=self._action("autoland"))
+        return None
 
     def _breach(self, t: float, est) -> tuple[str | None, bool]:
         """(verdict or None, severe) of the current phase's rules on ``est``."""

@@ -46,9 +46,10 @@ The landing phases' bodies are in companion.runtime.mission_landing.
 Exit rules (companion.runtime.exits): ground contact while the load is carried, the geofence,
 ``safety.max_tilt_deg`` and the load-error bound, judged each step on fresh mocap. The first
 breach is the mission's ``exit`` (``crashed: ...`` / ``diverged: ...``) whatever follows: the
-director lands (`request_land`; a land request mid-move first brakes the load's reference from
-its motion), and how the landing went (``completed``, ``landed early: ...``) is ``ended`` and a
-``mission_end`` event. With the vehicle link lost the verdict is recorded, nothing commanded.
+director lands — from a slung-load phase by the vehicle-only ``brake`` path of a mocap outage,
+else as `request_land` — and how the landing went (``landed early: crashed: ...``,
+``autoland: ...``) is ``ended`` and a ``mission_end`` event. With the vehicle link lost the
+verdict is recorded, nothing commanded.
 """
 
 from __future__ import annotations
@@ -83,7 +84,6 @@ class FlightDirector(LandingPhases, ExitJudging):
         self.ended: str | None = None
         self._carried = False  # the load has been carried to the trajectory and not yet lowered
         self._err_watch = LoadErrorWatch()
-        self._brake_then_land = False
         self.track_t0: float | None = None
         self.track_t1: float | None = None
         self._load_plan = Plan()
@@ -134,8 +134,6 @@ class FlightDirector(LandingPhases, ExitJudging):
         elif self._land_requests > 1 or self.phase in ("mocap_lost", "recover"):
             self._autoland(t, reason)
         elif self.phase in SLUNG_PHASES:
-            if self.phase in ("goto_start", "track"):
-                self._brake_load(t)
             self._enter(t, "goto_land")
         elif self.phase in ("takeoff", "liftoff", "slack_hold"):
             self._enter(t, "descend_direct")
@@ -271,9 +269,9 @@ class FlightDirector(LandingPhases, ExitJudging):
             ph = back
 
         if fresh and ph in AIRBORNE_PHASES:
-            self._judge(t, est, vehicle)
-            if self.phase == "autoland":
-                return Demand("autoland", "none", action=self._action("autoland"))
+            dem = self._judge(t, est, vehicle)
+            if dem is not None:
+                return dem
             ph = self.phase
 
         if ph == "preflight":

@@ -17,16 +17,12 @@ from companion.trajectory.timewarp import smoothstep
 
 
 class LandingPhases:
-    """goto_land → lower → release → sidestep → descend → touchdown, and brake → lower_vehicle;
-    `_brake_load` for a land request mid-move."""
+    """goto_land → lower → release → sidestep → descend → touchdown, and brake → lower_vehicle."""
 
     def _landing_step(self, ph: str, t: float, est, vehicle: VehicleView, dt: float) -> Demand | None:
         """The step of a landing phase; None if ``ph`` is not one."""
         c = self.cfg
         if ph == "goto_land":
-            if t >= self._load_plan.t_end and self._brake_then_land:  # a land request braked the load
-                self._brake_then_land = False
-                self._plan_land(t, as_xyz(self._load_plan.traj.sample(t).p_ned[0]))
             if t >= self._load_plan.t_end:
                 self._enter(t, "lower")
                 p = as_xyz(self._load_plan.traj.sample(t).p_ned[0])
@@ -36,9 +32,10 @@ class LandingPhases:
             return self._slung(t)
         if ph == "brake":
             if t >= self._veh_plan.t_end + 1.0:
-                self.event(t, "land_request", "after a mocap outage: vehicle-only landing")
+                why = getattr(self, "_brake_why", "mocap outage")
+                self.event(t, "land_request", f"after {why}: vehicle-only landing")
                 self._land_requests += 1
-                self._land_reasons.append("mocap outage")
+                self._land_reasons.append(why)
                 self._enter(t, "lower_vehicle")
                 p = as_xyz(est.p_Q_ned)
                 self._plan(self._veh_plan, t, p, (p[0], p[1], self.ground_L_z - self._release_height()),
@@ -90,13 +87,17 @@ class LandingPhases:
             return Demand(ph, "idle", action=self._action("disarm") if t >= self._retry_at else None)
         return None
 
-    def _start_brake(self, t: float, est) -> Demand:
-        """After an outage mid-move: the vehicle-only controller stops the vehicle from where it
-        is, as it moves (`Brake`), with the load's weight in the feedforward, then lowers the load
-        to the ground vehicle-only (``lower_vehicle``), side-steps and lands. Measured (in-process
-        and SITL, circle, 300 ms blackout): handing the state after the level hover back to the
-        slung-load law (resuming the track, braking the load, or a new hand-over) grew the swing
-        until the thrust saturated; the vehicle-only path does not. Left open: why."""
+    def _start_brake(self, t: float, est, why: str = "mocap outage") -> Demand:
+        """After an outage mid-move (or a crash verdict of the exit rules, ``why``): the
+        vehicle-only controller stops the vehicle from where it is, as it moves (`Brake`), with
+        the load's weight in the feedforward, then lowers the load to the ground vehicle-only
+        (``lower_vehicle``), side-steps and lands. Measured (in-process and SITL, circle, 300 ms
+        blackout): handing the state after the level hover back to the slung-load law (resuming
+        the track, braking the load, or a new hand-over) grew the swing until the thrust
+        saturated; the vehicle-only path does not. Left open: why. After a geofence breach mid
+        circle (SITL) the same held: the load's reference stopped along its path and then moved
+        above the take-off spot by the slung-load law lost the load to the ground 2 flights of 3."""
+        self._brake_why = why
         self._enter(t, "brake")
         v = est.v_Q_ned.tolist()
         T = max(1.0, 1.5 * math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2))
@@ -104,21 +105,6 @@ class LandingPhases:
         self._veh_plan = Plan(Shifted(Brake(as_xyz(est.p_Q_ned), v, self._yaw_ref, 0.0, T), t), t + T)
         self._w_taut = 1.0
         return self._vehicle(t, est, 0.0, seed="vehicle")
-
-    def _brake_load(self, t: float) -> None:
-        """A land request mid-move: the load's reference stops from its current motion (`Brake`,
-        C^6 in velocity, over 1.5 × speed s, at least 1 s), then the landing approach is planned
-        from where it stopped (goto_land), instead of flying the rest of the
-        trajectory first."""
-        if self.phase == "track":
-            self.track_t1 = t
-        r = self._load_plan.traj.sample(t)
-        v = r.p_ned[1].tolist()
-        T = max(1.0, 1.5 * math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2))
-        self._yaw_ref = float(r.yaw[0])
-        self._load_plan = Plan(Shifted(Brake(as_xyz(r.p_ned[0]), v, self._yaw_ref, float(r.yaw[1]), T), t), t + T)
-        self._yaw_ref = float(self._load_plan.traj.sample(t + T).yaw[0])
-        self._brake_then_land = True
 
     def _release_height(self) -> float:
         """Vehicle height above the resting load [m] from which the side-step keeps the cable

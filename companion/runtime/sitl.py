@@ -276,7 +276,10 @@ def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
     m["disturbance_true_n"] = meta.get("disturbance_body", meta.get("delta_true_frd"))
     flog = read_log(out / "flight.mcap")
     control = flog.get("/control")
-    t1 = res.track_t1 if res.track_t1 is not None else res.track_t0
+    t1 = res.track_t1
+    if t1 is None:  # the track was cut short (a crash verdict, an outage): score it up to there
+        t1 = next((t for t, k, x in res.events if k == "phase" and x.startswith("track -> ") and t >= res.track_t0),
+                  res.track_t0)
     m.update(truth_metrics(truth, trajectory_of(cfg), t_map_offset=offset, track_t0=res.track_t0, track_t1=t1,
                            kind=kind, cable_length=cfg.cable.length, control=control))
     m["duration_s"] = t1 - res.track_t0

@@ -200,8 +200,9 @@ def test_heading_never_steps_between_phases():
     r = Run(kind="circle", duration=12.0)
     yaws, last = [], None
     r.to_track()
-    while r.d.phase in ("track", "goto_land"):
-        dem = r.step(hanging(r.t))
+    while r.d.phase in ("track", "goto_land"):  # the load where its reference is (no exit rule fires)
+        p_L = r.d._load_plan.traj.sample(r.t).p_ned[0]
+        dem = r.step(state(r.t, p_L - np.array([0.0, 0.0, 0.5]), p_L))
         if dem.ref_load is not None:
             y = float(dem.ref_load.sample(r.t).yaw[0])
             if last is not None:
