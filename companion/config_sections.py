@@ -60,6 +60,9 @@ class GainsConfig(_Section):
     k_xI: float = _num("1/s", _NONNEG)
     k_qI: float = _num("1/s", _NONNEG)
     delta_max: float = _num("N", _NONNEG)
+    delta_max_z: float = _num("N", _NONNEG)  # along the thrust axis (mass, thrust errors)
+    g_c: float = _num("N s/m^5", _NONNEG)  # vehicle drag-coefficient adaptation; 0 = off
+    c_max: float = _num("N/(m/s)^2", _NONNEG)
     force_floor: float = _num("N", _POS)
     delta_gate_x: float = _num("m", _NONNEG)  # 0 = no gate
     delta_gate_v: float = _num("m/s", _NONNEG)
@@ -158,6 +161,8 @@ class PredictionConfig(_Section):
     gamma: float = _num("", "[0, 1)")
     substep: float = _num("s", "(0, 0.02]")
     predict_substep: float = _num("s", "(0, 0.02]")
+    drag_fit: bool = _spec("bool")  # the load's drag and the wind fitted in flight, fed forward
+    force_max: float = _num("N", _NONNEG)
 
 
 @_section("world")

@@ -282,6 +282,28 @@ class Power(Node):
         return acc / (k * S[0])
 
 
+class SShift(Node):
+    """Scalar jet ``s + const`` (const enters order 0 only)."""
+
+    __slots__ = ("_s", "_const")
+
+    def __init__(self, s: Node, const: float) -> None:
+        super().__init__()
+        self._s = s
+        self._const = const
+
+    def _coef(self, k: int) -> float:
+        v = self._s.get(k)
+        return v + self._const if k == 0 else v
+
+
+def drag(u: Node, c: Node, eps: float = 1e-3) -> Node:
+    """Jet of the quadratic drag ``c · √(‖u‖² + ε²) · u`` [N] for an air-relative velocity jet
+    ``u`` [m/s] and a scalar coefficient jet ``c`` (−c_drag for a force opposing u). ε [m/s]
+    keeps the square root smooth at u = 0 (its derivative ‖u‖ is not)."""
+    return Scale(c, Scale(Power(SShift(Dot(u, u), eps * eps), 0.5), u))
+
+
 def normalize(v: Node, w: float = 1.0) -> Node:
     """Jet of ``w · v / ‖v‖`` (needs ‖v(t0)‖ > 0; callers guard that)."""
     return Scale(Power(Dot(v, v), -0.5), v, w)

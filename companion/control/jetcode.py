@@ -146,6 +146,10 @@ class Emitter:
             out.append(e if w == 1.0 or _is0(e) else f"{w!r}*({e})")
         return self.vec(out)
 
+    def _SShift(self, n: jet.SShift, k: int):
+        v = self.coef(n._s, k)
+        return self.new(_sum([v if not _is0(v) else None, repr(float(n._const))])) if k == 0 else v
+
     def _Power(self, n: jet.Power, k: int):
         a = n._alpha
         s0 = self.coef(n._s, 0)

@@ -35,6 +35,12 @@ Model (DESIGN.md §4): m_T(v̇_L − g e3) = −m_Qℓ‖ω_L‖² q + Π∥(F +
      start winds Δ̄ up to ten times the true Δ, and every newton of ‖Δ̄ − Δ‖ is a model error in
      the feedforward jets below (which take the disturbance error as zero).
 (15), (16): desired attitude (companion.control.desired), thrust f = −F · R e3.
+Addition (beyond the seed): world-frame forces on the load and the vehicle (drag, wind) enter
+F_c, v̇_L and F as constant terms and, with a drag model, as drag nodes in the jets; the
+derivation, the estimate and the stability argument are in companion.control.external.
+Deviation (anti-windup bound): Δ̄ is projected onto a cylinder, ‖Δ̄_xy‖ ≤ delta_max and
+|Δ̄_z| ≤ delta_max_z, instead of a ball: a mass or thrust error lies along the thrust axis and
+exceeds a side force's bound (a 20 % heavier vehicle needs 0.8 N).
 
 Feedforward derivatives: the state is propagated as jets through the closed-loop model
 v̇_L = g e3 + q(q·F_c)/m_T (from (3)+(10)), q̇ = ω_L × q (4), ω̇_L = u (from (5)+(12)),
@@ -51,9 +57,11 @@ import numpy as np
 
 from companion.control import attitude, jet
 from companion.control.desired import DesiredAttitude, desired_attitude, guarded
+from companion.control.external import NO_DRAG, DragModel, ExternalForces, drag_force, external_terms
 from companion.control.types import ControlOutput, ControlState, SlungLoadGains, VehicleModel
 
 _ZERO3 = np.zeros(3)
+_ZERO3T = (0.0, 0.0, 0.0)
 
 
 class SlungLoadController:
@@ -61,16 +69,21 @@ class SlungLoadController:
 
     def __init__(
         self, model: VehicleModel, gains: SlungLoadGains, *, law: str = "rate", compiled: bool = True,
+        drag_model: bool = False,
     ) -> None:
         """``compiled``: evaluate the jets through generated straight-line code (the same
-        arithmetic, about 4x faster; companion.control.jetcode) instead of the node graph."""
+        arithmetic, about 4x faster; companion.control.jetcode) instead of the node graph.
+        ``drag_model``: the jets carry the derivatives of a drag model (``update``'s ``drag``)."""
         if law not in ("rate", "torque"):
             raise ValueError(f"law must be 'rate' or 'torque', got {law!r}")
         self.model = model
         self.gains = gains
         self.law = law
         self._delta_hat = (0.0, 0.0, 0.0)
-        self._fn = compile_law(model, gains, with_rate_derivative=law == "torque") if compiled else None
+        self._c_Q = 0.0
+        self.drag_model = drag_model
+        self._fn = compile_law(model, gains, with_rate_derivative=law == "torque",
+                               drag_model=drag_model) if compiled else None
 
     @property
     def delta_hat_frd(self) -> np.ndarray:
@@ -79,8 +92,12 @@ class SlungLoadController:
     def reset(self, delta_hat_frd=(0.0, 0.0, 0.0)) -> None:
         self._delta_hat = tuple(float(v) for v in delta_hat_frd)
 
-    def update(self, s: ControlState, ref, dt: float) -> ControlOutput:
-        """One control step: state ``s``, reference jet ``ref`` (RefJet), step ``dt`` [s]."""
+    def update(self, s: ControlState, ref, dt: float, ext: ExternalForces | None = None,
+               drag: DragModel | None = None) -> ControlOutput:
+        """One control step: state ``s``, reference jet ``ref`` (RefJet), step ``dt`` [s], the
+        estimated external forces ``ext`` on the load and the vehicle (None: zero, the seed's
+        law) and, for a controller built with ``drag_model``, the drag model whose derivatives
+        the jets carry (None: no drag); see companion.control.external."""
         m, k = self.model, self.gains
         R = tuple(tuple(r) for r in s.R_ned_frd.tolist())
         om = tuple(s.omega_frd.tolist())
@@ -88,18 +105,35 @@ class SlungLoadController:
         v0 = tuple(s.v_L_ned.tolist())
         q0 = tuple(s.q.tolist())
         wL0 = tuple(s.omega_L_ned.tolist())
+        if self.drag_model:
+            drag = drag or NO_DRAG
+            ell = m.cable_length
+            qdot = attitude.cross(wL0, q0)
+            vQ0 = tuple(v0[i] - ell * qdot[i] for i in range(3))
+            phi_Q = drag_force(1.0, vQ0, drag.wind_ned)  # ∂F_Q/∂c_Q, the regressor of ĉ_Q
+            cQ = self._c_Q
+            fl = ext.f_load_ned if ext is not None else _ZERO3T
+            fq = ext.f_vehicle_ned if ext is not None else _ZERO3T
+            ext = ExternalForces(fl, tuple(fq[i] + cQ * phi_Q[i] for i in range(3)))
+            drag = DragModel(drag.c_load, cQ, drag.wind_ned)
+            terms = external_terms(m, ext, drag, v0, vQ0)
+            terms += drag.leaves()
+        elif drag is not None:
+            raise ValueError("a drag model needs a controller built with drag_model=True")
+        else:
+            terms = external_terms(m, ext)
         dh = self._delta_hat
 
         P = ref.p_ned.tolist()
         torque_law = self.law == "torque"
         if self._fn is not None:
             F0, qd0, eq0, ew0, b1, b2, r3, wd, wdd, flags = self._fn(
-                P, ref.yaw.tolist(), x0, v0, q0, wL0, attitude.mat_vec(R, dh), attitude.mat_vec(R, om))
+                P, ref.yaw.tolist(), x0, v0, q0, wL0, attitude.mat_vec(R, dh), attitude.mat_vec(R, om), *terms)
             R_d = ((b1[0], b2[0], r3[0]), (b1[1], b2[1], r3[1]), (b1[2], b2[2], r3[2]))
             des = DesiredAttitude(R_d, wd, wdd, flags[1] or flags[2])
             floor_c = flags[0]
         else:
-            G = closed_loop_jets(m, k, x0, v0, q0, wL0, R, om, dh, P)
+            G = closed_loop_jets(m, k, x0, v0, q0, wL0, R, om, dh, P, terms[:3], terms[3:] or None)
             des = desired_attitude(G.F, jet.sconst_from_derivatives(ref.yaw.tolist()), k.force_floor,
                                    with_rate_derivative=torque_law)
             F0, qd0, eq0, ew0 = G.F.get(0), G.qd.get(0), G.e_q.get(0), G.e_w.get(0)
@@ -126,13 +160,11 @@ class SlungLoadController:
         b = attitude.cross(q0, tuple(w_perp * (k.k_qI * eq0[i] + ew0[i]) for i in range(3)))
         inner = tuple(qa * q0[i] + b[i] for i in range(3))
         rate = attitude.mat_t_vec(R, inner)
-        new = tuple(dh[i] + dt * k.g_I * rate[i] for i in range(3))
-        n = math.sqrt(new[0] ** 2 + new[1] ** 2 + new[2] ** 2)
-        if n > k.delta_max > 0.0:
-            new = tuple(v * k.delta_max / n for v in new)
-        elif k.delta_max == 0.0:
-            new = (0.0, 0.0, 0.0)
+        new = _project_delta(tuple(dh[i] + dt * k.g_I * rate[i] for i in range(3)), k.delta_max, k.delta_max_z)
         self._delta_hat = new
+        if self.drag_model and k.g_c > 0.0:  # ĉ_Q: (14) with the regressor φ_Q for Rᵀ (module docstring)
+            c = self._c_Q + dt * k.g_c * (phi_Q[0] * inner[0] + phi_Q[1] * inner[1] + phi_Q[2] * inner[2])
+            self._c_Q = min(max(c, 0.0), k.c_max)
 
         return ControlOutput(
             thrust_n=thrust,
@@ -165,36 +197,55 @@ class _Jets:
             n.d = None
 
 
-def closed_loop_jets(m: VehicleModel, k: SlungLoadGains, x0, v0, q0, wL0, R, om, dh, p_ref_derivs) -> _Jets:
+def closed_loop_jets(m: VehicleModel, k: SlungLoadGains, x0, v0, q0, wL0, R, om, dh, p_ref_derivs,
+                     ext_terms=None, drag_leaves=None) -> _Jets:
     """Build the jets of the closed-loop model about the current state (module docstring).
 
     Inputs are plain tuples: load position/velocity, cable q and ω_L (NED), R_ned_frd rows, ω_b
-    (FRD), Δ̄ (FRD), and the reference derivatives x_L^d, ẋ_L^d, … (rows, NED).
+    (FRD), Δ̄ (FRD), and the reference derivatives x_L^d, ẋ_L^d, … (rows, NED); ``ext_terms``
+    as ``external_terms`` returns them (None: no external forces), ``drag_leaves`` as
+    ``DragModel.leaves`` (None: no drag model in the jets).
     """
     Xd = jet.vconst_from_derivatives(p_ref_derivs)
     RD = jet.Rotating(attitude.mat_vec(R, dh), attitude.mat_vec(R, om))
-    return closed_loop_graph(m, k, Xd, x0, v0, q0, wL0, RD)
+    return closed_loop_graph(m, k, Xd, x0, v0, q0, wL0, RD, ext_terms, drag_leaves)
 
 
-def closed_loop_graph(m: VehicleModel, k: SlungLoadGains, Xd: jet.Node, x0, v0, q0, wL0, RD: jet.Node) -> _Jets:
+def closed_loop_graph(m: VehicleModel, k: SlungLoadGains, Xd: jet.Node, x0, v0, q0, wL0, RD: jet.Node,
+                      ext=None, drag=None) -> _Jets:
     """The graph of ``closed_loop_jets`` from its leaves: the reference jet ``Xd``, the state's
-    values (order 0 of the Integral nodes) and the jet ``RD`` of R Δ̄ (NED). Leaves may hold
-    numbers (evaluate) or names (companion.control.jetcode generates code from the graph)."""
+    values (order 0 of the Integral nodes), the jet ``RD`` of R Δ̄ (NED) and ``ext`` = (c_Fc,
+    c_v, c_F), the constant (world-frame) terms of F_c, v̇_L and F that the external-force
+    estimates add (``external_terms``; None: no external forces, the seed's law), and ``drag``
+    = (−ĉ_L, −ĉ_Q, −ŵ), the drag model whose *derivatives* the jets carry (its order 0 is in
+    ``ext``; companion.control.external). Leaves may hold numbers (evaluate) or names
+    (companion.control.jetcode generates code from the graph)."""
     m_T, g = m.m_T, m.g
     mql = m.m_Q * m.cable_length
+    c_Fc, c_v, c_F = ext if ext is not None else ((0.0, 0.0, -m_T * g), (0.0, 0.0, g), _ZERO3T)
     Vd = jet.Deriv(Xd, 1)
     Ad = jet.Deriv(Xd, 2)
     x = jet.Integral(x0)
     v = jet.Integral(v0)
     q = jet.Integral(q0)
     wL = jet.Integral(wL0)
-    Fc = jet.VSum(  # (9)
-        [(-m_T * k.k_x, x), (m_T * k.k_x, Xd), (-m_T * k.k_v, v), (m_T * k.k_v, Vd), (m_T, Ad)],
-        const=(0.0, 0.0, -m_T * g),
+    fc_terms = [(-m_T * k.k_x, x), (m_T * k.k_x, Xd), (-m_T * k.k_v, v), (m_T * k.k_v, Vd), (m_T, Ad)]
+    v_terms = []
+    F_terms = []
+    if drag is not None:  # F_L(v_L), F_Q(v_Q) with v_Q = v_L − ℓ q̇ (companion.control.external)
+        nc_L, nc_Q, n_w = drag
+        F_L = jet.drag(jet.VSum([(1.0, v)], const=n_w), jet.SConst([nc_L]))
+        F_Q = jet.drag(jet.VSum([(1.0, v), (-m.cable_length, jet.Deriv(q))], const=n_w), jet.SConst([nc_Q]))
+        fc_terms.append((-m_T / m.m_L, F_L))
+        v_terms.append((1.0 / m.m_L, F_L))
+        F_terms += [(m.m_Q / m.m_L, F_L), (-1.0, F_Q)]
+    Fc = jet.VSum(  # (9); with external forces F_c* = F_c − (m_T/m_L) F̂_L
+        fc_terms,
+        const=c_Fc,  # −m_T g e3 [− (m_T/m_L) F̂_L]
     )
     qFc = jet.Dot(q, Fc)
     x.d = v
-    v.d = jet.VSum([(1.0, jet.Scale(qFc, q, 1.0 / m_T))], const=(0.0, 0.0, g))  # (3)+(10)
+    v.d = jet.VSum([(1.0, jet.Scale(qFc, q, 1.0 / m_T)), *v_terms], const=c_v)  # (3)+(10) [+ F̂_L/m_L]
     Fc_g = guarded(Fc, k.force_floor, (0.0, 0.0, -1.0))
     qd = jet.normalize(Fc_g, -1.0)  # q^d = −F_c/‖F_c‖
     e_q = jet.Cross(qd, q)
@@ -216,12 +267,28 @@ def closed_loop_graph(m: VehicleModel, k: SlungLoadGains, Xd: jet.Node, x0, v0, 
             (mql, jet.Cross(q, u)),
             (1.0, jet.Scale(qFc, q)),
             (-1.0, RD),
-        ]
+            *F_terms,
+        ],
+        const=c_F,  # −F̂_Q + (m_Q/m_L) F̂_L with external forces
     )
     G = _Jets()
     G.Xd, G.Vd, G.x, G.v, G.q, G.wL, G.Fc, G.qd = Xd, Vd, x, v, q, wL, Fc, qd
     G.e_q, G.wLd, G.e_w, G.u, G.F, G.floor_c = e_q, wLd, e_w, u, F, Fc_g
     return G
+
+
+def _project_delta(d, r: float, z_max: float | None):
+    """Δ̄ onto its bound (14): the ball ‖Δ̄‖ ≤ r (z_max None, the seed's), else the cylinder
+    ‖(Δ̄_x, Δ̄_y)‖ ≤ r, |Δ̄_z| ≤ z_max. Both are Euclidean projections onto a convex set, which
+    holding the true Δ never increase ‖Δ̄ − Δ‖ (the anti-windup keeps (14)'s argument)."""
+    if z_max is None:
+        n = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+        if n > r > 0.0:
+            return tuple(v * r / n for v in d)
+        return (0.0, 0.0, 0.0) if r == 0.0 else d
+    h = math.sqrt(d[0] ** 2 + d[1] ** 2)
+    s = r / h if h > r else 1.0
+    return (d[0] * s, d[1] * s, min(max(d[2], -z_max), z_max))
 
 
 def _gate(e, gate_e: float, de, gate_de: float) -> float:
@@ -237,12 +304,13 @@ def _sub(a, b):
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
-def compile_law(m: VehicleModel, k: SlungLoadGains, *, with_rate_derivative: bool):
+def compile_law(m: VehicleModel, k: SlungLoadGains, *, with_rate_derivative: bool, drag_model: bool = False):
     """Generate the straight-line function of one controller evaluation (jetcode).
 
-    ``fn(P, Y, x0, v0, q0, wL0, u0, w) -> (F0, qd0, e_q0, e_w0, b1, b2, r3, wd, wd_dot, flags)``
-    with P the reference derivatives (rows 0..6, NED), Y the heading derivatives, the state
-    tuples, u0 = R Δ̄ and w = R ω_b (NED); each returned vector a 3-tuple; flags =
+    ``fn(P, Y, x0, v0, q0, wL0, u0, w, c_Fc, c_v, c_F) -> (F0, qd0, e_q0, e_w0, b1, b2, r3, wd,
+    wd_dot, flags)`` with P the reference derivatives (rows 0..6, NED), Y the heading
+    derivatives, the state tuples, u0 = R Δ̄ and w = R ω_b (NED), the constant terms of
+    ``external_terms``; each returned vector a 3-tuple; flags =
     (F_c floor, F floor, heading fallback). Same arithmetic as the interpreted jets.
     """
     from companion.control import jetcode
@@ -251,7 +319,9 @@ def compile_law(m: VehicleModel, k: SlungLoadGains, *, with_rate_derivative: boo
     X, psi, prologue = jetcode.reference_leaves()
     names = jetcode.vec_names
     RD = jet.Rotating(names("u"), names("w"))
-    G = closed_loop_graph(m, k, X, names("x"), names("v"), names("q"), names("l"), RD)
+    G = closed_loop_graph(m, k, X, names("x"), names("v"), names("q"), names("l"), RD,
+                          (names("cf"), names("cv"), names("cw")),
+                          ("dL", "dQ", names("dw")) if drag_model else None)
     A = attitude_jets(G.F, psi, k.force_floor)
     em = jetcode.Emitter()
     out = [em.coef(G.F, 0), em.coef(G.qd, 0), em.coef(G.e_q, 0), em.coef(G.e_w, 0),
@@ -259,8 +329,13 @@ def compile_law(m: VehicleModel, k: SlungLoadGains, *, with_rate_derivative: boo
     out.append(tuple(em.coef(w, 1) for w in A.w) if with_rate_derivative else ("0.0", "0.0", "0.0"))
     flags = "(" + ", ".join(em.flag(n) for n in (G.floor_c, A.force_guard, A.heading_guard)) + ")"
     prologue += [jetcode.unpack(p, a) for p, a in (("x", "x0"), ("v", "v0"), ("q", "q0"), ("l", "wL0"),
-                                                  ("u", "u0"), ("w", "w"))]
+                                                  ("u", "u0"), ("w", "w"), ("cf", "c_Fc"), ("cv", "c_v"),
+                                                  ("cw", "c_F"))]
+    args = ["P", "Y", "x0", "v0", "q0", "wL0", "u0", "w", "c_Fc", "c_v", "c_F"]
+    if drag_model:
+        prologue.append(jetcode.unpack("dw", "n_w"))
+        args += ["dL", "dQ", "n_w"]
     ret = jetcode.tuple_expr(out, flags)
     G.release()
-    return jetcode.compile_function("slungload_law", ["P", "Y", "x0", "v0", "q0", "wL0", "u0", "w"],
+    return jetcode.compile_function("slungload_law", args,
                                     prologue, em, ret)

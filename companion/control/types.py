@@ -51,7 +51,11 @@ class SlungLoadGains:
     k_x [1/s²], k_v [1/s]: load translation PD (9). k_q [1/s²], k_omega [1/s]: cable PD (12).
     k_R [1/s]: finite-time attitude gain in φ; p ∈ (1, 2); lam: distinct positive weights of Ψ.
     k_omega_b [1/s]: angular-velocity error gain of the torque law (8).
-    g_I [1/kg·…], k_xI [1/s], k_qI [1/s]: disturbance estimator (14); delta_max [N]: its bound.
+    g_I [1/kg·…], k_xI [1/s], k_qI [1/s]: disturbance estimator (14); delta_max [N]: its bound
+    across the thrust axis (body x, y), delta_max_z [N] along it (None: delta_max, the seed's
+    ball): a mass or thrust error lands on body z and needs a looser bound than a side force.
+    g_c, c_max [N/(m/s)²]: adaptation gain and bound of the vehicle's drag coefficient ĉ_Q
+    (companion.control.external; 0 = off).
     force_floor [N]: Assumption 2 floor on ‖F_c‖ and ‖F‖.
     delta_gate_x [m], delta_gate_v [m/s], delta_gate_q [rad], delta_gate_omega [rad/s]: the
     estimator's anti-windup gates (0 position/direction gate = off); see SlungLoadController.
@@ -74,6 +78,9 @@ class SlungLoadGains:
     delta_gate_v: float = 0.0
     delta_gate_q: float = 0.0
     delta_gate_omega: float = 0.0
+    delta_max_z: float | None = None
+    g_c: float = 0.0
+    c_max: float = 0.2
 
     def __post_init__(self) -> None:
         if not (1.0 < self.p < 2.0):
@@ -84,7 +91,9 @@ class SlungLoadGains:
         for name in ("k_x", "k_v", "k_q", "k_omega", "k_R", "k_omega_b", "force_floor"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"gains.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("g_I", "k_xI", "k_qI", "delta_max"):
+        if self.delta_max_z is not None and not self.delta_max_z >= 0:
+            raise ValueError(f"gains.delta_max_z must be >= 0, got {self.delta_max_z}")
+        for name in ("g_I", "k_xI", "k_qI", "delta_max", "g_c", "c_max"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"gains.{name} must be >= 0, got {getattr(self, name)}")
 

@@ -66,7 +66,8 @@ class ObserverParams:
 @dataclass(frozen=True, slots=True)
 class PredictedState:
     """Observer state at t [s]: load x_L, v_L, cable q, ω_L (NED), attitude quaternion
-    (w, x, y, z) NED←FRD, modelled body rate ω [rad/s, FRD], vehicle position / velocity."""
+    (w, x, y, z) NED←FRD, modelled body rate ω [rad/s, FRD], vehicle position / velocity, and
+    the model-error biases b_L, b_ω (companion.control.external turns them into forces)."""
 
     t: float
     p_L_ned: tuple
@@ -77,6 +78,8 @@ class PredictedState:
     omega_frd: tuple
     p_Q_ned: tuple
     v_Q_ned: tuple
+    accel_bias_ned: tuple = (0.0, 0.0, 0.0)  # b_L [m/s², NED]: the load acceleration the model misses
+    cable_bias_ned: tuple = (0.0, 0.0, 0.0)  # b_ω [rad/s², NED]: the cable angular acceleration it misses
 
     def R_rows(self) -> list:
         """R_ned_frd as three lists of floats."""
@@ -185,6 +188,7 @@ class ModelObserver:
             quat_ned_frd=tuple(s[13:17]), omega_frd=tuple(s[17:20]),
             p_Q_ned=tuple(x[i] - ell * q[i] for i in range(3)),
             v_Q_ned=tuple(v[i] - ell * qdot[i] for i in range(3)),
+            accel_bias_ned=tuple(s[21:24]), cable_bias_ned=tuple(s[24:27]),
         )
 
     def _propagate(self, s: list, t_end: float, substep: float) -> list:

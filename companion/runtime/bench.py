@@ -211,14 +211,16 @@ def time_controller(n: int = 6000, *, recording: FlightRecording | None = None,
         cfg = bench_config()
         rate = cfg.impairments.mocap_rate if cfg.sim.mocap_triggered else cfg.sim.control_rate
         recording = record_flight(min(60.0, n / rate + 1.0))
+    # the slung-load law's steps carry the external forces and the drag model; the baseline has none
+    steps = recording.steps if kind == "slungload" else tuple(a[:3] for a in recording.steps)
     warm = _controller(recording.cfg, kind, law)
-    _per_call_ns(warm.update, recording.steps[:warmup])
+    _per_call_ns(warm.update, steps[:warmup])
     ctrl = _controller(recording.cfg, kind, law)
     was_enabled = gc.isenabled()
     if gc_off:
         gc.disable()
     try:
-        ns, passes = _replayed_ns(ctrl, ctrl.update, recording.steps, n)
+        ns, passes = _replayed_ns(ctrl, ctrl.update, steps, n)
     finally:
         if was_enabled:
             gc.enable()

@@ -30,6 +30,7 @@ import numpy as np
 
 from companion.config import Config
 from companion.control.quad_only import QuadOnlyController
+from companion.estimation.drag import LoadForceFeedforward
 from companion.control.slungload import SlungLoadController
 from companion.control.types import ControlState, SlungLoadGains, VehicleModel
 from companion.estimation.estimator import StateEstimator
@@ -68,16 +69,21 @@ def slungload_gains(cfg: Config) -> SlungLoadGains:
     return SlungLoadGains(
         k_x=k.k_x, k_v=k.k_v, k_q=k.k_q, k_omega=k.k_omega, k_R=k.k_R, k_omega_b=k.k_omega_b,
         p=k.p, lam=tuple(float(v) for v in k.lambda_), g_I=k.g_I, k_xI=k.k_xI, k_qI=k.k_qI,
-        delta_max=k.delta_max, force_floor=k.force_floor,
+        delta_max=k.delta_max, delta_max_z=k.delta_max_z, g_c=k.g_c, c_max=k.c_max, force_floor=k.force_floor,
         delta_gate_x=k.delta_gate_x, delta_gate_v=k.delta_gate_v,
         delta_gate_q=k.delta_gate_q, delta_gate_omega=k.delta_gate_omega,
     )
 
 
+def drag_fit_on(cfg: Config, kind: str = "slungload") -> bool:
+    """Whether the slung-load law flies with the fitted drag (needs the observer's prediction)."""
+    return kind == "slungload" and cfg.prediction.enabled and cfg.prediction.drag_fit
+
+
 def make_controller(cfg: Config, kind: str):
     model, gains = vehicle_model(cfg), slungload_gains(cfg)
     if kind == "slungload":
-        return SlungLoadController(model, gains, law=cfg.sim.control_law)
+        return SlungLoadController(model, gains, law=cfg.sim.control_law, drag_model=drag_fit_on(cfg))
     if kind == "quad-only":
         qo = cfg.quad_only
         return QuadOnlyController(model, gains, k_x=qo.k_x, k_v=qo.k_v, k_R=qo.k_R,
@@ -232,6 +238,9 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
         tau_f=cfg.vehicle.motor_time_constant, tau_omega=pc.tau_omega, alpha=pc.alpha, beta=pc.beta, gamma=pc.gamma,
         substep=pc.substep, predict_substep=pc.predict_substep)) if pc.enabled else None
 
+    model = vehicle_model(cfg)
+    load_ff = LoadForceFeedforward(model, pc.force_max) if drag_fit_on(cfg, controller) else None
+    ext = drag = None
     dt = 1.0 / sc.plant_rate
 
     def tx_step(k: int) -> int:
@@ -304,13 +313,16 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
                                    ps.omega_frd, plant.thrust_applied_n)
                 t_cmd = next_tx(t) + imp.link_latency
                 t_ref = t_cmd + pc.horizon_extra
-                cs = predicted_control_state(observer.predict(t_ref))
+                pred = observer.predict(t_ref)
+                cs = predicted_control_state(pred)
+                if load_ff is not None:
+                    ext, drag = load_ff.step(dt_ctrl, pred)
             elif use_mocap:
                 cs = estimate_control_state(est_state)
             else:
                 cs = truth_control_state(ps)
             ref = traj.sample(t_ref)
-            out = ctrl.update(cs, ref, dt_ctrl)
+            out = ctrl.update(cs, ref, dt_ctrl, ext, drag) if ext is not None else ctrl.update(cs, ref, dt_ctrl)
             counters["control_steps"] += 1
             counters["floor_steps"] += out.force_floor_active
             if torque:

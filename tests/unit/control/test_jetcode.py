@@ -9,6 +9,7 @@ import pytest
 
 from companion.control import attitude, jet
 from companion.control.desired import desired_attitude
+from companion.control.external import ExternalForces, external_terms
 from companion.control.slungload import closed_loop_jets, compile_law
 from tests.unit.control.test_slungload import GAINS, MODEL, lissajous_derivs, rot_exp, yaw_derivs
 
@@ -23,6 +24,11 @@ def random_case(rng):
             float(rng.uniform(0, 30)))
 
 
+def random_forces(rng) -> ExternalForces:
+    """External-force estimates of drag size (~0.1 N) on the load and the vehicle."""
+    return ExternalForces(tuple(rng.normal(size=3) * 0.1), tuple(rng.normal(size=3) * 0.1))
+
+
 @pytest.mark.parametrize("torque", [False, True])
 def test_that_the_generated_law_matches_the_interpreted_jets(torque):
     fn = compile_law(MODEL, GAINS, with_rate_derivative=torque)
@@ -30,10 +36,11 @@ def test_that_the_generated_law_matches_the_interpreted_jets(torque):
     for _ in range(50):
         x0, v0, q0, wL0, R, om, dh, t = random_case(rng)
         P, Y = lissajous_derivs(t), yaw_derivs(t)
-        G = closed_loop_jets(MODEL, GAINS, x0, v0, q0, wL0, R, om, dh, P)
+        terms = external_terms(MODEL, random_forces(rng))
+        G = closed_loop_jets(MODEL, GAINS, x0, v0, q0, wL0, R, om, dh, P, terms)
         des = desired_attitude(G.F, jet.sconst_from_derivatives(Y), GAINS.force_floor, with_rate_derivative=torque)
         F0, qd0, eq0, ew0, b1, b2, r3, wd, wdd, flags = fn(
-            P, Y, x0, v0, q0, wL0, attitude.mat_vec(R, dh), attitude.mat_vec(R, om))
+            P, Y, x0, v0, q0, wL0, attitude.mat_vec(R, dh), attitude.mat_vec(R, om), *terms)
         np.testing.assert_allclose(F0, G.F.get(0), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(qd0, G.qd.get(0), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(eq0, G.e_q.get(0), rtol=1e-12, atol=1e-12)
@@ -49,26 +56,30 @@ def test_that_the_generated_guards_engage_like_the_interpreted_ones():
     fn = compile_law(MODEL, GAINS, with_rate_derivative=False)
     P = [(0.0, 0.0, -1.0)] + [(0.0, 0.0, 0.0)] * 6
     P[2] = (0.0, 0.0, MODEL.g)  # free-falling reference: F_c = 0
-    out = fn(P, [0.0] * 7, (0.0, 0.0, -1.0), (0, 0, 0), (0, 0, 1.0), (0, 0, 0), (0, 0, 0), (0, 0, 0))
+    out = fn(P, [0.0] * 7, (0.0, 0.0, -1.0), (0, 0, 0), (0, 0, 1.0), (0, 0, 0), (0, 0, 0), (0, 0, 0),
+             *external_terms(MODEL, None))
     assert out[-1][0] is True
     assert all(math.isfinite(v) for vec in out[:-1] for v in vec)
 
 
-@pytest.mark.parametrize("law", ["rate", "torque"])
-def test_that_the_compiled_controller_step_equals_the_interpreted_one(law):
+@pytest.mark.parametrize("law,drag", [("rate", False), ("torque", False), ("rate", True), ("torque", True)])
+def test_that_the_compiled_controller_step_equals_the_interpreted_one(law, drag):
     from types import SimpleNamespace
 
+    from companion.control.external import DragModel
     from companion.control.slungload import SlungLoadController
     from companion.control.types import ControlState
 
-    fast = SlungLoadController(MODEL, GAINS, law=law)
-    slow = SlungLoadController(MODEL, GAINS, law=law, compiled=False)
+    fast = SlungLoadController(MODEL, GAINS, law=law, drag_model=drag)
+    slow = SlungLoadController(MODEL, GAINS, law=law, compiled=False, drag_model=drag)
+    model = DragModel(0.02, 0.01, (1.5, -0.8, 0.1)) if drag else None
     rng = np.random.default_rng(5)
     for _ in range(20):
         x0, v0, q0, wL0, R, om, dh, t = random_case(rng)
         s = ControlState(t, x0, v0, q0, wL0, np.array(R), om, np.zeros(3), np.zeros(3))
         ref = SimpleNamespace(p_ned=np.array(lissajous_derivs(t)), yaw=np.array(yaw_derivs(t)))
-        a, b = fast.update(s, ref, 0.01), slow.update(s, ref, 0.01)
+        ext = random_forces(rng)
+        a, b = fast.update(s, ref, 0.01, ext, model), slow.update(s, ref, 0.01, ext, model)
         assert_same_step(a, b)
         np.testing.assert_allclose(a.delta_hat_frd, b.delta_hat_frd, rtol=1e-12, atol=1e-15)
 

@@ -54,10 +54,11 @@ def test_that_recording_keeps_every_controller_input_of_the_flight(recording):
     n = len(recording.steps)
     assert 0.95 * 100 * recording.flown_s <= n <= 100 * recording.flown_s + 1  # 100 Hz mocap, 0.5 % drops
     assert len(recording.inflight_ns["controller"]) == n
-    s, ref, dt = recording.steps[0]
+    s, ref, dt, *forces = recording.steps[0]
     assert isinstance(s, ControlState) and isinstance(ref, RefJet)
     assert dt == pytest.approx(0.01)
-    times = [st.t for st, _, _ in recording.steps]
+    assert len(forces) == 2  # paper-lab fits the load's drag: the external forces and the drag model replay too
+    times = [st[0].t for st in recording.steps]
     assert all(b >= a for a, b in zip(times, times[1:])) and times[-1] > times[0] + 0.9 * recording.flown_s
     assert len(recording.frames) >= n and all(isinstance(f, MocapFrame) for f in recording.frames[:5])
     # paper-lab predicts: the frames reach the ModelObserver (the StateEstimator when it does not)
