@@ -203,6 +203,7 @@ def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     truth_dir = out / "truth"
     wall0 = time.perf_counter()
+    clock_session = None  # (a bridge that never got ready returns before opening it)
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     split = opts.pin_cpus and len(cpus) >= 2
     bridge = BridgeProcess(bridge_args(opts, truth_dir), out / "bridge.log", cpus={cpus[0]} if split else None)
