@@ -18,7 +18,7 @@ truth, companion.runtime.sim.flight_judge), ``companion sitl`` (the bridge's tru
     in ``mission_types.GUARDED_PHASES`` (take-off to lowering the load).
   * ``crashed: tilt <a> deg > safety.max_tilt_deg <b> deg at t=...`` — the vehicle's tilt (angle
     between body z and world down); real loop: in ``GUARDED_PHASES``.
-  * ``diverged: load error <e> m, above 0.5 m for 5.0 s, at t=...`` — the load farther than
+  * ``diverged: load error <e> m, above 0.5 m for 5.0 s at t=...`` — the load farther than
     ``LOAD_ERR_BOUND_M`` from its reference for ``LOAD_ERR_HOLD_S`` without a break
     (`LoadErrorWatch`; real loop: in ``LOAD_REF_PHASES``, the error at the frame's capture
     time); ``diverged: load error <e> m > 5 m at t=...`` at once beyond ``LOAD_ERR_MAX_M``;
