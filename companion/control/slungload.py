@@ -181,6 +181,9 @@ class SlungLoadController:
             e_omega=np.array(ew0),
             delta_hat_frd=np.array(new),
             force_floor_active=floor_c or des.floor_active,
+            extra={} if not self.drag_model else {
+                "f_load_ned": ext.f_load_ned, "f_vehicle_ned": ext.f_vehicle_ned, "c_load": drag.c_load,
+                "c_vehicle": drag.c_vehicle, "wind_ned": drag.wind_ned},
         )
 
 

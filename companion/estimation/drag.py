@@ -42,7 +42,8 @@ from companion.control.types import VehicleModel
 class DragFitParams:
     """Priors and noise of the fit: c_sigma [N/(m/s)²], wind_sigma [m/s] (horizontal) and
     wind_z_sigma [m/s] about zero; force_sigma [N] of one measurement; c_drift [N/(m/s)²/√s]
-    and wind_drift [m/s/√s] random walks; c_max, wind_max the projection's bounds."""
+    and wind_drift [m/s/√s] random walks; c_max, wind_max the projection's bounds; gate_nis
+    the innovation gate (normalised innovation squared, 3 degrees of freedom: 16 ≈ 99.9 %)."""
 
     c_sigma: float = 0.02
     wind_sigma: float = 2.0
@@ -52,6 +53,7 @@ class DragFitParams:
     wind_drift: float = 0.02
     c_max: float = 0.2
     wind_max: float = 10.0
+    gate_nis: float = 16.0
 
 
 class DragIdentifier:
@@ -65,6 +67,7 @@ class DragIdentifier:
         self._Q = np.diag([p.c_drift ** 2, p.wind_drift ** 2, p.wind_drift ** 2, zd ** 2])
         self._R = np.eye(3) * p.force_sigma ** 2
         self.updates = 0
+        self.rejected = 0
 
     @property
     def model(self) -> DragModel:
@@ -90,7 +93,12 @@ class DragIdentifier:
         H = Pp @ J
         r = Pp @ (np.asarray(f_load_across_ned, float) + c * n * u)
         S = H @ P @ H.T + self._R
-        K = P @ H.T @ np.linalg.inv(S)
+        Si = np.linalg.inv(S)
+        if float(r @ Si @ r) > self.p.gate_nis:  # an outlier (a mocap glitch, the ground): dropped, counted
+            self.P = P
+            self.rejected += 1
+            return
+        K = P @ H.T @ Si
         th = th + K @ r
         P = (np.eye(4) - K @ H) @ P
         self.P = 0.5 * (P + P.T)
@@ -107,15 +115,29 @@ class LoadForceFeedforward:
     fit step per control step, the fitted drag's value at the predicted velocity (bounded by
     ``force_max`` [N]) and the model whose derivatives the jets carry."""
 
-    def __init__(self, model: VehicleModel, force_max: float, p: DragFitParams = DragFitParams()) -> None:
+    def __init__(self, model: VehicleModel, force_max: float, p: DragFitParams = DragFitParams(),
+                 settle_s: float = 1.0) -> None:
         self.model = model
         self.force_max = force_max
         self.fit = DragIdentifier(p)
+        self.settle_s = settle_s
+        self._age = 0.0
+
+    def restart(self) -> None:
+        """The observer was reset (a hand-over): its biases re-converge for ``settle_s`` [s],
+        during which the fit keeps what it had (measured: a fit fed from the reset on saw
+        0.04 N of a force that was not there)."""
+        self._age = 0.0
 
     def step(self, dt: float, pred) -> tuple[ExternalForces, DragModel]:
         """``pred``: a companion.estimation.observer.PredictedState; ``dt`` [s] since the last."""
         q, v = pred.q, pred.v_L_ned
-        self.fit.update(dt, v, q, load_force_across(self.model, q, pred.accel_bias_ned))
+        self._age += dt
+        if self._age >= self.settle_s:
+            self.fit.update(dt, v, q, load_force_across(self.model, q, pred.accel_bias_ned))
         dm = self.fit.model
         f_L = clamp_norm(drag_force(dm.c_load, v, dm.wind_ned), self.force_max)
         return ExternalForces(f_L, (0.0, 0.0, 0.0)), dm
+
+    def counters(self) -> dict:
+        return {"drag_fit_updates": self.fit.updates, "drag_fit_rejected": self.fit.rejected}

@@ -42,7 +42,9 @@ from companion.runtime.gcmode import loop_gc
 from companion.runtime.mission import FlightDirector, MissionConfig, SafetyConfig, VehicleView
 from companion.runtime.recorder import FlightRecorder
 from companion.geometry.so3 import R_to_quat
-from companion.runtime.sim import estimate_control_state, predicted_control_state, slungload_gains, vehicle_model
+from companion.estimation.drag import LoadForceFeedforward
+from companion.runtime.sim import (drag_fit_on, estimate_control_state, predicted_control_state, slungload_gains,
+                                   vehicle_model)
 from companion.runtime.timing import TimingStats
 
 log = logging.getLogger("companion.flight")
@@ -121,7 +123,9 @@ class Flight:
         self.safety = safety
         self.model = vehicle_model(cfg)
         gains = slungload_gains(cfg)
-        self.slung = SlungLoadController(self.model, gains, law="rate")
+        self.slung = SlungLoadController(self.model, gains, law="rate", drag_model=drag_fit_on(cfg))
+        # the load's drag and the wind, fitted in flight from the observer (companion.estimation.drag)
+        self.load_ff = LoadForceFeedforward(self.model, cfg.prediction.force_max) if drag_fit_on(cfg) else None
         qo = cfg.quad_only
         self.vctrl = QuadOnlyController(self.model, gains, k_x=qo.k_x, k_v=qo.k_v, k_R=qo.k_R, k_omega_b=qo.k_omega_b,
                                         k_i=qo.k_i, i_max=qo.i_max, law="rate")
@@ -286,6 +290,8 @@ class Flight:
         quat = R_to_quat(R)
         self.observer.reset(e.t, e.p_L_ned, e.v_L_ned, e.q, e.omega_L, quat, e.omega_frd, self._last_thrust)
         self.observer_on = True
+        if self.load_ff is not None:
+            self.load_ff.restart()
 
     def _seed_vehicle(self) -> None:
         """Release: the vehicle controller's integral from Δ̄ (the reverse of `_seed_slung`)."""
@@ -304,8 +310,15 @@ class Flight:
             out_v = self.vctrl.update(estimate_control_state(est), dem.ref_vehicle.sample(t), self.dt_ctrl)
         if dem.mode in ("slungload", "blend"):
             t_ref = t_eff + self.horizon_extra
-            cs = predicted_control_state(self.observer.predict(t_ref)) if self.predict else estimate_control_state(est)
-            out_s = self.slung.update(cs, dem.ref_load.sample(t_ref if self.predict else t), self.dt_ctrl)
+            ext = drag = None
+            if self.predict:
+                pred = self.observer.predict(t_ref)
+                cs = predicted_control_state(pred)
+                if self.load_ff is not None:
+                    ext, drag = self.load_ff.step(self.dt_ctrl, pred)
+            else:
+                cs = estimate_control_state(est)
+            out_s = self.slung.update(cs, dem.ref_load.sample(t_ref if self.predict else t), self.dt_ctrl, ext, drag)
         if out_v is not None and out_s is not None:
             b = dem.blend
             w = tuple((1 - b) * a + b * c for a, c in zip(out_v.omega_cmd_frd.tolist(), out_s.omega_cmd_frd.tolist()))

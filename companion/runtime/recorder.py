@@ -10,6 +10,9 @@ from companion.geometry.so3 import R_to_quat
 _LANDED = {"undefined": 0, "on_ground": 1, "in_air": 2, "takeoff": 3, "landing": 4}  # MAV_LANDED_STATE
 
 
+_Z3 = (0.0, 0.0, 0.0)
+
+
 class FlightRecorder:
     __slots__ = ("flog", "curve", "frame_bytes", "_ev_logged")
 
@@ -44,10 +47,14 @@ class FlightRecorder:
             f.write("/reference", t, {"t": t, "p_L_ref_ned": r.p_ned[0].tolist(), "v_L_ref_ned": r.p_ned[1].tolist(),
                                       "a_L_ref_ned": r.p_ned[2].tolist(), "yaw_ref": float(r.yaw[0])})
         if out is not None:
+            x = out.extra
             f.write("/control", t, {
                 "t": t, "phase": dem.phase, "controller": dem.mode, "thrust_n": thrust_n, "thrust_norm": u,
                 "omega_cmd_frd": list(w), "omega_d_frd": out.omega_d_frd.tolist(), "q_d": out.q_d.tolist(),
                 "R_d_quat": R_to_quat(out.R_d_ned_frd).tolist(), "delta_hat_frd": out.delta_hat_frd.tolist(),
+                "f_load_ned": list(x.get("f_load_ned", _Z3)), "f_vehicle_ned": list(x.get("f_vehicle_ned", _Z3)),
+                "drag_c_load": float(x.get("c_load", 0.0)), "drag_c_vehicle": float(x.get("c_vehicle", 0.0)),
+                "wind_ned": list(x.get("wind_ned", _Z3)),
                 "psi_att": float(out.psi_att), "e_x": out.e_x.tolist(), "e_q": out.e_q.tolist(),
                 "taut": bool(est.taut) if est is not None else False})
         f.write("/timing", t, {"t": t, "compute_s": compute_s, "arrival_to_send_s": a2s, "period_s": period_s,

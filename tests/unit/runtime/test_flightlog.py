@@ -78,6 +78,8 @@ def synthetic_flight(duration_s: float = 60.0, rate_hz: float = 100.0) -> dict[s
             "phase": ph, "controller": "slungload", "thrust_n": 3.0 + 0.1 * math.sin(s),
             "thrust_norm": 0.45 + 0.01 * math.sin(s), "omega_cmd_frd": om_cmd,
             "omega_d_frd": om, "q_d": q, "R_d_quat": quat_d, "delta_hat_frd": dhat,
+            "f_load_ned": (0.01 * math.sin(s), 0.02, 0.0), "f_vehicle_ned": (0.0, 0.0, 0.0),
+            "drag_c_load": 0.01, "drag_c_vehicle": 0.002 * s, "wind_ned": (1.5, -0.8, 0.0),
             "psi_att": 0.3 * math.exp(-s), "e_x": e, "e_q": (0.0, 0.0, 0.0), "taut": s >= 4.0}))
         out["/timing"].append((t, {
             "compute_s": 3e-4 + 1e-5 * (k % 7), "arrival_to_send_s": 6e-4 + 1e-5 * (k % 11),
