@@ -121,7 +121,7 @@ class LoadForceFeedforward:
         self.force_max = force_max
         self.fit = DragIdentifier(p)
         self.settle_s = settle_s
-        self._age = 0.0
+        self._age = settle_s  # an observer that starts on its first frame has nothing to settle
 
     def restart(self) -> None:
         """The observer was reset (a hand-over): its biases re-converge for ``settle_s`` [s],

@@ -37,7 +37,8 @@ def test_defaults_load_with_the_documented_values():
             assert as_dict[section][key] == value, (section, key)
     assert isinstance(c.trajectory.heading, float)
     assert isinstance(c.sim.seed, int)
-    assert c.sim.mocap_triggered is False
+    # the defaults are an arena (issue #9): the estimated state, predicted over the latencies
+    assert c.sim.mocap_triggered is True and c.estimation.source == "mocap" and c.prediction.enabled is True
 
 
 def test_vectors_are_read_only_float_arrays():
@@ -160,12 +161,13 @@ def test_heading_accepts_tangent_or_degrees():
 
 
 def test_to_dict_is_json_ready_and_round_trips():
-    c = load_config([profile_path("paper-lab")])
+    c = load_config([profile_path("ideal")])
     d = c.to_dict()
     json.dumps(d)
     assert d["gains"]["lambda"] == [1.0, 1.2, 1.4] and "lambda_" not in d["gains"]
     assert load_config(overrides=d) == c
     assert load_config() != c
+    assert load_config([profile_path("paper-lab")]) == load_config()  # paper-lab names the defaults
 
 
 def test_replace_revalidates():

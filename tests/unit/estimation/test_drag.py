@@ -51,3 +51,24 @@ def test_that_the_fit_stays_within_its_bounds_under_a_wild_measurement():
         fit.update(0.01, (1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (1e3, -1e3, 0.0))
     assert 0.0 <= fit.model.c_load <= fit.p.c_max
     assert np.linalg.norm(fit.model.wind_ned) <= fit.p.wind_max + 1e-9
+
+
+def test_that_the_feedforward_fits_from_the_first_frame_and_pauses_after_an_observer_reset():
+    from types import SimpleNamespace
+
+    from companion.control.types import VehicleModel
+    from companion.estimation.drag import LoadForceFeedforward
+
+    ff = LoadForceFeedforward(VehicleModel(0.21, 0.05, 0.5, (3e-4, 3e-4, 5.5e-4)), 0.25, settle_s=0.5)
+    pred = SimpleNamespace(q=(0.0, 0.0, 1.0), v_L_ned=(1.0, 0.0, 0.0), accel_bias_ned=(-0.4, 0.0, 0.0))
+    ff.step(0.01, pred)
+    assert ff.fit.updates == 1
+    ff.restart()
+    for _ in range(45):
+        ff.step(0.01, pred)
+    assert ff.fit.updates == 1  # 0.45 s of settling: the reset observer's biases are not fitted
+    for _ in range(10):
+        ff.step(0.01, pred)
+    assert 4 <= ff.fit.updates <= 6
+    ext, model = ff.step(0.01, pred)
+    assert ext.f_load_ned[0] < 0.0 and math.hypot(*ext.f_load_ned) <= 0.25  # m_L b_L = -0.02 N north, bounded
