@@ -69,6 +69,6 @@ def test_that_the_feedforward_fits_from_the_first_frame_and_pauses_after_an_obse
     assert ff.fit.updates == 1  # 0.45 s of settling: the reset observer's biases are not fitted
     for _ in range(10):
         ff.step(0.01, pred)
-    assert 4 <= ff.fit.updates <= 6
+    assert 5 <= ff.fit.updates <= 8  # fitting again from 0.5 s on
     ext, model = ff.step(0.01, pred)
     assert ext.f_load_ned[0] < 0.0 and math.hypot(*ext.f_load_ned) <= 0.25  # m_L b_L = -0.02 N north, bounded
