@@ -387,7 +387,7 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
         "trajectory": tc.kind, "controller": controller, "profile": profile, "seed": sc.seed,
         "duration_s": sim_t, "window_start_s": window_start_for(tc.kind),
     }
-    metrics.update(compute_metrics(log, window_start_s=window_start_for(tc.kind), cable_length=cfg.cable.length))
+    metrics.update(compute_metrics(log, window_start_s=window_start_for(tc.kind), cable_length=params.cable_length))  # the true cable: the vehicle's reference
     counters["saturated_steps"] = saturated_steps
     metrics["thrust_saturation_fraction"] = saturated_steps / max(1, i + 1)
     metrics["disturbance_true_n"] = delta_true.tolist()

@@ -274,7 +274,7 @@ def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
             m["mission_exit"], m["exit"], m["code"] = m["exit"], v, 1
     if res.track_t0 is None:
         return m
-    m["disturbance_true_n"] = meta.get("disturbance_body", meta.get("delta_true_frd"))
+    m["disturbance_true_n"] = meta.get("disturbance_frd", meta.get("disturbance_body"))  # the bridge's truth meta
     flog = read_log(out / "flight.mcap")
     control = flog.get("/control")
     t1 = res.track_t1
@@ -282,7 +282,8 @@ def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
         t1 = next((t for t, k, x in res.events if k == "phase" and x.startswith("track -> ") and t >= res.track_t0),
                   res.track_t0)
     m.update(truth_metrics(truth, trajectory_of(cfg), t_map_offset=offset, track_t0=res.track_t0, track_t1=t1,
-                           kind=kind, cable_length=cfg.cable.length, control=control))
+                           kind=kind, cable_length=float(meta.get("cable_length", cfg.plant.cable.length)),
+                           control=control))
     m["duration_s"] = t1 - res.track_t0
     m["realtime_factor"] = (float(truth["t"][-1]) if len(truth["t"]) else 0.0) / wall
     final = {k: truth[k][-1] for k in ("armed", "p_Q_d")} if len(truth["t"]) else {}
