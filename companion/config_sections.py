@@ -250,6 +250,8 @@ class MissionSection(_Section):
     land_offset_m: float = _num("m", "[0, 5]")
     touchdown_hold_s: float = _num("s", "[0, 10]")
     recover_settle_s: float = _num("s", "[0, 5]")
+    reacquire_s: float = _num("s", "[0, 1]")
+    rejoin_s: float = _num("s", "(0, 10]")
     slack_timeout_s: float = _num("s", "[0, 5]")
     phase_timeout_s: float = _num("s", "(0, 600]")
 
@@ -259,6 +261,8 @@ class SafetySection(_Section):
     """Failsafes and limits (companion.runtime.mission.SafetyConfig)."""
     mocap_timeout_s: float = _num("s", "(0, 5]")
     land_after_s: float = _num("s", "[0, 60]")
+    blackout_coast_s: float = _num("s", "[0, 5]")
+    occlusion_coast_s: float = _num("s", "[0, 10]")
     link_timeout_s: float = _num("s", "(0, 60]")
     vehicle_lost_s: float = _num("s", "(0, 60]")
     fence_min_ned: tuple[float, float, float] = _vec("m")

@@ -12,15 +12,19 @@ from companion.trajectory.reference import Trajectory
 
 SLUNG_PHASES = ("handover", "goto_start", "track", "goto_land", "lower")
 VEHICLE_PHASES = ("takeoff", "liftoff", "release", "sidestep", "descend", "slack_hold", "brake", "lower_vehicle")
-AIRBORNE_PHASES = SLUNG_PHASES + VEHICLE_PHASES + ("mocap_lost", "recover")
+# a short outage in a carried phase, flown through on the model (companion.runtime.mission_outage)
+OUTAGE_PHASES = ("coast", "coast_load", "reacquire")
+AIRBORNE_PHASES = SLUNG_PHASES + VEHICLE_PHASES + ("mocap_lost", "recover") + OUTAGE_PHASES
 
 # Where the director judges the exit rules (companion.runtime.metrics; on fresh mocap only):
 # geofence and tilt in every phase it flies before the landing's release (the release, side-step
 # and descent put the vehicle down next to the resting load)...
 GUARDED_PHASES = ("takeoff", "liftoff") + SLUNG_PHASES + ("slack_hold", "brake", "lower_vehicle")
 # ... ground contact of either body once the load has been carried to the trajectory, until the
-# landing lowers it (in slack_hold / brake / handover only if the flight got there from these) ...
-CARRY_PHASES = ("goto_start", "track", "goto_land")
+# landing lowers it (in slack_hold / brake / handover only if the flight got there from these;
+# the outage phases are entered from these only, and judged on fresh mocap, i.e. never by the
+# director itself, but they count in SITL's truth windows) ...
+CARRY_PHASES = ("goto_start", "track", "goto_land") + OUTAGE_PHASES
 # ... and the load-error bound where the load follows a planned reference.
 LOAD_REF_PHASES = CARRY_PHASES
 
@@ -40,6 +44,8 @@ class MissionConfig:
     land_offset_m: float = 0.3  # [m] the vehicle lands this far north of the load
     touchdown_hold_s: float = 0.5  # [s] on the ground and still before disarming
     recover_settle_s: float = 0.05  # [s] level after mocap returns, then resume the phase
+    reacquire_s: float = 0.08  # [s] frames back after a coast: the observer re-converges this long first
+    rejoin_s: float = 1.5  # [s] C^6 blend from the load's state back onto its reference after a coast
     slack_timeout_s: float = 0.15  # [s] slack in a slung-load phase → vehicle-only hold
     phase_timeout_s: float = 20.0  # [s] extra time a move may take beyond its plan → land
 
@@ -48,15 +54,17 @@ class MissionConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 raise ValueError(f"mission.{name}: expected a finite number >= 0, got {v!r}")
-        for name in ("climb_speed", "move_speed", "handover_s", "release_s"):
+        for name in ("climb_speed", "move_speed", "handover_s", "release_s", "rejoin_s"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"mission.{name}: expected > 0, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True, slots=True)
 class SafetyConfig:
-    mocap_timeout_s: float = 0.1  # [s] no complete frame for this long → mocap_lost
+    mocap_timeout_s: float = 0.1  # [s] no complete frame for this long → an outage (coast or mocap_lost)
     land_after_s: float = 1.0  # [s] in mocap_lost before the autopilot lands
+    blackout_coast_s: float = 0.6  # [s] no pose of either body: fly on the model up to this long; 0 = never
+    occlusion_coast_s: float = 2.1  # [s] the load marker alone unseen: the same, up to this long; 0 = never
     link_timeout_s: float = 1.5  # [s] no vehicle heartbeat → link lost
     vehicle_lost_s: float = 1.0  # [s] link and mocap both lost this long → exit
     fence_min_ned: tuple[float, float, float] = (-3.0, -3.0, -3.0)  # [m] geofence box, NED
