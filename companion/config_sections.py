@@ -61,6 +61,8 @@ class GainsConfig(_Section):
     k_qI: float = _num("1/s", _NONNEG)
     delta_max: float = _num("N", _NONNEG)
     delta_max_z: float = _num("N", _NONNEG)  # along the thrust axis (mass, thrust errors)
+    e_x_max: float = _num("m", _NONNEG)  # saturated PD in (9); 0 = linear
+    e_v_max: float = _num("m/s", _NONNEG)
     g_c: float = _num("N s/m^5", _NONNEG)  # vehicle drag-coefficient adaptation; 0 = off
     c_max: float = _num("N/(m/s)^2", _NONNEG)
     force_floor: float = _num("N", _POS)

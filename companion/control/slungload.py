@@ -35,6 +35,20 @@ Model (DESIGN.md §4): m_T(v̇_L − g e3) = −m_Qℓ‖ω_L‖² q + Π∥(F +
      start winds Δ̄ up to ten times the true Δ, and every newton of ‖Δ̄ − Δ‖ is a model error in
      the feedforward jets below (which take the disturbance error as zero).
 (15), (16): desired attitude (companion.control.desired), thrust f = −F · R e3.
+Addition (saturated PD, beyond the seed): (9) with σ(e_x), σ(e_v) for e_x, e_v, where σ
+keeps the vertical part and maps the horizontal part e_h to e_h/√(1 + ‖e_h‖²/s²) (s =
+gains.e_x_max [m], e_v_max [m/s]; 0 = the seed's linear PD). Why: the horizontal part of
+F_c − m_T(v̇^d − g e3) is then bounded by m_T(k_x e_x_max + k_v e_v_max), so a large error (a
+re-join after an outage, a jump of the reference) tilts q^d by a bounded angle and asks the
+cable loop — and through it the attitude loop — for no more than they can follow; for the
+errors of a tracking flight σ(e) = e to 1e-4. Vertical errors stay linear: they are flown by
+thrust, not tilt, and a saturated vertical PD cannot hold a thrust deficit larger than
+m_T k_x e_x_max while (14) is gated (measured: a 20 % heavier vehicle put the load on the
+ground in 2 s). Stability: along q = q^d the load obeys ë = −k_x σ_x(e) − k_v σ_v(ė) (the
+parallel channel (10)); σ is the gradient of P(e) = s²(√(1 + ‖e_h‖²/s²) − 1) + ½ e_z²,
+radially unbounded, so V = k_x P(e) + ½‖ė‖² has V̇ = −k_v ė·σ_v(ė) ≤ 0, zero only at ė = 0,
+where ë = 0 forces σ_x(e) = 0, e = 0: globally asymptotically stable by LaSalle (the seed's
+local exponential rates are unchanged, σ'(0) = I).
 Addition (beyond the seed): world-frame forces on the load and the vehicle (drag, wind) enter
 F_c, v̇_L and F as constant terms and, with a drag model, as drag nodes in the jets; the
 derivation, the estimate and the stability argument are in companion.control.external.
@@ -232,7 +246,8 @@ def closed_loop_graph(m: VehicleModel, k: SlungLoadGains, Xd: jet.Node, x0, v0, 
     v = jet.Integral(v0)
     q = jet.Integral(q0)
     wL = jet.Integral(wL0)
-    fc_terms = [(-m_T * k.k_x, x), (m_T * k.k_x, Xd), (-m_T * k.k_v, v), (m_T * k.k_v, Vd), (m_T, Ad)]
+    fc_terms = [(-m_T * k.k_x, _saturated(x, Xd, k.e_x_max)), (-m_T * k.k_v, _saturated(v, Vd, k.e_v_max)),
+                (m_T, Ad)]
     v_terms = []
     F_terms = []
     if drag is not None:  # F_L(v_L), F_Q(v_Q) with v_Q = v_L − ℓ q̇ (companion.control.external)
@@ -278,6 +293,20 @@ def closed_loop_graph(m: VehicleModel, k: SlungLoadGains, Xd: jet.Node, x0, v0, 
     G.Xd, G.Vd, G.x, G.v, G.q, G.wL, G.Fc, G.qd = Xd, Vd, x, v, q, wL, Fc, qd
     G.e_q, G.wLd, G.e_w, G.u, G.F, G.floor_c = e_q, wLd, e_w, u, F, Fc_g
     return G
+
+
+def _saturated(a: jet.Node, b: jet.Node, s_max: float) -> jet.Node:
+    """Jet of σ(e) for e = a − b (NED): the vertical part e_z as it is, the horizontal part
+    e_h through e_h / √(1 + ‖e_h‖²/s²): e itself for small errors (σ(e) = e (1 − ‖e_h‖²/(2s²)
+    + …); at 1 cm with s = 0.5 m a relative 2e-4), at most s across for large ones (module
+    docstring, "saturated PD"). s_max = 0: e, the seed's linear PD."""
+    e = jet.VSum([(1.0, a), (-1.0, b)])
+    if s_max <= 0.0:
+        return e
+    e3 = jet.VConst([(0.0, 0.0, 1.0)])
+    e_z = jet.Scale(jet.Dot(e, e3), e3)
+    e_h = jet.VSum([(1.0, e), (-1.0, e_z)])
+    return jet.VSum([(1.0, e_z), (s_max, jet.Scale(jet.Power(jet.SShift(jet.Dot(e_h, e_h), s_max * s_max), -0.5), e_h))])
 
 
 def _project_delta(d, r: float, z_max: float | None):

@@ -54,6 +54,7 @@ class SlungLoadGains:
     g_I [1/kg·…], k_xI [1/s], k_qI [1/s]: disturbance estimator (14); delta_max [N]: its bound
     across the thrust axis (body x, y), delta_max_z [N] along it (None: delta_max, the seed's
     ball): a mass or thrust error lands on body z and needs a looser bound than a side force.
+    e_x_max [m], e_v_max [m/s]: the saturated PD's scales in (9) (0 = the seed's linear PD).
     g_c, c_max [N/(m/s)²]: adaptation gain and bound of the vehicle's drag coefficient ĉ_Q
     (companion.control.external; 0 = off).
     force_floor [N]: Assumption 2 floor on ‖F_c‖ and ‖F‖.
@@ -79,6 +80,8 @@ class SlungLoadGains:
     delta_gate_q: float = 0.0
     delta_gate_omega: float = 0.0
     delta_max_z: float | None = None
+    e_x_max: float = 0.0
+    e_v_max: float = 0.0
     g_c: float = 0.0
     c_max: float = 0.2
 
@@ -93,7 +96,7 @@ class SlungLoadGains:
                 raise ValueError(f"gains.{name} must be > 0, got {getattr(self, name)}")
         if self.delta_max_z is not None and not self.delta_max_z >= 0:
             raise ValueError(f"gains.delta_max_z must be >= 0, got {self.delta_max_z}")
-        for name in ("g_I", "k_xI", "k_qI", "delta_max", "g_c", "c_max"):
+        for name in ("g_I", "k_xI", "k_qI", "delta_max", "g_c", "c_max", "e_x_max", "e_v_max"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"gains.{name} must be >= 0, got {getattr(self, name)}")
 

@@ -23,6 +23,7 @@ Recording swaps ``make_controller``, ``StateEstimator`` and the predictor class 
 from __future__ import annotations
 
 import gc
+import dataclasses
 import math
 import os
 import platform
@@ -274,7 +275,9 @@ def time_plant(n: int = 20000, *, path: str = "rates", integrator: str | None = 
     if path not in ("rates", "torque"):
         raise ValueError(f"time_plant: path must be 'rates' or 'torque', got {path!r}")
     integrator = integrator or ("rk2" if path == "rates" else "rk4")
-    params = plant_params(cfg or bench_config())
+    # free flight: open loop, the battery sag sinks the vehicle ~16 m in 20 s, so no ground plane
+    # (ground contact is another code path; with it the load landed and the cable went slack)
+    params = dataclasses.replace(plant_params(cfg or bench_config()), ground_z_ned=None)
     plant = Plant(params, Plant.hover_state(params, np.array([0.0, 0.0, -1.0])), integrator=integrator)
     dt = 1e-3
     f_hover = params.m_T * params.g / params.thrust_gain

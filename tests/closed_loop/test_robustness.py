@@ -60,3 +60,24 @@ def test_that_one_model_error_at_a_time_keeps_centimetre_tracking(trajectory, wo
     m = _fly(trajectory, world, 0)
     assert m["exit"] == "completed"
     assert m["load_rmse_m"] <= MODEL_BARS[trajectory]
+
+
+def _large_error_start(offset_m: float, saturated: bool):
+    """ideal hover, the load started ``offset_m`` from its reference (3 m up, so the offset's
+    downward part stays in the air), at rest; the saturated PD (9) on or off."""
+    sat = {"e_x_max": 0.5, "e_v_max": 1.0} if saturated else {"e_x_max": 0.0, "e_v_max": 0.0}
+    ov = {"sim": {"start": "offset", "start_load_offset": offset_m, "start_tilt_deg": 0.0, "start_cable_deg": 0.0},
+          "trajectory": {"duration": 15.0, "altitude": 3.0}, "gains": sat,
+          "safety": {"fence_min_ned": [-5.0, -5.0, -5.5], "fence_max_ned": [5.0, 5.0, 0.5], "max_tilt_deg": 89.0}}
+    return run_sim(load_config([profile_path("ideal"), trajectory_path("hover")], ov), profile="ideal").metrics
+
+
+def test_that_the_saturated_pd_bounds_the_tilt_a_large_error_asks_for():
+    """Measured: linear (9) tilts 9.3 deg for a 1 m error and 16.2 deg for 3 m; saturated
+    (s = 0.5 m, 1 m/s) 6.5 and 6.7 deg; all converge (load RMSE from 10 s on < 2 mm)."""
+    lin = [_large_error_start(d, False) for d in (1.0, 3.0)]
+    sat = [_large_error_start(d, True) for d in (1.0, 3.0)]
+    for m in lin + sat:
+        assert m["exit"] == "completed" and m["load_rmse_m"] <= 0.002
+    assert lin[1]["max_tilt_deg"] > 1.5 * lin[0]["max_tilt_deg"]  # the linear law asks for more, the more off
+    assert sat[1]["max_tilt_deg"] <= 1.1 * sat[0]["max_tilt_deg"] <= 8.0  # bounded, whatever the error

@@ -123,3 +123,42 @@ def test_that_the_vehicle_drag_coefficient_adapts_only_with_a_drag_model_and_sta
     plain = SlungLoadController(MODEL, gains)
     with pytest.raises(ValueError, match="drag_model"):
         plain.update(s, ref, 0.01, None, DragModel(0.0, 0.0, (0.0, 0.0, 0.0)))
+
+
+def test_that_the_saturated_pd_is_the_seeds_for_small_errors_and_bounded_for_large_ones():
+    sat = SlungLoadGains(**{**{f: getattr(GAINS, f) for f in GAINS.__slots__}, "e_x_max": 0.5, "e_v_max": 1.0})
+    P = lissajous_derivs(0.3)
+    R = tuple(tuple(r) for r in np.eye(3).tolist())
+    m_T, g = MODEL.m_T, MODEL.g
+    ff = m_T * (np.array(P[2]) - g * np.array([0.0, 0.0, 1.0]))  # F_c with zero errors
+    for err, bound_rel in ((0.01, 1e-3), (5.0, None)):
+        x = tuple(np.array(P[0]) + err * np.array([0.6, 0.8, 0.0]))  # horizontal errors: saturated
+        v = tuple(np.array(P[1]) + err * np.array([0.6, -0.8, 0.0]))
+        args = (x, v, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), R, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), P)
+        lin = np.array(closed_loop_jets(MODEL, GAINS, *args).Fc.get(0)) - ff
+        out = np.array(closed_loop_jets(MODEL, sat, *args).Fc.get(0)) - ff
+        if bound_rel is not None:  # 1 cm: the seed's PD to a relative 1e-3
+            np.testing.assert_allclose(out, lin, rtol=bound_rel, atol=1e-5)
+        else:  # 5 m: bounded by m_T (k_x s_x + k_v s_v) across
+            assert np.linalg.norm(out) <= m_T * (GAINS.k_x * 0.5 + GAINS.k_v * 1.0) + 1e-12
+            assert np.linalg.norm(lin) > 5 * np.linalg.norm(out)
+    # a vertical error is not saturated: thrust, not tilt, flies it
+    x = tuple(np.array(P[0]) + np.array([0.0, 0.0, 2.0]))
+    args = (x, tuple(P[1]), (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), R, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), P)
+    np.testing.assert_allclose(closed_loop_jets(MODEL, sat, *args).Fc.get(0),
+                               closed_loop_jets(MODEL, GAINS, *args).Fc.get(0), rtol=1e-12)
+
+
+def test_that_the_compiled_saturated_law_equals_the_interpreted_one():
+    from types import SimpleNamespace
+    sat = SlungLoadGains(**{**{f: getattr(GAINS, f) for f in GAINS.__slots__}, "e_x_max": 0.3, "e_v_max": 0.5})
+    rng = np.random.default_rng(8)
+    fast, slow = SlungLoadController(MODEL, sat), SlungLoadController(MODEL, sat, compiled=False)
+    for _ in range(10):
+        x, v, q, wL, R = _case(rng)
+        s = ControlState(0.0, np.array(x), np.array(v), np.array(q), np.array(wL), np.array(R), np.zeros(3),
+                         np.zeros(3), np.zeros(3))
+        ref = SimpleNamespace(p_ned=np.array(lissajous_derivs(rng.uniform(0, 20))), yaw=np.zeros(7))
+        a, b = fast.update(s, ref, 0.01), slow.update(s, ref, 0.01)
+        np.testing.assert_allclose(a.F_ned, b.F_ned, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(a.omega_d_frd, b.omega_d_frd, rtol=1e-10, atol=1e-10)
