@@ -10,6 +10,10 @@ Used for take-off climbs, moves to the trajectory start, the landing approach an
 ``Shifted(traj, t0)``: ``traj`` started at time ``t0`` of the caller's clock (its
 ``sample(t)`` is ``traj.sample(t − t0)`` relabelled with ``t``), so a mission can start a
 trajectory at whatever time the previous phase ended.
+
+``Brake``: a stop from motion (the vehicle-only landing after a long outage). ``Rejoin``: a
+running reference picked up again from where the load actually is after a short outage, a C^6
+blend back onto it.
 """
 
 from __future__ import annotations
@@ -123,3 +127,104 @@ class Brake:
         p += [[self.v0[i] * b[k] for i in range(3)] for k in range(1, 7)]
         yaw = [self.yaw0 + self.r0 * b[0]] + [self.r0 * b[k] for k in range(1, 7)]
         return RefJet(t, np.array(p), np.array(yaw))
+
+
+class Rejoin:
+    """``base`` re-joined from the load's actual state: a C^6 blend over ``duration`` T [s].
+
+    ``base`` is a reference on the caller's clock (e.g. a `Shifted` trajectory that kept running
+    through a mocap outage). At ``t0`` [s] the load is at ``p0`` [m NED] moving at ``v0`` [m/s];
+    optionally its acceleration ``a0`` [m/s²] and jerk ``j0`` [m/s³] (`Rejoin.from_load` takes
+    them from the cable: for a hanging load they fix the cable direction and rate the law
+    wants, so matching them leaves the law no cable error at t0 either). With the offsets
+    e_k = (p0, v0, a0, j0)_k − base^(k)(t0) (0 for the orders not given),
+    e(t) = Σ_k e_k τ^k / k!, τ = t − t0, s = τ/T and σ the C^6 smoothstep (timewarp.py):
+
+        r(t) = base(t) + (1 − σ(s)) e(t),
+        r^(k) = base^(k) + Σ_j C(k, j) (1 − σ)^(j) e^(k−j)   (Leibniz; e^(m) = 0 for m ≥ 4),
+
+    so r^(k)(t0) is the load's own value for the orders given and base^(k)(t0) for the others
+    up to 6 (σ^(j)(0) = 0 for j = 1..6: no step in the feedforward), and r ≡ base from t0 + T on
+    with every derivative 0..6 continuous there. The heading is the base's (it kept running
+    too). Before ``t0`` it is ``base + e`` (not used). ``duration``/``kind`` as the base."""
+
+    __slots__ = ("base", "t0", "T", "e", "duration", "kind")
+
+    def __init__(self, base: Trajectory, t0: float, p0, v0, duration: float, a0=None, j0=None) -> None:
+        if not (math.isfinite(duration) and duration > 0.0):
+            raise ValueError(f"rejoin duration: expected > 0 s, got {duration!r}")
+        self.base, self.t0, self.T = base, float(t0), float(duration)
+        r = base.sample(self.t0).p_ned
+        e = []
+        for k, (name, x) in enumerate((("p0", p0), ("v0", v0), ("a0", a0), ("j0", j0))):
+            if x is None:
+                e.append((0.0, 0.0, 0.0))
+                continue
+            x = np.asarray(x, float)
+            if x.shape != (3,) or not np.isfinite(x).all():
+                raise ValueError(f"rejoin {name}: expected a finite 3-vector [NED], got {x.tolist()}")
+            e.append(tuple((x - r[k]).tolist()))
+        self.e = tuple(e)  # e_0..e_3: the load's state minus the base's at t0, orders 0..3
+        self.duration = getattr(base, "duration", 0.0)
+        self.kind = getattr(base, "kind", "")
+
+    @classmethod
+    def from_load(cls, base: Trajectory, t0: float, p0, v0, q, omega_L, duration: float,
+                  g: float = 9.81) -> "Rejoin":
+        """From the load's position, velocity and cable (unit direction ``q`` vehicle → load and
+        rate ``omega_L`` [rad/s], NED): the acceleration and jerk a hanging load has with that
+        cable and the base's tension, a = g e3 − n q, j = −ṅ q − n (ω_L × q), with
+        n = ‖base'' − g e3‖ and ṅ its rate (the tension per unit load mass, DESIGN.md §5's flat
+        map: the law's q^d = −(a − g e3)/‖a − g e3‖ then equals q and its rate q̇)."""
+        r = base.sample(float(t0)).p_ned
+        d = r[2] - np.array([0.0, 0.0, g])
+        n = float(np.linalg.norm(d))
+        n_dot = float(d @ r[3]) / n
+        q = np.asarray(q, float)
+        q = q / np.linalg.norm(q)
+        q_dot = np.cross(np.asarray(omega_L, float), q)
+        a0 = np.array([0.0, 0.0, g]) - n * q
+        j0 = -n_dot * q - n * q_dot
+        return cls(base, t0, p0, v0, duration, a0, j0)
+
+    @property
+    def e0(self) -> tuple:
+        """[m] the load's offset from the base at t0."""
+        return self.e[0]
+
+    @property
+    def e1(self) -> tuple:
+        """[m/s] the load's velocity offset from the base at t0."""
+        return self.e[1]
+
+    @property
+    def t_end(self) -> float:
+        """[s] caller's clock: from here on the reference is the base's."""
+        return self.t0 + self.T
+
+    def sample(self, t: float) -> RefJet:
+        ref = self.base.sample(t)
+        tau = t - self.t0
+        if tau >= self.T:
+            return ref
+        from companion.trajectory.timewarp import sigma_jet
+
+        sj = sigma_jet(tau / self.T)
+        inv = 1.0 / self.T
+        # w = 1 − σ(s) and its time derivatives w^(j) = −σ^(j) / T^j
+        w = [1.0 - sj[0]] + [-sj[j] * inv ** j for j in range(1, 7)]
+        e0, e1, e2, e3 = self.e
+        tau2, tau3 = 0.5 * tau * tau, tau * tau * tau / 6.0
+        p = ref.p_ned.tolist()
+        for i in range(3):
+            ed = (e0[i] + e1[i] * tau + e2[i] * tau2 + e3[i] * tau3,  # e and its derivatives
+                  e1[i] + e2[i] * tau + e3[i] * tau2, e2[i] + e3[i] * tau, e3[i])
+            for k in range(7):
+                acc = 0.0
+                for j in range(max(0, k - 3), k + 1):  # C(k, j) w^(j) e^(k−j), e^(m) = 0 for m > 3
+                    acc += _BINOM[k][j] * w[j] * ed[k - j]
+                p[k][i] += acc
+        return RefJet(t, np.array(p), ref.yaw)
+
+
+_BINOM = tuple(tuple(math.comb(k, j) for j in range(7)) for k in range(7))

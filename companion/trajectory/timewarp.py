@@ -95,6 +95,30 @@ def smoothstep(s: float) -> float:
     return _s_jet(s)[1]
 
 
+def sigma_jet(s: float) -> tuple[float, ...]:
+    """``(sigma(s), sigma'(s), ..., sigma^(6)(s))`` (derivatives w.r.t. s), s clamped to [0, 1].
+
+    ``sigma^(k) = S^(k+1)``: rows 1..7 of the monomial table for s <= 1/2; for s > 1/2 the
+    symmetry ``sigma(s) = 1 - sigma(1 - s)``, ``sigma^(k)(s) = (-1)^(k+1) sigma^(k)(1 - s)``.
+    Outside [0, 1] the ends hold: (0, 0, ...) before, (1, 0, ...) after.
+    """
+    if s <= 0.0:
+        return (0.0,) * 7
+    if s >= 1.0:
+        return (1.0,) + (0.0,) * 6
+    r = s if s <= 0.5 else 1.0 - s
+    low = SMOOTHSTEP_ORDER + 2
+    out = []
+    for k in range(1, 8):  # S^(k) = s^(low - k) * poly(s)
+        poly = 0.0
+        for c in reversed(_S_ROWS[k]):
+            poly = poly * r + c
+        out.append(poly * r ** (low - k))
+    if s <= 0.5:
+        return tuple(out)
+    return (1.0 - out[0],) + tuple(v if k % 2 == 1 else -v for k, v in enumerate(out[1:], start=1))
+
+
 class TimeWarp:
     """The warp ``tau(t)`` for a trajectory of ``duration`` [s] with ``blend_time`` [s].
 
