@@ -27,6 +27,29 @@ and model-error biases (α–β–γ): an acceleration bias b_L of the load and 
 bias b_ω of the cable, added to v̇_L and ω̇_L in the model, with b_L += (γ/T²) e and
 b_ω += (γ/T²) q × d. Without them a model error (a thrust 10 % weaker than believed, an
 unconverged Δ̄) leaves a steady velocity bias of (model error)·T/β in the estimate.
+
+Outages (issue #9 item 4; the flight director decides how long they may last):
+  * no frame at all (a mocap blackout): the model coasts on the setpoints already sent, the
+    biases included; `advance` moves the filter's own state forward with ``substep`` so that
+    `predict` stays a short propagation (up to ``t − mocap.max_age``: a frame captured after
+    that can still arrive and must not be older than the state).
+  * the load marker alone missing (`correct_vehicle`): the vehicle's pose still corrects the
+    attitude as above, and its position the whole system — with e_Q = x_Q,meas − (x_L − ℓ q),
+    x_L += α e_Q, v_L += (β/T) e_Q, cable q and ω_L left to the model: one position cannot
+    tell a load displacement from a cable swing, and the model's swing (driven by the measured
+    attitude and the setpoints) is the better guess for a few seconds. The biases are held.
+  * re-acquisition: a measurement more than ``reacquire_after_s`` after the last one of the
+    same kind (any pose for the attitude — and, without the load, the whole-system shift —, a
+    complete frame for the load and cable) restarts that part of the filter as a growing-memory
+    α–β filter: α = 1, β = 0 on the first (after a coast the model may be centimetres off, and
+    seven frames of α = 0.3 would show the controller a state sliding across them), then
+    α_k = 2(2k − 1)/(k(k + 1)), β_k = 6/(k(k + 1)) on the k-th (a least-squares fit of the
+    position and velocity offsets to the k measurements since the gap, the model carrying the
+    known motion) until they reach the fixed α, β (k ≈ 11 for 0.3, 0.05); the biases hold
+    meanwhile, and T in the gains is the time since that kind of measurement (the gap on the
+    first), so a gap does not become a velocity kick. With 0.5 mm mocap noise at 100 Hz the
+    load's velocity is within ~1 cm/s after eight frames; the fixed gains' own transient (poles
+    0.84 per frame) takes ~13 frames to 10 %.
 """
 
 from __future__ import annotations
@@ -54,11 +77,12 @@ class ObserverParams:
     gamma: float = 0.005
     substep: float = 0.002
     predict_substep: float = 0.002
+    reacquire_after_s: float = math.inf  # [s] a gap longer than this → α = 1 on the next measurement
 
     def __post_init__(self) -> None:
         if not (0.0 < self.alpha <= 1.0 and 0.0 <= self.beta < 1.0):
             raise ValueError(f"observer gains need 0 < alpha <= 1, 0 <= beta < 1, got {self.alpha}, {self.beta}")
-        for name in ("m_Q", "m_L", "cable_length", "substep", "predict_substep"):
+        for name in ("m_Q", "m_L", "cable_length", "substep", "predict_substep", "reacquire_after_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ObserverParams.{name} must be > 0, got {getattr(self, name)}")
 
@@ -88,15 +112,22 @@ class PredictedState:
 
 class ModelObserver:
     """See the module docstring. Feed ``command`` with every setpoint when it is created
-    (with the time it takes effect at the vehicle), ``correct`` with every mocap frame, and
-    call ``predict(t)`` for the state at the time the next setpoint takes effect."""
+    (with the time it takes effect at the vehicle), ``correct`` with every mocap frame
+    (``correct_vehicle`` with a vehicle pose whose load marker was missing), and call
+    ``predict(t)`` for the state at the time the next setpoint takes effect. Counters:
+    ``frames``, ``vehicle_frames``, ``reacquired`` (measurements that took α = 1);
+    ``last_reacquire``: (t, load position [m], cable direction [rad], attitude [rad]) how far
+    the model was off at the last re-acquisition (None for a part not re-acquired)."""
 
     def __init__(self, p: ObserverParams) -> None:
         self.p = p
         self._cmds: deque = deque(maxlen=128)  # (t_effective, f_cmd, wx, wy, wz), increasing t
         self._s: list | None = None  # [t, x(3), v(3), q(3), wL(3), quat(4), w(3), f, bL(3), bw(3)]
         self._delta = (0.0, 0.0, 0.0)
-        self.frames = 0
+        self._t_corr = self._t_load = -math.inf  # [s] last correction by any pose / with the load
+        self._k_load = self._k_pose = 0  # measurements since a re-acquisition (0: none running)
+        self.frames = self.vehicle_frames = self.reacquired = 0
+        self.last_reacquire: tuple | None = None
 
     @property
     def initialised(self) -> bool:
@@ -116,6 +147,20 @@ class ModelObserver:
         self._s = [float(t), *map(float, p_L_ned), *map(float, v_L_ned), *map(float, q),
                    *map(float, omega_L_ned), *map(float, quat_ned_frd), *map(float, omega_frd), float(thrust_n),
                    0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        self._t_corr = self._t_load = float(t)
+        self._k_load = self._k_pose = 0
+
+    @property
+    def t_state(self) -> float:
+        """[s] the time the filter's own state is at (last correction or `advance`)."""
+        return -math.inf if self._s is None else self._s[0]
+
+    def advance(self, t: float) -> None:
+        """Coast: propagate the filter state to ``t`` [s] on the model and the commands, no
+        correction (module docstring, outages); no-op before the first frame or if ``t`` is not
+        later than the state."""
+        if self._s is not None and t > self._s[0]:
+            self._s = self._propagate(self._s, t, self.p.substep)
 
     def correct(self, t_capture: float, p_quad_ned, quat_ned_frd, p_load_ned) -> None:
         """Propagate to ``t_capture`` and blend in one mocap frame (module docstring)."""
@@ -132,11 +177,22 @@ class ModelObserver:
                 m_T = self.p.m_Q + self.p.m_L
                 self.reset(t_capture, pl, (0.0, 0.0, 0.0), qm, (0.0, 0.0, 0.0), qw, (0.0, 0.0, 0.0), m_T * G)
             return
-        T = t_capture - s[0]
+        T = t_capture - self._t_load  # the load's terms: since the last frame with the load
+        T_att = t_capture - self._t_corr
         s = self._propagate(s, t_capture, self.p.substep)
-        a, b = self.p.alpha, self.p.beta
+        self._k_load = self._count(self._k_load, T)
+        self._k_pose = self._count(self._k_pose, T_att)
+        if self._k_load == 1 or self._k_pose == 1:
+            self.reacquired += 1
+            self.last_reacquire = (t_capture, math.dist(pl, s[1:4]) if self._k_load == 1 else None,
+                                   math.acos(max(-1.0, min(1.0, sum(qm[i] * s[7 + i] for i in range(3)))))
+                                   if self._k_load == 1 else None,
+                                   _quat_angle(s[13:17], qw) if self._k_pose == 1 else None)
+        a, b, bias = self._gains(self._k_load)
+        if a == self.p.alpha:
+            self._k_load = 0
         kb = b / T
-        kg = self.p.gamma / (T * T)
+        kg = self.p.gamma / (T * T) if bias else 0.0
         for i in range(3):
             e = pl[i] - s[1 + i]
             s[1 + i] += a * e
@@ -158,7 +214,66 @@ class ModelObserver:
         s[10] -= c * q[0]
         s[11] -= c * q[1]
         s[12] -= c * q[2]
-        # attitude: r = log(quat⁻¹ ⊗ quat_meas) (small), R ← R exp(α r), ω += (β/T) r
+        self._correct_attitude(s, qw, T_att)
+        self._s = s
+        self._t_corr = self._t_load = t_capture
+
+    def correct_vehicle(self, t_capture: float, p_quad_ned, quat_ned_frd) -> None:
+        """Propagate to ``t_capture`` and blend in a vehicle pose without the load (the load
+        marker occluded): attitude as in `correct`, the vehicle position shifts the whole
+        system (module docstring, outages). Ignored before the first complete frame."""
+        s = self._s
+        if s is None or t_capture <= s[0]:
+            return
+        self.vehicle_frames += 1
+        T = t_capture - self._t_corr
+        s = self._propagate(s, t_capture, self.p.substep)
+        qw = [float(v) for v in quat_ned_frd]
+        self._k_pose = self._count(self._k_pose, T)
+        if self._k_pose == 1:
+            self.reacquired += 1
+            self.last_reacquire = (t_capture, None, None, _quat_angle(s[13:17], qw))
+        a, b, _ = self._gains(self._k_pose)
+        kb = b / T
+        ell = self.p.cable_length
+        for i in range(3):
+            e = float(p_quad_ned[i]) - (s[1 + i] - ell * s[7 + i])
+            s[1 + i] += a * e
+            s[4 + i] += kb * e
+        self._correct_attitude(s, qw, T)
+        self._s = s
+        self._t_corr = t_capture
+
+    def _count(self, k: int, gap: float) -> int:
+        """Measurements since the last re-acquisition: 1 after a gap > ``reacquire_after_s``, then
+        counting up while `_gains` is still on its schedule (0 once back on the fixed gains)."""
+        if gap > self.p.reacquire_after_s:
+            return 1
+        return k + 1 if k > 0 else 0
+
+    def _gains(self, k: int) -> tuple[float, float, bool]:
+        """(α, β, biases adapt) for the k-th measurement of a re-acquisition (module docstring):
+        α = 1, β = 0 on the first, then the growing-memory α–β gains α_k = 2(2k − 1)/(k(k + 1)),
+        β_k = 6/(k(k + 1)) (a least-squares fit of position and velocity to the k measurements
+        since the gap) until they fall to the fixed α, β; the biases hold meanwhile (the
+        innovations then are the coast's drift, not a model error). k = 0: the fixed gains."""
+        a, b = self.p.alpha, self.p.beta
+        if k <= 0:
+            return a, b, True
+        if k == 1:
+            return 1.0, 0.0, False
+        ak, bk = 2.0 * (2 * k - 1) / (k * (k + 1)), 6.0 / (k * (k + 1))
+        if ak <= a and bk <= b:
+            return a, b, True
+        return max(ak, a), max(bk, b), False
+
+    def _correct_attitude(self, s: list, qw: list, T: float) -> None:
+        """r = log(quat⁻¹ ⊗ quat_meas) (small), R ← R exp(α r), ω += (β/T) r, with the gains of
+        the pose's re-acquisition schedule (`_gains`)."""
+        a, kb, _ = self._gains(self._k_pose)
+        if a == self.p.alpha:
+            self._k_pose = 0
+        kb /= T
         w0, x0, y0, z0 = s[13:17]
         if w0 * qw[0] + x0 * qw[1] + y0 * qw[2] + z0 * qw[3] < 0.0:
             qw = [-v for v in qw]
@@ -173,7 +288,6 @@ class ModelObserver:
         s[13:17] = _quat_step(s[13:17], (a * r[0], a * r[1], a * r[2]))
         for i in range(3):
             s[17 + i] += kb * r[i]
-        self._s = s
 
     def predict(self, t: float) -> PredictedState:
         """The observer state propagated to ``t`` with the commands known so far."""
@@ -283,6 +397,12 @@ class ModelObserver:
                 ci += 1
         return [t_end, x0, x1, x2, v0, v1, v2, q0, q1, q2, l0, l1, l2, qw, qx, qy, qz, w0, w1, w2, f,
                 b0, b1, b2, c0, c1, c2]
+
+
+def _quat_angle(a, b) -> float:
+    """[rad] rotation angle between unit quaternions a and b (either sign)."""
+    d = abs(sum(float(x) * float(y) for x, y in zip(a, b)))
+    return 2.0 * math.acos(min(1.0, d))
 
 
 def _quat_step(qv, r):
