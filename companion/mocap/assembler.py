@@ -25,6 +25,7 @@ missing); ``vehicle_only`` counts them.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable
 
 from companion.estimation.types import MocapFrame
@@ -32,6 +33,17 @@ from companion.mocap.validate import ValidSample
 
 FrameCallback = Callable[[MocapFrame, float], None]
 VehicleOnlyCallback = Callable[[float, tuple, tuple], None]
+
+
+@dataclass(frozen=True, slots=True)
+class VehiclePose:
+    """A vehicle pose whose load half never came (the load marker occluded): ``t_capture`` [s]
+    companion clock, ``p_quad_ned`` [m] NED and ``quat_ned_frd`` (w, x, y, z) as plain float
+    tuples (already validated by `companion.mocap.validate`)."""
+
+    t_capture: float
+    p_quad_ned: tuple
+    quat_ned_frd: tuple
 
 
 class FrameAssembler:

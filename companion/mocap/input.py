@@ -5,7 +5,9 @@
       -> ClockSync (mocap stamps -> companion clock)
       -> FrameAssembler (vehicle + load of one capture -> MocapFrame, the moment both are in)
       -> on_frame(frame, t_arrival) on zenoh's thread, and/or the newest-frame slot read by
-         wait_frame (a loop running one control step per frame).
+         wait_frame (a loop running one control step per frame); captures without the load
+         (an occluded marker) -> on_vehicle_only, and/or a newest-pose slot that
+         ``wait_frame(..., vehicle_only=True)`` also returns (as a `VehiclePose`).
 
 ``MocapFrame.t_capture`` is on the companion clock (``clock``; the one the source stamps
 arrivals with), so ages and latencies compare with ``clock()`` directly. Configuration:
@@ -32,7 +34,7 @@ from typing import Callable, Mapping
 import zenoh
 
 from companion.estimation.types import MocapFrame
-from companion.mocap.assembler import FrameAssembler, FrameCallback, VehicleOnlyCallback
+from companion.mocap.assembler import FrameAssembler, FrameCallback, VehicleOnlyCallback, VehiclePose
 from companion.mocap.cdr import MALFORMED_REASONS
 from companion.mocap.clocksync import ClockSync
 from companion.mocap.validate import KINDS, SampleValidator
@@ -193,6 +195,8 @@ class MocapInput:
         self._slot_cv = threading.Condition(threading.Lock())
         self._slot: tuple[MocapFrame, float] | None = None
         self._slot_reader = False              # wait_frame called at least once
+        self._vslot: tuple[VehiclePose, float] | None = None  # newest vehicle-only pose
+        self._vslot_reader = False             # wait_frame(vehicle_only=True) called
         self._last: tuple[MocapFrame, float] | None = None
         self._closed = False
         self.clock_sync = ClockSync(window_s=cfg.clock_window_s,
@@ -202,8 +206,7 @@ class MocapInput:
         self.validator = SampleValidator(cfg, self.clock_sync)
         self.assembler = FrameAssembler(
             match_tol_s=cfg.stamp_match_tol_s, to_local=self.clock_sync.to_local,
-            on_frame=self._deliver,
-            on_vehicle_only=self._deliver_vehicle_only if on_vehicle_only else None)
+            on_frame=self._deliver, on_vehicle_only=self._deliver_vehicle_only)
         self.superseded = self.consumer_errors = 0
         self._proc = [0.0] * _TIMING_N         # [s] per-sample cost ring (perf_counter)
         self._lat = [0.0] * _TIMING_N          # [s] arrival -> on_frame, companion clock
@@ -266,6 +269,13 @@ class MocapInput:
                 self._consumer_error("on_frame")
 
     def _deliver_vehicle_only(self, t: float, p: tuple, q: tuple) -> None:
+        if self._vslot_reader:
+            cv = self._slot_cv
+            with cv:
+                self._vslot = (VehiclePose(t, tuple(p), tuple(q)), self._clock())
+                cv.notify()
+        if self._on_vehicle_only is None:
+            return
         try:
             self._on_vehicle_only(t, p, q)
         except Exception:                                  # noqa: BLE001
@@ -278,20 +288,39 @@ class MocapInput:
                           "consumer_errors)", what)
 
     # ------------------------------------------------------------------ consumer side
-    def wait_frame(self, timeout: float | None) -> tuple[MocapFrame, float] | None:
+    def wait_frame(self, timeout: float | None, *, vehicle_only: bool = False
+                   ) -> tuple[MocapFrame | VehiclePose, float] | None:
         """The newest complete frame not yet taken, with its arrival time, waiting up to
         ``timeout`` [s of WALL time, not the companion clock; None = forever] for one; None on
         timeout or after `close`.
 
         Only the newest frame is kept: a frame replaced before it was taken counts in
         ``superseded`` (counted from the first call on, so a callback-only user sees 0).
+
+        ``vehicle_only=True`` also wakes for a capture without the load and returns it as a
+        `VehiclePose` (with the time it was handed over, companion clock) when no complete frame
+        is waiting; only the newest is kept, and one not newer than a complete frame returned
+        with it is dropped. Poses are kept from the first such call on. A vehicle half is known
+        to be alone only when the next capture arrives (companion.mocap.assembler): one capture
+        late.
         """
         cv = self._slot_cv
         with cv:
             self._slot_reader = True
-            if self._slot is None and not self._closed:
-                cv.wait_for(lambda: self._slot is not None or self._closed, timeout)
+            if vehicle_only:
+                self._vslot_reader = True
+            ready = (lambda: self._slot is not None or self._closed or self._vslot is not None) if vehicle_only \
+                else (lambda: self._slot is not None or self._closed)
+            if not ready():
+                cv.wait_for(ready, timeout)
             out, self._slot = self._slot, None
+            if not vehicle_only:
+                return out
+            if out is not None:
+                if self._vslot is not None and self._vslot[0].t_capture <= out[0].t_capture:
+                    self._vslot = None
+                return out
+            out, self._vslot = self._vslot, None
             return out
 
     def last_frame(self) -> tuple[MocapFrame, float] | None:
