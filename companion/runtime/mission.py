@@ -29,7 +29,17 @@ Phases (``Demand.phase``) and what flies:
   sidestep      vehicle-only; moves ``land_offset_m`` aside so it does not land on the load.
   descend       vehicle-only; descends to the ground it took off from; touchdown detected on
                 mocap (height and speed) → idle thrust → ``disarm``.
+  coast         (from goto_start / track / goto_land) no mocap pose at all: slung-load on the
+                running reference, on the observer's model (companion.runtime.mission_outage).
+  coast_load    the same with the load marker alone missing (the vehicle's pose corrects the
+                model); frames back → the interrupted phase on a C^6 re-join of its reference.
   done          exit ``completed``.
+
+Short outages (issue #9 item 4, companion.runtime.mission_outage): in goto_start, track and
+goto_land a blackout up to ``safety.blackout_coast_s``, or the load marker alone missing up to
+``safety.occlusion_coast_s``, is flown through (``coast`` / ``coast_load``) and the reference
+re-joined from the load's actual state; ``outages`` records each. Longer ones, and any outage
+in another phase, take the failsafe below.
 
 Failsafes (DESIGN/issue #4): mocap older than ``mocap_timeout_s`` → ``mocap_lost``: level
 attitude at hover thrust; back within ``land_after_s`` → ``recover`` (still level for
@@ -59,19 +69,22 @@ import math
 from companion.control.types import VehicleModel
 from companion.runtime.exits import ExitJudging, LoadErrorWatch
 from companion.runtime.mission_landing import LandingPhases
-from companion.runtime.mission_types import (AIRBORNE_PHASES, SLUNG_PHASES, VEHICLE_PHASES, Demand,  # noqa: F401
-                                             MissionConfig, Plan, SafetyConfig, VehicleView, as_xyz, heading_of)
+from companion.runtime.mission_outage import OutagePhases
+from companion.runtime.mission_types import (AIRBORNE_PHASES, OUTAGE_PHASES, SLUNG_PHASES, VEHICLE_PHASES,  # noqa: F401
+                                             Demand, MissionConfig, Plan, SafetyConfig, VehicleView, as_xyz,
+                                             heading_of)
 from companion.trajectory.reference import Trajectory
 from companion.trajectory.segment import Shifted, make_segment, segment_duration, wrap_toward
 from companion.trajectory.timewarp import smoothstep
 
 
-class FlightDirector(LandingPhases, ExitJudging):
-    """See the module docstring (the landing phases: companion.runtime.mission_landing).
-    ``events`` collects (t, kind, text); ``exit`` is None while flying, else "completed", the
-    first ``crashed: ...`` / ``diverged: ...`` ``verdict`` of the exit rules, or the reason the
-    mission stopped; ``ended``: how the mission itself ended (equal to ``exit`` without a
-    verdict)."""
+class FlightDirector(LandingPhases, OutagePhases, ExitJudging):
+    """See the module docstring (the landing phases: companion.runtime.mission_landing; short
+    outages: companion.runtime.mission_outage). ``events`` collects (t, kind, text); ``exit`` is
+    None while flying, else "completed", the first ``crashed: ...`` / ``diverged: ...``
+    ``verdict`` of the exit rules, or the reason the mission stopped; ``ended``: how the
+    mission itself ended (equal to ``exit`` without a verdict); ``outages``: [start, end] [s] of
+    each mocap outage (mission_outage)."""
 
     def __init__(self, model: VehicleModel, trajectory: Trajectory, cfg: MissionConfig = MissionConfig(),
                  safety: SafetyConfig = SafetyConfig()) -> None:
@@ -104,6 +117,8 @@ class FlightDirector(LandingPhases, ExitJudging):
         self.p_L0 = self.p_Q0 = (0.0, 0.0, 0.0)
         self.hover_start = False
         self.mocap_lost_t: float | None = None
+        self.outages: list[list] = []  # [t_start, t_end or None] [s]
+        self._deferred_land = False  # a land request during a coast, acted on at the re-join
         self.ground_z_ned = 0.0  # [m] floor height for an airborne start (else measured)
         self.landing_gear_m = 0.05  # [m] vehicle CoM above the floor when landed
 
@@ -133,6 +148,8 @@ class FlightDirector(LandingPhases, ExitJudging):
             self.finish(t, f"aborted before take-off: {reason}")
         elif self._land_requests > 1 or self.phase in ("mocap_lost", "recover"):
             self._autoland(t, reason)
+        elif self.phase in OUTAGE_PHASES:
+            self._deferred_land = True
         elif self.phase in SLUNG_PHASES:
             self._enter(t, "goto_land")
         elif self.phase in ("takeoff", "liftoff", "slack_hold"):
@@ -142,6 +159,7 @@ class FlightDirector(LandingPhases, ExitJudging):
     def finish(self, t: float, reason: str) -> None:
         """End the mission: ``exit`` = the verdict if there is one, else ``reason``."""
         if self.exit is None:
+            self._outage_close(t)
             self.ended = reason
             if self.verdict is not None:
                 self.event(t, "mission_end", reason)
@@ -196,7 +214,13 @@ class FlightDirector(LandingPhases, ExitJudging):
         return None
 
     # ---- the step ---------------------------------------------------------------------------
-    def step(self, t: float, est, vehicle: VehicleView, mocap_age_s: float) -> Demand:
+    def step(self, t: float, est, vehicle: VehicleView, mocap_age_s: float, *, pose_age_s: float | None = None,
+             load_now=None) -> Demand:
+        """One control step at ``t`` [s]: ``est`` the latest estimate (from the last complete
+        frame; None before one), ``mocap_age_s`` [s] the age of that frame, ``pose_age_s`` [s]
+        the age of the newest vehicle pose (complete frame or vehicle-only; None = the same),
+        ``load_now()`` → (p_L_ned, v_L_ned) of the load at ``t`` (the observer's; None = use
+        ``est``), asked for only at a re-join after an outage."""
         dt = 0.0 if self._t_prev is None else max(0.0, t - self._t_prev)
         self._t_prev = t
         c, s = self.cfg, self.safety
@@ -225,48 +249,10 @@ class FlightDirector(LandingPhases, ExitJudging):
                 return Demand(ph, "none", action=self._action("autoland"))
             return Demand(ph, "none")
 
-        # mocap lost while airborne
-        stale = ph in AIRBORNE_PHASES and ph not in ("mocap_lost", "recover") and not fresh
-        # lost = stale on two steps >= 5 ms apart: a loop that was itself held up (the first
-        # frame it sees afterwards is the last one from before) catches up instead of failing safe
-        if stale and (est is None or self._held("stale", True, t, 0.005)):
-            self.event(t, "mocap_lost", f"no complete mocap frame for {mocap_age_s * 1e3:.0f} ms")
-            self._before_lost = ph
-            self._enter(t, "mocap_lost")
-            ph = "mocap_lost"
-        elif not stale:
-            self._since.pop("stale", None)
-        if ph == "mocap_lost":
-            if fresh:
-                self.event(t, "mocap_back", f"after {t - self.t_phase:.2f} s")
-                self._enter(t, "recover")
-                ph = "recover"
-            elif t - self.t_phase >= s.land_after_s:
-                self._autoland(t, f"mocap lost for {t - self.t_phase:.2f} s")
-                return Demand("autoland", "none", action=self._action("autoland"))
-            else:
-                return self._level(ph)
-        if ph == "recover":
-            # still level while the estimator re-converges on the new frames, then resume the
-            # phase we were in (its reference kept running: a track resumes where it is now)
-            if not fresh:
-                self._enter(t, "mocap_lost")
-                return self._level("mocap_lost")
-            if t - self.t_phase < c.recover_settle_s:
-                return self._level(ph)
-            back = self._before_lost
-            self.event(t, "resume", back)
-            self._enter(t, back)
-            if back in SLUNG_PHASES:
-                if not est.taut:
-                    self._enter(t, "slack_hold")
-                    p = as_xyz(est.p_Q_ned)
-                    self._plan(self._veh_plan, t, p, p, c.climb_speed)
-                    return self._vehicle(t, est, dt, seed="vehicle")
-                if back in ("goto_start", "track", "goto_land"):
-                    return self._start_brake(t, est)
-                return self._slung(t)  # the observer kept running (and its learned biases)
-            ph = back
+        # mocap lost while airborne (companion.runtime.mission_outage)
+        dem, ph = self._outage_step(t, ph, est, fresh, mocap_age_s, pose_age_s, load_now, dt)
+        if dem is not None:
+            return dem
 
         if fresh and ph in AIRBORNE_PHASES:
             dem = self._judge(t, est, vehicle)

@@ -36,9 +36,9 @@ OFF = VehicleView(link_alive=True, armed=False, offboard=False, mode="hold")
 
 
 class Run:
-    def __init__(self, kind="hover", duration=4.0, **mission):
+    def __init__(self, kind="hover", duration=4.0, safety=SafetyConfig(), **mission):
         traj = make_trajectory(kind, duration=duration, blend_time=1.0, altitude=0.5)
-        self.d = FlightDirector(MODEL, traj, MissionConfig(**mission), SafetyConfig())
+        self.d = FlightDirector(MODEL, traj, MissionConfig(**mission), safety)
         self.t = 0.0
         self.actions = []
 
@@ -110,25 +110,38 @@ def test_full_mission_lands_and_disarms():
     assert r.d.exit == "completed" and r.actions[-1] == "disarm"
 
 
-def test_mocap_lost_levels_then_autolands_after_land_after_s():
-    r = Run(duration=20.0)
+@pytest.mark.parametrize("coast_s", [0.0, 0.6])
+def test_mocap_lost_levels_then_autolands_after_land_after_s(coast_s):
+    """A blackout in the track: coasted for safety.blackout_coast_s (0 = not at all, the path
+    before issue #9 item 4), then level at hover thrust, the autopilot's LAND after land_after_s."""
+    r = Run(duration=20.0, safety=SafetyConfig(blackout_coast_s=coast_s))
     r.to_track()
     t_lost = r.t
     old = hanging(r.t)
     dem = r.step(old, age=0.2)
     assert r.d.phase == "track"  # one late step: the loop may have been held up, not the mocap
     dem = r.step(old, age=0.21)
-    assert r.d.phase == "mocap_lost" and dem.mode == "level" and dem.mass_ff == pytest.approx(MODEL.m_T)
+    if coast_s > 0:
+        assert r.d.phase == "coast" and dem.mode == "slungload"
+        while r.d.phase == "coast":
+            r.step(None, age=0.2 + r.t - t_lost)
+        assert 0.2 + r.t - t_lost == pytest.approx(coast_s + 2 * DT, abs=0.015)
+        t_level = r.t - DT
+    else:
+        t_level = t_lost + DT
+    assert r.d.phase == "mocap_lost"
+    dem = r.step(None, age=0.2 + r.t - t_lost)
+    assert dem.mode == "level" and dem.mass_ff == pytest.approx(MODEL.m_T)
     while r.d.phase == "mocap_lost":
         r.step(None, age=0.2 + r.t - t_lost)
-    assert r.d.phase == "autoland" and r.t - t_lost == pytest.approx(1.0 + 2 * DT, abs=0.015)  # confirm step
+    assert r.d.phase == "autoland" and r.t - t_level == pytest.approx(1.0 + DT, abs=0.015)  # confirm step
     assert r.actions[-1] == "autoland"
     r.step(None, view=OFF, age=5.0)
     assert r.d.exit.startswith("autoland")
 
 
 def test_mocap_back_within_a_second_brakes_vehicle_only_then_lands():
-    r = Run(duration=20.0)
+    r = Run(duration=20.0, safety=SafetyConfig(blackout_coast_s=0.0))  # (coasted: test_mission_outage)
     r.to_track()
     t0 = r.d.track_t0
     for _ in range(30):
