@@ -57,57 +57,98 @@ class DragFitParams:
 
 
 class DragIdentifier:
-    """EKF of θ = (c, w) from the load's external force across the cable (module docstring)."""
+    """EKF of θ = (c, w) from the load's external force across the cable (module docstring).
+
+    Pure Python floats (this runs at every control step, where numpy's per-call overhead on
+    4 × 4 matrices cost 40 µs): the measurement is expressed in two unit vectors b1, b2 ⊥ q,
+    where it lives (its part along q carries no information), and processed one component at
+    a time — exact for the linearised update, the two components' noises being independent."""
 
     def __init__(self, p: DragFitParams = DragFitParams()) -> None:
         self.p = p
-        self.theta = np.zeros(4)
-        self.P = np.diag([p.c_sigma ** 2, p.wind_sigma ** 2, p.wind_sigma ** 2, p.wind_z_sigma ** 2])
+        self._th = [0.0, 0.0, 0.0, 0.0]
+        P = [0.0] * 16
+        for i, v in enumerate((p.c_sigma ** 2, p.wind_sigma ** 2, p.wind_sigma ** 2, p.wind_z_sigma ** 2)):
+            P[5 * i] = v
+        self._P = P
         zd = p.wind_drift * p.wind_z_sigma / p.wind_sigma
-        self._Q = np.diag([p.c_drift ** 2, p.wind_drift ** 2, p.wind_drift ** 2, zd ** 2])
-        self._R = np.eye(3) * p.force_sigma ** 2
+        self._Q = (p.c_drift ** 2, p.wind_drift ** 2, p.wind_drift ** 2, zd ** 2)
+        self._r = p.force_sigma ** 2
         self.updates = 0
         self.rejected = 0
+
+    @property
+    def theta(self) -> np.ndarray:
+        """(c [N/(m/s)²], w_x, w_y, w_z [m/s, NED])."""
+        return np.array(self._th)
+
+    @property
+    def P(self) -> np.ndarray:
+        """The 4 × 4 covariance of θ."""
+        return np.array(self._P).reshape(4, 4)
 
     @property
     def model(self) -> DragModel:
         """The current fit as the law's drag model (the vehicle's coefficient is the law's own
         adaptive ĉ_Q, companion.control.external: 0 here)."""
-        c, wx, wy, wz = self.theta.tolist()
+        c, wx, wy, wz = self._th
         return DragModel(c, 0.0, (wx, wy, wz))
 
     def update(self, dt: float, v_L_ned, q, f_load_across_ned) -> None:
         """One measurement, ``dt`` [s] after the last: the load's velocity v [m/s, NED], the unit
         cable direction q and the load's external force across the cable [N, NED]
         (companion.control.external.load_force_across)."""
-        th, P = self.theta, self.P
-        P += self._Q * dt
-        c, w = th[0], th[1:]
-        u = np.asarray(v_L_ned, float) - w
-        n = math.sqrt(float(u @ u) + DRAG_EPS * DRAG_EPS)
-        qv = np.asarray(q, float)
-        Pp = np.eye(3) - np.outer(qv, qv)
-        J = np.empty((3, 4))
-        J[:, 0] = -n * u
-        J[:, 1:] = c * (n * np.eye(3) + np.outer(u, u) / n)
-        H = Pp @ J
-        r = Pp @ (np.asarray(f_load_across_ned, float) + c * n * u)
-        S = H @ P @ H.T + self._R
-        Si = np.linalg.inv(S)
-        if float(r @ Si @ r) > self.p.gate_nis:  # an outlier (a mocap glitch, the ground): dropped, counted
-            self.P = P
+        P, Q, th = self._P, self._Q, self._th
+        for i in range(4):
+            P[5 * i] += Q[i] * dt
+        c = th[0]
+        u0, u1, u2 = v_L_ned[0] - th[1], v_L_ned[1] - th[2], v_L_ned[2] - th[3]
+        n = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2 + DRAG_EPS * DRAG_EPS)
+        f = f_load_across_ned
+        rows = []
+        nis = 0.0
+        for b in _across(q):
+            bu = b[0] * u0 + b[1] * u1 + b[2] * u2
+            k = c * bu / n
+            H = (-n * bu, c * n * b[0] + k * u0, c * n * b[1] + k * u1, c * n * b[2] + k * u2)
+            r = b[0] * f[0] + b[1] * f[1] + b[2] * f[2] + c * n * bu  # y − h(θ), h = b·F(v; θ)
+            PH = [P[4 * i] * H[0] + P[4 * i + 1] * H[1] + P[4 * i + 2] * H[2] + P[4 * i + 3] * H[3]
+                  for i in range(4)]
+            s = H[0] * PH[0] + H[1] * PH[1] + H[2] * PH[2] + H[3] * PH[3] + self._r
+            nis += r * r / s
+            rows.append((H, r))
+        if nis > self.p.gate_nis:  # an outlier (a mocap glitch, the ground): dropped, counted
             self.rejected += 1
             return
-        K = P @ H.T @ Si
-        th = th + K @ r
-        P = (np.eye(4) - K @ H) @ P
-        self.P = 0.5 * (P + P.T)
+        th0 = list(th)
+        for H, r in rows:  # sequential scalar updates about the same linearisation
+            r -= sum(H[j] * (th[j] - th0[j]) for j in range(4))
+            PH = [P[4 * i] * H[0] + P[4 * i + 1] * H[1] + P[4 * i + 2] * H[2] + P[4 * i + 3] * H[3]
+                  for i in range(4)]
+            s = H[0] * PH[0] + H[1] * PH[1] + H[2] * PH[2] + H[3] * PH[3] + self._r
+            K = [v / s for v in PH]
+            for i in range(4):
+                th[i] += K[i] * r
+                Ki = K[i]
+                for j in range(4):
+                    P[4 * i + j] -= Ki * PH[j]
         th[0] = min(max(th[0], 0.0), self.p.c_max)
-        wn = float(np.linalg.norm(th[1:]))
+        wn = math.sqrt(th[1] * th[1] + th[2] * th[2] + th[3] * th[3])
         if wn > self.p.wind_max:
-            th[1:] *= self.p.wind_max / wn
-        self.theta = th
+            sc = self.p.wind_max / wn
+            th[1], th[2], th[3] = th[1] * sc, th[2] * sc, th[3] * sc
         self.updates += 1
+
+
+def _across(q):
+    """Two unit vectors spanning the plane ⊥ q (q a unit vector)."""
+    a = (1.0, 0.0, 0.0) if abs(q[0]) < 0.9 else (0.0, 1.0, 0.0)
+    d = a[0] * q[0] + a[1] * q[1] + a[2] * q[2]
+    b1 = (a[0] - d * q[0], a[1] - d * q[1], a[2] - d * q[2])
+    nb = math.sqrt(b1[0] ** 2 + b1[1] ** 2 + b1[2] ** 2)
+    b1 = (b1[0] / nb, b1[1] / nb, b1[2] / nb)
+    b2 = (q[1] * b1[2] - q[2] * b1[1], q[2] * b1[0] - q[0] * b1[2], q[0] * b1[1] - q[1] * b1[0])
+    return b1, b2
 
 
 class LoadForceFeedforward:
