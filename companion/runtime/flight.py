@@ -13,8 +13,15 @@ superseded), on the main thread:
      budget has a token (≤ ``link.rate_hz`` on average, latest wins, never a queue);
   5. the flight log gets state, reference, control, setpoint, timing and vehicle records.
 
-Without a frame for ``mocap_timeout_s`` the loop still steps at the control rate on its own
-timer so the director's failsafes run and setpoints keep streaming. Link actions (arm,
+A capture without the load (an occluded marker: `companion.mocap.input.MocapInput` hands it
+over as a `VehiclePose`, one capture late) corrects the observer with the vehicle's pose alone
+and steps too. Without either for two control periods the loop steps at the control rate on
+its own timer, so the director's failsafes run and setpoints keep streaming. In a short outage
+(the director's ``coast`` / ``coast_load`` / ``reacquire``, companion.runtime.mission_outage) the
+slung-load law keeps flying on the observer's prediction, which coasts on the model with the
+setpoints sent (`ModelObserver.advance`); the drag fit and the law's Δ̄ are held; when frames
+return a copy of the observer re-acquires them while the law still flies the coasted one, and
+at the director's re-join (from the copy's load state) the copy takes over. Link actions (arm,
 offboard, disarm, autoland) block for acks, so they run on a worker thread (`_Actions`) and
 report back; the loop never waits on the radio. Ctrl-C (`request_land`) lands; the loop ends
 when the director exits, or with `VehicleLost` when neither link nor mocap has been heard of
@@ -23,6 +30,7 @@ for ``safety.vehicle_lost_s``.
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 import sys
@@ -38,8 +46,9 @@ from companion.control.slungload import SlungLoadController
 from companion.estimation.estimator import StateEstimator
 from companion.estimation.observer import ModelObserver, ObserverParams
 from companion.estimation.types import BadSampleError
+from companion.mocap.assembler import VehiclePose
 from companion.runtime.gcmode import loop_gc
-from companion.runtime.mission import FlightDirector, MissionConfig, SafetyConfig, VehicleView
+from companion.runtime.mission import OUTAGE_PHASES, FlightDirector, MissionConfig, SafetyConfig, VehicleView
 from companion.runtime.recorder import FlightRecorder
 from companion.geometry.so3 import R_to_quat
 from companion.estimation.drag import LoadForceFeedforward
@@ -66,6 +75,7 @@ class FlightResult:
     events: list = field(default_factory=list)
     delta_hat_frd: list = field(default_factory=list)
     t_end: float = 0.0  # [s] companion clock when the loop ended
+    outages: list = field(default_factory=list)  # [[start, end], ...] [s] companion clock (FlightDirector.outages)
 
 
 class _Actions:
@@ -141,8 +151,11 @@ class Flight:
         self.observer = ModelObserver(ObserverParams(
             m_Q=cfg.vehicle.mass, m_L=cfg.load.mass, cable_length=cfg.cable.length,
             tau_f=cfg.vehicle.motor_time_constant, tau_omega=pc.tau_omega, alpha=pc.alpha, beta=pc.beta,
-            gamma=pc.gamma, substep=pc.substep, predict_substep=pc.predict_substep))
+            gamma=pc.gamma, substep=pc.substep, predict_substep=pc.predict_substep,
+            reacquire_after_s=safety.mocap_timeout_s))
+        self.mocap_max_age = cfg.mocap.max_age  # [s] a frame captured earlier than now − this is never taken
         self.observer_on = False
+        self._shadow: ModelObserver | None = None  # re-acquiring after a coast (see _on_frame)
         self.horizon_extra = pc.horizon_extra if pc.enabled else 0.0
         self.predict = pc.enabled
         self.link_latency = link_latency_s
@@ -153,6 +166,9 @@ class Flight:
                          "clamped_thrust": 0, "clamped_rate": 0, "non_finite_cmd": 0}
         self.est = None
         self._last_frame_t: float | None = None
+        self._last_pose_t: float | None = None  # [s] capture time of the newest vehicle pose (any frame)
+        self.rejoin_s = mission.rejoin_s
+        self._adapt_hold_until = -math.inf  # [s] until then the law's Δ̄ (14) is held (an outage)
         self._last_thrust = self.model.m_T * G
         self._stop_requests = 0
         self._stop_lock = threading.Lock()
@@ -187,13 +203,17 @@ class Flight:
     def _run(self) -> FlightResult:
         d = self.director
         clock = self.clock
-        timeout = self.safety.mocap_timeout_s
+        late = 2.0 * self.dt_ctrl  # no pose for this long: step on the timer, each control period
         while d.exit is None:
-            got = self.mocap.wait_frame(clock.wall(self.dt_ctrl if self._mocap_age(clock()) > timeout else timeout))
+            wait = self.dt_ctrl if self._pose_age(clock()) > late else late
+            got = self.mocap.wait_frame(clock.wall(wait), vehicle_only=True)
             t = clock()
             if got is not None:
                 frame, t_arrival = got
-                self._on_frame(frame)
+                if isinstance(frame, VehiclePose):
+                    self._on_pose(frame)
+                else:
+                    self._on_frame(frame)
                 self._step(t, t_arrival)
             else:
                 self.counters["timer_steps"] += 1
@@ -204,11 +224,17 @@ class Flight:
                 if why:
                     d.finish(t, why)
         self.flush_log()
+        self.counters["observer_vehicle_frames"] = self.observer.vehicle_frames
+        self.counters["observer_reacquired"] = self.observer.reacquired
         return FlightResult(d.exit, d.track_t0, d.track_t1, dict(self.counters), self.timing.summary(), list(d.events),
-                            self.slung.delta_hat_frd.tolist(), clock())
+                            self.slung.delta_hat_frd.tolist(), clock(), [list(o) for o in d.outages])
 
     def _mocap_age(self, t: float) -> float:
         return math.inf if self._last_frame_t is None else t - self._last_frame_t
+
+    def _pose_age(self, t: float) -> float:
+        """[s] since the newest vehicle pose (a complete frame or a vehicle-only one)."""
+        return math.inf if self._last_pose_t is None else t - self._last_pose_t
 
     def _on_frame(self, frame) -> None:
         try:
@@ -219,8 +245,51 @@ class Flight:
             return
         self.counters["frames"] += 1
         self._last_frame_t = frame.t_capture
+        self._last_pose_t = max(frame.t_capture, self._last_pose_t or -math.inf)
         if self.observer_on:
-            self.observer.correct(frame.t_capture, frame.p_quad_ned, frame.quat_ned_frd, frame.p_load_ned)
+            obs = self.observer
+            if self._last_phase in OUTAGE_PHASES:
+                # frames back after a coast: a copy of the coasting observer re-acquires them
+                # (ModelObserver's growing-memory start) while the law keeps flying the coasted
+                # model; the director re-joins from the copy's state, which then takes over
+                if self._shadow is None:
+                    self._shadow = copy.deepcopy(self.observer)
+                obs = self._shadow
+            n = obs.reacquired
+            obs.correct(frame.t_capture, frame.p_quad_ned, frame.quat_ned_frd, frame.p_load_ned)
+            if obs.reacquired != n:
+                self._reacquire_event(obs)
+
+    def _reacquire_event(self, obs: ModelObserver) -> None:
+        t, e_L, e_q, e_R = obs.last_reacquire
+        parts = [f"{name} {fmt(v)}" for name, v, fmt in (
+            ("load", e_L, lambda v: f"{v * 100:.1f} cm"), ("cable", e_q, lambda v: f"{math.degrees(v):.1f} deg"),
+            ("attitude", e_R, lambda v: f"{math.degrees(v):.1f} deg")) if v is not None]
+        self.director.event(t, "reacquire", "the model was off by " + ", ".join(parts))
+
+    def _on_pose(self, pose: VehiclePose) -> None:
+        """A vehicle pose without the load: the observer's vehicle-only correction."""
+        self.counters["vehicle_poses"] = self.counters.get("vehicle_poses", 0) + 1
+        if self._last_pose_t is not None and pose.t_capture <= self._last_pose_t:
+            return
+        self._last_pose_t = pose.t_capture
+        if self.observer_on:
+            n = self.observer.reacquired
+            self.observer.correct_vehicle(pose.t_capture, pose.p_quad_ned, pose.quat_ned_frd)
+            if self.observer.reacquired != n:
+                self._reacquire_event(self.observer)
+
+    def _observers(self):
+        """The observer and, while one re-acquires after a coast, its copy (both get the setpoints)."""
+        return (self.observer,) if self._shadow is None else (self.observer, self._shadow)
+
+    def _load_now(self, t: float):
+        """(p_L_ned, v_L_ned, q, omega_L_ned) of the load at ``t`` from the observer (the
+        director's re-join), or None with the observer off."""
+        if not self.observer_on:
+            return None
+        pred = (self._shadow or self.observer).predict(t)
+        return pred.p_L_ned, pred.v_L_ned, pred.q, pred.omega_L_ned
 
     def _vehicle_view(self) -> VehicleView:
         st = self._st = self.link.status()  # one snapshot per step (also for the checks below)
@@ -240,7 +309,19 @@ class Flight:
         view = self._vehicle_view()
         age = self._mocap_age(t)
         est = self.est  # the director judges freshness from the age
-        dem = d.step(t, est, view, age)
+        dem = d.step(t, est, view, age, pose_age_s=self._pose_age(t), load_now=lambda: self._load_now(t))
+        if self._shadow is not None and dem.phase not in ("reacquire",):
+            if dem.phase not in OUTAGE_PHASES:  # re-joined: the re-acquired observer takes over
+                self.observer = self._shadow
+            self._shadow = None  # (or lost again before the re-join: a fresh copy next time)
+        if dem.phase in OUTAGE_PHASES and self.observer_on:
+            # coast: the filter's own state forward on the model (a frame captured before
+            # t − max_age is never taken), the drag fit held until the biases re-converge, and
+            # the law's disturbance estimate (14) held through the coast and the re-join
+            self.observer.advance(t - self.mocap_max_age)
+            if self.load_ff is not None:
+                self.load_ff.restart()
+            self._adapt_hold_until = t + self.rejoin_s
         if dem.action is not None:
             self.actions.start(dem.action)
         if dem.phase != self._last_phase:
@@ -270,7 +351,8 @@ class Flight:
         t_sent = time.perf_counter()
         self.counters["sent" if sent else "not_sent"] += 1
         if sent and self.observer_on:
-            self.observer.command(t_eff, thrust_n, list(w), self.slung.delta_hat_frd.tolist())
+            for obs in self._observers():
+                obs.command(t_eff, thrust_n, list(w), self.slung.delta_hat_frd.tolist())
         self._last_thrust = thrust_n
         compute = t_sent - t_start
         a2s = None if t_arrival is None else (self.clock() - t_arrival) / self.clock.scale  # wall s
@@ -318,7 +400,13 @@ class Flight:
                     ext, drag = self.load_ff.step(self.dt_ctrl, pred)
             else:
                 cs = estimate_control_state(est)
-            out_s = self.slung.update(cs, dem.ref_load.sample(t_ref if self.predict else t), self.dt_ctrl, ext, drag)
+            # dt = 0 holds the law's adaptation (Δ̄ of (14), ĉ_Q: the only uses of dt in it)
+            # through a coast and its re-join: coasting, the law's errors are the model's own
+            # prediction against the reference (nothing about the disturbance), and the first
+            # second back carries the re-acquisition's transient (measured with a position-only
+            # re-join, SITL circle, 0.5 s blackout: Δ̄_x moved 0.07 N in 0.5 s)
+            dt_adapt = 0.0 if t < self._adapt_hold_until else self.dt_ctrl
+            out_s = self.slung.update(cs, dem.ref_load.sample(t_ref if self.predict else t), dt_adapt, ext, drag)
         if out_v is not None and out_s is not None:
             b = dem.blend
             w = tuple((1 - b) * a + b * c for a, c in zip(out_v.omega_cmd_frd.tolist(), out_s.omega_cmd_frd.tolist()))
@@ -340,7 +428,8 @@ class Flight:
         thrust = min(self.safety.thrust_max_n, max(self.safety.thrust_min_n, thrust))
         sent = self.link.submit_attitude(t, q, thrust)
         if sent and self.observer_on:  # the autopilot levels with rates we do not know: model 0
-            self.observer.command(t + self.link_latency, thrust, [0.0, 0.0, 0.0], self.slung.delta_hat_frd.tolist())
+            for obs in self._observers():
+                obs.command(t + self.link_latency, thrust, [0.0, 0.0, 0.0], self.slung.delta_hat_frd.tolist())
         self.counters["sent" if sent else "not_sent"] += 1
         self.counters["level_steps"] = self.counters.get("level_steps", 0) + 1
         self._log_events()
@@ -362,7 +451,7 @@ class Flight:
     def _check_vehicle_lost(self, t: float) -> None:
         st = self._st
         lost = self.safety.vehicle_lost_s
-        if self._mocap_age(t) > lost and st.heartbeat_age_s > lost:
+        if self._pose_age(t) > lost and st.heartbeat_age_s > lost:
             self.director.event(t, "vehicle_lost", "no heartbeat and no mocap")
             raise VehicleLost(f"vehicle lost: no heartbeat for {st.heartbeat_age_s:.1f} s and no mocap for "
                               f"{min(self._mocap_age(t), 1e3):.1f} s (autopilot or sim-bridge gone?)")

@@ -11,6 +11,16 @@
      companion saw as ``completed`` or ``landed early: ...`` ``crashed: <body> touched the ground
      at t=<s> s`` (``mission_exit`` keeps what the companion reported), exit code 1.
 
+Mocap outages (DESIGN.md §9, issue #9 item 4): ``outages`` lists each one the companion saw
+([start, end] from the last complete frame before it to the first after, the director's
+``outages``) and ``rmse_excluded`` the interval left out of the RMS metrics for it, [start,
+end + ``OUTAGE_SETTLE_S``] (the outage and the re-join after it); both in seconds of track time,
+the clock of ``window_start_s`` (0 = the track's start, ``track_start_s`` on the companion's
+clock). ``load_rmse_m`` and the other RMS metrics are over the window minus those intervals;
+``load_rmse_track_m`` over the whole track minus them (the window may start after an outage);
+``load_rmse_with_outages_m`` over the window with them. ``max_tilt_deg`` is over the whole
+track, outages included.
+
 If the bridge dies mid-flight the companion stops within the link/mocap timeouts and this
 returns a non-"completed" exit naming the bridge's exit code.
 """
@@ -30,7 +40,9 @@ import numpy as np
 
 from companion.runtime.exits import truth_ground_contact
 from companion.runtime.metrics import compute_metrics, window_start_for
-from companion.runtime.mission_types import CARRY_PHASES
+from companion.runtime.mission_types import CARRY_PHASES, OUTAGE_PHASES
+
+OUTAGE_SETTLE_S = 2.0  # [s] after an outage's end, still left out of the RMS metrics (the re-join)
 
 
 @dataclass(frozen=True, slots=True)
@@ -125,13 +137,16 @@ def bridge_args(o: SitlOptions, truth_dir: Path) -> list[str]:
 
 
 def truth_metrics(truth: dict, ref_traj, *, t_map_offset: float, track_t0: float, track_t1: float,
-                  kind: str, cable_length: float, control: dict | None) -> dict:
+                  kind: str, cable_length: float, control: dict | None, excluded=()) -> dict:
     """DESIGN.md §8 accuracy metrics of the track phase from the bridge's ground truth.
 
     ``truth``: sim_bridge.truthlog.read_truth arrays on the bridge's clock; ``t_map_offset``:
     companion time − bridge time; ``ref_traj``: the trajectory as flown (started at
     ``track_t0`` companion time); ``control``: the companion log's /control (q_d, psi_att) or
-    None. The RMS window starts ``window_start_for(kind)`` after the track start, as in the sim.
+    None. The RMS window starts ``window_start_for(kind)`` after the track start, as in the sim;
+    ``excluded``: [start, end] intervals [s, track time] left out of the RMS metrics (module
+    docstring: outages), which then also reports ``load_rmse_track_m`` and
+    ``load_rmse_with_outages_m``.
     """
     t_loc = np.asarray(truth["t"]) + t_map_offset
     sel = (t_loc >= track_t0) & (t_loc <= track_t1)
@@ -158,7 +173,34 @@ def truth_metrics(truth: dict, ref_traj, *, t_map_offset: float, track_t0: float
         qd, psi = q.copy(), np.zeros(len(t_rel))
     log = {"t": t_rel, "p_L": p_L, "p_L_ref": p_ref, "a_L_ref": a_ref, "p_Q": p_Q, "q": q, "q_d": qd,
            "psi_att": psi, "R_ned_frd": R, "saturated": np.zeros(len(t_rel), bool)}
-    return compute_metrics(log, window_start_s=window_start_for(kind), cable_length=cable_length)
+    w0 = window_start_for(kind)
+    m = compute_metrics(log, window_start_s=w0, cable_length=cable_length)
+    if not excluded:
+        return m
+    keep = np.ones(len(t_rel), bool)
+    for a, b in excluded:
+        keep &= ~((t_rel >= a) & (t_rel <= b))
+    err = np.linalg.norm(p_L - p_ref, axis=1)
+    win = t_rel >= w0 - 1e-9
+    m["load_rmse_with_outages_m"] = m["load_rmse_m"]
+    sel = keep & (t_rel >= 0.0)
+    m["load_rmse_track_m"] = float(np.sqrt(np.mean(err[sel] ** 2))) if np.any(sel) else None
+    if np.any(keep & win) or (not np.any(win) and np.any(keep)):
+        kept = compute_metrics({k: v[keep] for k, v in log.items()}, window_start_s=w0, cable_length=cable_length)
+        for k in ("load_rmse_m", "load_max_err_m", "quad_rmse_m", "cable_err_rms_rad", "attitude_psi_rms"):
+            m[k] = kept[k]
+    return m
+
+
+def outage_windows(outages, track_t0: float) -> tuple[list, list]:
+    """(``outages``, ``rmse_excluded``) in track time [s] from the director's [start, end]
+    outages on the companion clock (module docstring); an outage never closed ends at its start."""
+    out, excl = [], []
+    for a, b in outages:
+        b = a if b is None else b
+        out.append([round(a - track_t0, 3), round(b - track_t0, 3)])
+        excl.append([round(a - track_t0, 3), round(b - track_t0 + OUTAGE_SETTLE_S, 3)])
+    return out, excl
 
 
 def carry_windows(events, t_end: float) -> list[tuple[float, float]]:
@@ -278,12 +320,16 @@ def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
     flog = read_log(out / "flight.mcap")
     control = flog.get("/control")
     t1 = res.track_t1
-    if t1 is None:  # the track was cut short (a crash verdict, an outage): score it up to there
-        t1 = next((t for t, k, x in res.events if k == "phase" and x.startswith("track -> ") and t >= res.track_t0),
-                  res.track_t0)
+    if t1 is None:  # the track was cut short (a crash verdict, a long outage): score it up to there
+        t1 = track_cut(res.events, res.track_t0)
+    m["track_start_s"] = res.track_t0
+    excluded = []
+    if res.outages:
+        m["outages"], excluded = outage_windows(res.outages, res.track_t0)
+        m["rmse_excluded"] = excluded
     m.update(truth_metrics(truth, trajectory_of(cfg), t_map_offset=offset, track_t0=res.track_t0, track_t1=t1,
                            kind=kind, cable_length=float(meta.get("cable_length", cfg.plant.cable.length)),
-                           control=control))
+                           control=control, excluded=excluded))
     m["duration_s"] = t1 - res.track_t0
     m["realtime_factor"] = (float(truth["t"][-1]) if len(truth["t"]) else 0.0) / wall
     final = {k: truth[k][-1] for k in ("armed", "p_Q_d")} if len(truth["t"]) else {}
@@ -295,6 +341,17 @@ def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
         w = (tt >= window_start_for(kind)) & (tt <= t1 - res.track_t0)
         m["thrust_saturation_fraction"] = float(np.mean(tn[w] >= 0.999)) if np.any(w) else 0.0
     return m
+
+
+def track_cut(events, track_t0: float) -> float:
+    """[s] when a track cut short ended: the first phase change after ``track_t0`` out of the
+    track and the coasts through short outages (``track -> coast`` and back is still the track)."""
+    for t, k, x in events:
+        if k == "phase" and t >= track_t0:
+            old, _, new = x.partition(" -> ")
+            if old in ("track",) + OUTAGE_PHASES and new not in ("track",) + OUTAGE_PHASES:
+                return t
+    return track_t0
 
 
 def time_offset(truth_dir: Path, clock, mocap_stats: dict | None) -> float:

@@ -94,10 +94,12 @@ def _max_tilt_deg(truth) -> float:
 
 
 def test_mocap_blackout_mid_track_levels_then_recovers_and_lands(tmp_path):
-    m, p = sitl(tmp_path, 7, "--trajectory", "circle", "--duration", "20", "--fault", "mocap_blackout@19:0.3")
+    """A blackout longer than safety.blackout_coast_s (0.6 s; shorter ones are flown through:
+    test_companion_sitl_outages.py): coasted, then level, then the vehicle-only brake and landing."""
+    m, p = sitl(tmp_path, 7, "--trajectory", "circle", "--duration", "20", "--fault", "mocap_blackout@19:0.9")
     kinds = [k for _, k, _ in _events(tmp_path / "out")]
-    assert "mocap_lost" in kinds and "mocap_back" in kinds and "autoland" not in kinds, kinds
-    assert m["exit"] in ("completed", "landed early: mocap outage"), m["exit"]
+    assert "coast" in kinds and "mocap_lost" in kinds and "mocap_back" in kinds and "autoland" not in kinds, kinds
+    assert m["exit"] == "landed early: mocap outage", m["exit"]
     landed_and_disarmed(m)
     truth = _truth(tmp_path)
     assert _max_tilt_deg(truth) < 45.0
