@@ -4,6 +4,7 @@
     python3 dev.py sitl [companion sitl args...] # a SITL mission through sim-bridge -> out/sitl/
     python3 dev.py test [pytest args...]         # the test suite
     python3 dev.py sim [companion sim args...]   # the in-process paper-lab Lissajous -> out/
+    python3 dev.py robustness [pytest args...]   # issue #9's model-error flights on every seed
 
 Creates .venv/ at the repo root if it is missing, (re)installs the project editable with its
 test extra (``pip install -e .[test]``) and MAVProxy for the conformance tests (``MAVPROXY``,
@@ -38,7 +39,8 @@ SITL_DEFAULTS = ["--trajectory", "lissajous", "--out", "out/sitl"]
 USAGE = "usage: python3 dev.py {sitl,test,sim} [args...]\n" \
         "  sitl  fly the whole mission through a sim-bridge process (companion sitl); args are passed on\n" \
         "  sim   run the in-process closed-loop flight (companion sim); args are passed on\n" \
-        "  test  run the test suite (pytest); args are passed on\n"
+        "  test  run the test suite (pytest); args are passed on\n" \
+        "  robustness  the drag and model-error flights of tests/closed_loop/test_robustness.py on seeds 0-2\n"
 
 
 def say(message):
@@ -113,7 +115,7 @@ def main(argv):
         sys.stderr.write(USAGE)
         sys.exit(0 if argv else 2)
     command, args = argv[0], argv[1:]
-    if command not in ("sim", "sitl", "test"):
+    if command not in ("sim", "sitl", "test", "robustness"):
         sys.stderr.write(f"dev.py: unknown command {command!r}\n" + USAGE)
         sys.exit(2)
     ensure_installed(ensure_venv())
@@ -121,6 +123,9 @@ def main(argv):
         run([str(venv_bin("companion")), "sim"] + SIM_DEFAULTS + args)
     if command == "sitl":
         run([str(venv_bin("companion")), "sitl"] + SITL_DEFAULTS + args)
+    if command == "robustness":  # CI flies the model errors on seed 0 only
+        os.environ["ROBUSTNESS_SEEDS"] = "0,1,2"
+        run([str(venv_bin("python")), "-m", "pytest", "-rP", "tests/closed_loop/test_robustness.py"] + args)
     run([str(venv_bin("python")), "-m", "pytest"] + args)
 
 

@@ -9,6 +9,7 @@ three seeds; the model errors seed 0 (``python3 dev.py robustness`` runs every s
 from __future__ import annotations
 
 import functools
+import os
 
 import pytest
 
@@ -32,6 +33,7 @@ MODEL_ERRORS = {
     "thrust gain 0.8": {"impairments": {"thrust_gain": 0.8}},
 }
 MODEL_BARS = {"circle": 0.025, "lissajous": 0.015}
+MODEL_SEEDS = [int(s) for s in os.environ.get("ROBUSTNESS_SEEDS", "0").split(",")]
 
 
 @functools.lru_cache(maxsize=None)
@@ -49,15 +51,18 @@ _WORLDS = {"drag and wind": DRAG_WIND, **MODEL_ERRORS}
 @pytest.mark.parametrize("trajectory", ["circle", "lissajous"])
 def test_that_drag_and_wind_the_controller_does_not_know_are_flown_through(trajectory, seed):
     m = _fly(trajectory, "drag and wind", seed)
+    print(f"drag and wind / {trajectory} / seed {seed}: load RMSE {m['load_rmse_m'] * 100:.2f} cm, {m['exit']}")
     assert m["exit"] == "completed"
     assert m["load_rmse_m"] <= DRAG_BARS[trajectory]
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("seed", MODEL_SEEDS)
 @pytest.mark.parametrize("world", list(MODEL_ERRORS))
 @pytest.mark.parametrize("trajectory", ["circle", "lissajous"])
-def test_that_one_model_error_at_a_time_keeps_centimetre_tracking(trajectory, world):
-    m = _fly(trajectory, world, 0)
+def test_that_one_model_error_at_a_time_keeps_centimetre_tracking(trajectory, world, seed):
+    m = _fly(trajectory, world, seed)
+    print(f"{world} / {trajectory} / seed {seed}: load RMSE {m['load_rmse_m'] * 100:.2f} cm, {m['exit']}")
     assert m["exit"] == "completed"
     assert m["load_rmse_m"] <= MODEL_BARS[trajectory]
 
