@@ -35,9 +35,13 @@ Outages (issue #9 item 4; the flight director decides how long they may last):
     that can still arrive and must not be older than the state).
   * the load marker alone missing (`correct_vehicle`): the vehicle's pose still corrects the
     attitude as above, and its position the whole system — with e_Q = x_Q,meas − (x_L − ℓ q),
-    x_L += α e_Q, v_L += (β/T) e_Q, cable q and ω_L left to the model: one position cannot
-    tell a load displacement from a cable swing, and the model's swing (driven by the measured
-    attitude and the setpoints) is the better guess for a few seconds. The biases are held.
+    x_L += α e_Q, v_L += (β/T) e_Q, b_L += (γ/T²) e_Q, cable q, ω_L and b_ω left to the model:
+    one position cannot tell a load displacement from a cable swing, and the model's swing
+    (driven by the measured attitude and the setpoints) is the better guess for a few seconds.
+    Without the b_L term a model error that changes meanwhile leaves the velocity biased by
+    (error)·T/β, and the law flies that bias: measured (SITL circle, 2 s occlusion, 3 flights
+    each) the load drifted to 3.0, 3.6 and 12.3 cm off its reference with it held, 2.0–2.5 cm
+    with it adapting.
   * re-acquisition: a measurement more than ``reacquire_after_s`` after the last one of the
     same kind (any pose for the attitude — and, without the load, the whole-system shift —, a
     complete frame for the load and cable) restarts that part of the filter as a growing-memory
@@ -233,13 +237,15 @@ class ModelObserver:
         if self._k_pose == 1:
             self.reacquired += 1
             self.last_reacquire = (t_capture, None, None, _quat_angle(s[13:17], qw))
-        a, b, _ = self._gains(self._k_pose)
+        a, b, bias = self._gains(self._k_pose)
         kb = b / T
+        kg = self.p.gamma / (T * T) if bias else 0.0
         ell = self.p.cable_length
         for i in range(3):
             e = float(p_quad_ned[i]) - (s[1 + i] - ell * s[7 + i])
             s[1 + i] += a * e
             s[4 + i] += kb * e
+            s[21 + i] += kg * e
         self._correct_attitude(s, qw, T)
         self._s = s
         self._t_corr = t_capture

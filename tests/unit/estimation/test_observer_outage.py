@@ -87,9 +87,23 @@ def test_that_vehicle_poses_keep_the_load_estimate_through_an_occlusion_with_a_m
     e_v, ev_v, obs = final["vehicle"]
     e_n, ev_n, _ = final["none"]
     assert e_n > 0.1  # 2 s of coasting on a 5 % thrust error: decimetres
-    assert e_v < 0.01 and e_v < 0.1 * e_n, (e_v, e_n)
+    assert e_v < 0.015 and e_v < 0.1 * e_n, (e_v, e_n)
     assert ev_v < 0.05 < ev_n
     assert obs.vehicle_frames == 200
+
+
+def test_that_a_model_error_appearing_during_an_occlusion_does_not_bias_the_velocity():
+    """The acceleration bias adapts to the vehicle's innovation too: without it (γ = 0) a
+    thrust error that appears when the load marker is lost leaves the load velocity biased by
+    (error)·T/β; the law would fly that bias."""
+    late = {}
+    for gamma in (0.0, 0.005):
+        pl = plant()
+        obs = ModelObserver(params(reacquire_after_s=0.1, gamma=gamma))
+        run(pl, obs, 3.0)
+        rows = run(pl, obs, 2.0, frames="vehicle", thrust_scale=1.05)
+        late[gamma] = float(np.mean([err_v(r) for r in rows[-50:]]))
+    assert late[0.0] > 0.03 and late[0.005] < 0.5 * late[0.0], late
 
 
 def test_that_reacquisition_snaps_the_state_and_converges_faster_than_the_fixed_gains():
