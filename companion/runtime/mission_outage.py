@@ -19,16 +19,18 @@ for ``safety.mocap_timeout_s``:
 Coast and coast_load switch as the vehicle's pose goes and comes; losing the frames again in
 reacquire goes back to coasting (the same outage). After reacquire the interrupted phase
 resumes on a ``Rejoin.from_load`` of its reference: a C^6 blend from the load's actual
-position, velocity and cable (direction and rate, i.e. the acceleration and jerk a hanging
-load has) back onto the reference, which kept running, over ``mission.rejoin_s``; the law then
-starts with no position, velocity or cable error, and the heading never left the reference.
-A land request meanwhile is acted on at the re-join.
+position, velocity and cable direction (the acceleration a hanging load has with it) back onto
+the reference, which kept running, over ``mission.rejoin_s`` — longer (up to twice that) when
+the offsets would make the blend's snap and crackle large; the law then starts with no
+position, velocity or cable-direction error, and the heading never left the reference. A land
+request meanwhile is acted on at the re-join.
 
-Measured (SITL, circle, paper-lab, speed 1; README "Mocap outages"): a 0.5 s blackout leaves
-the model 1–2 cm, 1–2° and ~5 cm/s off; re-joining the reference at the load's position and
-velocity only left the cable 2–6° off q^d and the load 6–13 cm off for 2 s, as a 0.1 s gust
-of 0.3 N does; with the cable matched the law's own error stays below 1 cm for the first
-0.8 s of the blend.
+Measured (SITL, circle, paper-lab; README "Mocap outages"): a 0.5 s blackout leaves the model
+1–2 cm, 1–2° and ~5 cm/s off; re-joining the reference at the load's position and velocity only
+left the cable 2–6° off q^d and the load 6–13 cm off for 2 s, as a 0.1 s gust of 0.3 N does;
+with the cable matched the law's own error stayed below 1 cm for the first 0.8 s of the blend.
+Matching the cable's rate (the jerk) as well once swung the reference's acceleration 2 m/s² off
+the circle's and the vehicle past 45° (speed 3, a flight already swinging at the outage).
 
 Longer outages take the failsafe: a blackout older than ``safety.blackout_coast_s`` (no pose
 of the vehicle for that long), or the load unseen for more than ``safety.occlusion_coast_s``,
@@ -199,12 +201,11 @@ class OutagePhases:
             state = (est.p_L_ned, est.v_L_ned, est.q, est.omega_L)
         p, v, q, w = (as_xyz(x) for x in state)
         base = self._load_plan.traj
-        T = self.cfg.rejoin_s
-        rj = Rejoin.from_load(base, t, p, v, q, w, T, self.m.g)
+        rj = Rejoin.from_load(base, t, p, v, q, w, self.cfg.rejoin_s, g=self.m.g)
         self._load_plan = Plan(rj, self._load_plan.t_end)
         off, voff, aoff = (math.hypot(*rj.e[k]) for k in range(3))
         self.event(t, "rejoin", f"{back}: load {off * 100:.1f} cm, {voff * 100:.0f} cm/s, {aoff:.2f} m/s2 off "
-                                f"the reference; C6 blend back onto it over {T:g} s")
+                                f"the reference; C6 blend back onto it over {rj.T:.2f} s")
         self._enter(t, back)
         if self._deferred_land:
             self._deferred_land = False

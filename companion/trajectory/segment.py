@@ -169,23 +169,41 @@ class Rejoin:
         self.kind = getattr(base, "kind", "")
 
     @classmethod
-    def from_load(cls, base: Trajectory, t0: float, p0, v0, q, omega_L, duration: float,
-                  g: float = 9.81) -> "Rejoin":
+    def from_load(cls, base: Trajectory, t0: float, p0, v0, q, omega_L, duration: float, *,
+                  max_duration: float | None = None, g: float = 9.81, jerk: bool = False) -> "Rejoin":
         """From the load's position, velocity and cable (unit direction ``q`` vehicle → load and
-        rate ``omega_L`` [rad/s], NED): the acceleration and jerk a hanging load has with that
-        cable and the base's tension, a = g e3 − n q, j = −ṅ q − n (ω_L × q), with
-        n = ‖base'' − g e3‖ and ṅ its rate (the tension per unit load mass, DESIGN.md §5's flat
-        map: the law's q^d = −(a − g e3)/‖a − g e3‖ then equals q and its rate q̇)."""
+        rate ``omega_L`` [rad/s], NED): the acceleration a hanging load has with that cable and
+        the base's tension, a = g e3 − n q (n = ‖base'' − g e3‖, the tension per unit load mass,
+        DESIGN.md §5's flat map: the law's q^d = −(a − g e3)/‖a − g e3‖ then equals q), and with
+        ``jerk`` its jerk j = −ṅ q − n (ω_L × q) too (q^d's rate then is q̇).
+
+        The duration is ``duration`` [s] or longer, up to ``max_duration`` (default 2 ×
+        ``duration``), so that the blend's snap and crackle (the 4th and 5th derivatives the
+        rate law's feedforward needs) stay within `REJOIN_DERIVATIVE_MAX` (bounded by
+        `rejoin_bound`); the acceleration (and jerk) offsets are scaled down (λ = 1, 0.9, ..., 0)
+        until that holds with the reference's excursion off the base within
+        `REJOIN_EXCURSION_MAX`: the law then sees the rest of the cable error.
+        Measured (SITL circle, 0.5 s blackout): matching the jerk too, its τ³ term swung the
+        reference's acceleration 2 m/s² off the circle's within the blend after a flight whose
+        cable was already swinging, and the vehicle tilted past 45°."""
         r = base.sample(float(t0)).p_ned
         d = r[2] - np.array([0.0, 0.0, g])
         n = float(np.linalg.norm(d))
-        n_dot = float(d @ r[3]) / n
         q = np.asarray(q, float)
         q = q / np.linalg.norm(q)
-        q_dot = np.cross(np.asarray(omega_L, float), q)
         a0 = np.array([0.0, 0.0, g]) - n * q
-        j0 = -n_dot * q - n * q_dot
-        return cls(base, t0, p0, v0, duration, a0, j0)
+        j0 = None
+        if jerk:
+            n_dot = float(d @ r[3]) / n
+            j0 = -n_dot * q - n * np.cross(np.asarray(omega_L, float), q)
+        T_max = 2.0 * duration if max_duration is None else max(duration, float(max_duration))
+        offs = [float(np.linalg.norm(np.asarray(x, float) - r[k])) for k, x in enumerate((p0, v0))]
+        hi = [float(np.linalg.norm(a0 - r[2])), float(np.linalg.norm(j0 - r[3])) if j0 is not None else 0.0]
+        T, lam = _rejoin_duration(offs, hi, duration, T_max)
+        if lam < 1.0:
+            a0 = r[2] + lam * (a0 - r[2])
+            j0 = None if j0 is None else r[3] + lam * (j0 - r[3])
+        return cls(base, t0, p0, v0, T, a0, j0)
 
     @property
     def e0(self) -> tuple:
@@ -228,3 +246,51 @@ class Rejoin:
 
 
 _BINOM = tuple(tuple(math.comb(k, j) for j in range(7)) for k in range(7))
+
+
+# M[i][k] = max over s in [0, 1] of |d^k/ds^k [(1 − σ(s)) s^i / i!]|: with offsets e_i (orders
+# 0..3) the re-join's deviation from its base has |r^(k) − base^(k)| ≤ Σ_i ‖e_i‖ T^(i−k) M[i][k]
+# (per term exact, the sum by the triangle inequality). Computed by sampling (tests recompute it).
+REJOIN_M = (
+    (1.0, 2.93262, 13.1767, 140.766, 1341.11, 16891.9, 206714.0),
+    (0.309647, 1.18195, 9.21913, 86.3668, 860.349, 11482.0, 158215.0),
+    (0.0651992, 0.28, 2.56851, 25.8247, 286.443, 4090.78, 62982.4),
+    (0.0104187, 0.0488994, 0.490896, 5.36185, 64.4834, 999.582, 17913.7),
+)
+# [m/s^4], [m/s^5]: the re-join's snap and crackle bound. A 1.5 s blend of what a 0.5 s blackout
+# typically leaves (1 cm, 6 cm/s, 0.2 m/s²) bounds at 44 and 405 and flew well (SITL circle); the
+# circle itself has 6.3 and 10.6.
+REJOIN_DERIVATIVE_MAX = {4: 50.0, 5: 400.0}
+# [m] bound on how far the re-join takes the reference off its base: matching a cable 2° off for
+# the whole of a 2 s blend took it 17 cm off the circle (SITL, 0.5 s blackout); the acceleration
+# offset is matched only in part beyond this (the law sees the rest as a cable error).
+REJOIN_EXCURSION_MAX = 0.10
+
+
+def rejoin_bound(offsets, T: float, k: int) -> float:
+    """The bound above on ‖r^(k) − base^(k)‖ for offset norms ``offsets`` (orders 0..3) and a
+    blend of T [s]."""
+    return sum(e * T ** (i - k) * REJOIN_M[i][k] for i, e in enumerate(offsets))
+
+
+def _rejoin_duration(low, high, T_min: float, T_max: float) -> tuple[float, float]:
+    """(T, λ) for offsets ``low`` (position, velocity) and λ·``high`` (acceleration, jerk): the
+    largest λ of 1, 0.9, ..., 0 for which the shortest T in [T_min, T_max] that keeps the snap
+    and crackle bounds within REJOIN_DERIVATIVE_MAX also keeps the excursion bound within
+    REJOIN_EXCURSION_MAX (else λ = 0 and that T, or T_max)."""
+    def duration(lam):
+        offs = list(low) + [lam * h for h in high]
+        ok = lambda T: all(rejoin_bound(offs, T, k) <= v for k, v in REJOIN_DERIVATIVE_MAX.items())  # noqa: E731
+        T = T_min
+        while T < T_max and not ok(T):
+            T = min(T_max, T * 1.1)
+        return T, ok(T), rejoin_bound(offs, T, 0)
+
+    for i in range(10, -1, -1):
+        lam = i / 10.0
+        T, fits, excursion = duration(lam)
+        if fits and excursion <= REJOIN_EXCURSION_MAX:
+            return T, lam
+        if lam == 0.0:
+            return T, 0.0
+    raise AssertionError("unreachable")

@@ -63,9 +63,12 @@ def test_a_short_blackout_in_the_track_coasts_on_the_running_reference_then_rejo
     # frames back: still the coasted law while the observer re-acquires (mission.reacquire_s)
     t_back = r.t
     load_state = []
-    p_act = base.sample(t_back + 0.08).p_ned[0] + [0.02, -0.01, 0.0]
-    v_act = base.sample(t_back + 0.08).p_ned[1] + [0.05, 0.0, 0.0]
-    q_act = np.array([0.05, 0.0, 1.0]) / np.linalg.norm([0.05, 0.0, 1.0])
+    ref = base.sample(t_back + 0.08).p_ned
+    p_act = ref[0] + [0.02, -0.01, 0.0]
+    v_act = ref[1] + [0.05, 0.0, 0.0]
+    u = ref[2] - G
+    q_act = -u / np.linalg.norm(u) + [0.0, 0.0, 0.01]  # the cable ~0.5 deg off the reference's
+    q_act /= np.linalg.norm(q_act)
     w_act = np.array([0.0, 0.1, 0.0])
     load = lambda: load_state.append(1) or (p_act, v_act, q_act, w_act)  # noqa: E731
     dem = on_ref(r, load=load)
@@ -75,7 +78,7 @@ def test_a_short_blackout_in_the_track_coasts_on_the_running_reference_then_rejo
     assert r.t - DT - t_back == pytest.approx(MissionConfig().reacquire_s, abs=DT + 1e-9)
     assert r.d.phase == "track" and dem.mode == "slungload" and len(load_state) == 1
     rj = dem.ref_load
-    assert isinstance(rj, Rejoin) and rj.base is base and rj.T == MissionConfig().rejoin_s
+    assert isinstance(rj, Rejoin) and rj.base is base and rj.T == MissionConfig().rejoin_s  # small offsets
     jet = rj.sample(r.t - DT).p_ned  # the re-join's start: the load's state
     np.testing.assert_allclose(jet[0], p_act, atol=1e-12)
     np.testing.assert_allclose(jet[1], v_act, atol=1e-12)
