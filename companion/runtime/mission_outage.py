@@ -28,7 +28,7 @@ request meanwhile is acted on at the re-join.
 Measured (SITL, circle, paper-lab; README "Mocap outages"): a 0.5 s blackout leaves the model
 1–2 cm, 1–2° and ~5 cm/s off; re-joining the reference at the load's position and velocity only
 left the cable 2–6° off q^d and the load 6–13 cm off for 2 s, as a 0.1 s gust of 0.3 N does;
-with the cable matched the law's own error stayed below 1 cm for the first 0.8 s of the blend.
+with the cable direction matched the law stayed within 1–2 cm of the re-join's path.
 Matching the cable's rate (the jerk) as well once swung the reference's acceleration 2 m/s² off
 the circle's and the vehicle past 45° (speed 3, a flight already swinging at the outage).
 
