@@ -124,16 +124,19 @@ def external_terms(m: VehicleModel, ext: ExternalForces | None, drag: DragModel 
     With a ``drag`` model in the jets (its nodes add F_L(v_L), F_Q(v_Q) to the same places),
     the constants hold the residuals F̂ − F(v) at the current velocities ``v_L``, ``v_Q``
     [m/s, NED], so that the law's forces at order 0 are exactly ``ext``."""
-    m_T, g = m.m_T, m.g
-    if ext is None:
-        ext = ExternalForces((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)) if drag is not None else None
-    if ext is None:
-        return (0.0, 0.0, -m_T * g), (0.0, 0.0, g), (0.0, 0.0, 0.0)
-    fl, fq = ext.f_load_ned, ext.f_vehicle_ned
+    fl = ext.f_load_ned if ext is not None else (0.0, 0.0, 0.0)
+    fq = ext.f_vehicle_ned if ext is not None else (0.0, 0.0, 0.0)
     if drag is not None:
         dl, dq = drag_force(drag.c_load, v_L, drag.wind_ned), drag_force(drag.c_vehicle, v_Q, drag.wind_ned)
         fl = (fl[0] - dl[0], fl[1] - dl[1], fl[2] - dl[2])
         fq = (fq[0] - dq[0], fq[1] - dq[1], fq[2] - dq[2])
+    return law_terms(m, fl, fq)
+
+
+def law_terms(m: VehicleModel, fl: Vec, fq: Vec) -> tuple[Vec, Vec, Vec]:
+    """``external_terms`` from the constant forces themselves [N, NED]: ``fl`` on the load,
+    ``fq`` on the vehicle (with a drag model in the jets: the residuals F̂ − F(v))."""
+    m_T, g = m.m_T, m.g
     a, b, c = m_T / m.m_L, 1.0 / m.m_L, m.m_Q / m.m_L
     return ((-a * fl[0], -a * fl[1], -m_T * g - a * fl[2]),
             (b * fl[0], b * fl[1], g + b * fl[2]),

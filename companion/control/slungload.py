@@ -71,7 +71,7 @@ import numpy as np
 
 from companion.control import attitude, jet
 from companion.control.desired import DesiredAttitude, desired_attitude, guarded
-from companion.control.external import NO_DRAG, DragModel, ExternalForces, drag_force, external_terms
+from companion.control.external import NO_DRAG, DragModel, ExternalForces, drag_force, external_terms, law_terms
 from companion.control.types import ControlOutput, ControlState, SlungLoadGains, VehicleModel
 
 _ZERO3 = np.zeros(3)
@@ -124,14 +124,15 @@ class SlungLoadController:
             ell = m.cable_length
             qdot = attitude.cross(wL0, q0)
             vQ0 = tuple(v0[i] - ell * qdot[i] for i in range(3))
-            phi_Q = drag_force(1.0, vQ0, drag.wind_ned)  # ∂F_Q/∂c_Q, the regressor of ĉ_Q
-            cQ = self._c_Q
+            w = drag.wind_ned
+            phi_Q = drag_force(1.0, vQ0, w)  # ∂F_Q/∂c_Q, the regressor of ĉ_Q
             fl = ext.f_load_ned if ext is not None else _ZERO3T
             fq = ext.f_vehicle_ned if ext is not None else _ZERO3T
-            ext = ExternalForces(fl, tuple(fq[i] + cQ * phi_Q[i] for i in range(3)))
-            drag = DragModel(drag.c_load, cQ, drag.wind_ned)
-            terms = external_terms(m, ext, drag, v0, vQ0)
-            terms += drag.leaves()
+            # residuals F̂ − F(v) (external_terms): the load's fitted drag comes off its value; the
+            # vehicle's adapted drag is its own value, ĉ_Q φ_Q, so its residual is just fq
+            dl = drag_force(drag.c_load, v0, w)
+            cQ = self._c_Q
+            terms = law_terms(m, _sub(fl, dl), fq) + (-drag.c_load, -cQ, (-w[0], -w[1], -w[2]))
         elif drag is not None:
             raise ValueError("a drag model needs a controller built with drag_model=True")
         else:
@@ -196,8 +197,8 @@ class SlungLoadController:
             delta_hat_frd=np.array(new),
             force_floor_active=floor_c or des.floor_active,
             extra={} if not self.drag_model else {
-                "f_load_ned": ext.f_load_ned, "f_vehicle_ned": ext.f_vehicle_ned, "c_load": drag.c_load,
-                "c_vehicle": drag.c_vehicle, "wind_ned": drag.wind_ned},
+                "f_load_ned": fl, "f_vehicle_ned": tuple(fq[i] + cQ * phi_Q[i] for i in range(3)),
+                "c_load": drag.c_load, "c_vehicle": cQ, "wind_ned": w},
         )
 
 

@@ -179,6 +179,3 @@ class LoadForceFeedforward:
         dm = self.fit.model
         f_L = clamp_norm(drag_force(dm.c_load, v, dm.wind_ned), self.force_max)
         return ExternalForces(f_L, (0.0, 0.0, 0.0)), dm
-
-    def counters(self) -> dict:
-        return {"drag_fit_updates": self.fit.updates, "drag_fit_rejected": self.fit.rejected}

@@ -4,21 +4,11 @@ and the file, the plant's own hover check, to_dict round trip."""
 
 import dataclasses
 import json
-from pathlib import Path
 
 import pytest
 
-from companion.config import ConfigError, load_config, profile_path
-
-
-def write(tmp_path: Path, text: str, name: str = "overlay.toml") -> Path:
-    path = tmp_path / name
-    path.write_text(text)
-    return path
-
-
-def raises(match: str):
-    return pytest.raises(ConfigError, match=match)
+from companion.config import load_config, profile_path
+from tests.unit.test_config import raises, write
 
 
 def test_that_without_plant_tables_the_plant_is_the_model():
