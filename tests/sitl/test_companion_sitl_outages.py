@@ -5,30 +5,30 @@ JSON reports the outage and the RMS window it left out (DESIGN.md §9)."""
 
 from __future__ import annotations
 
-import json
-import subprocess
-from pathlib import Path
-
 import pytest
 
-from tests.sitl.test_companion_sitl import SPEED, VENV_BIN, _events, landed_and_disarmed
+from tests.sitl.test_companion_sitl import _events, landed_and_disarmed, sitl
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
 BAR = 0.030  # [m] load RMSE outside the outage and the 2 s after it
 FAULT_T = 25.0  # [s] bridge (= companion, on the bridge's sim clock) time of the fault
-PORTS = {"blackout": (14870, 7520), "occlusion": (14872, 7521)}  # unused elsewhere (grep 1487, 752)
+# sitl() port indices: MAVLink 14800 + 2 i (14870, 14872), zenoh 7480 + i (7515, 7516); unused elsewhere
+PORTS = {"blackout": 35, "occlusion": 36}
 
 
-def sitl(tmp_path: Path, ports, *args: str, timeout: float = 240.0):
-    mav, zen = ports
-    out = tmp_path / "out"
-    cmd = [str(VENV_BIN / "companion"), "sitl", "--json", "--no-plots", "--speed", f"{SPEED:g}", "--out", str(out),
-           "--mavlink-port", str(mav), "--zenoh-port", str(zen), "--trajectory", "circle", "--duration", "26", *args]
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
-    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
-    assert lines, f"no metrics printed (exit {p.returncode}):\n{p.stdout[-2000:]}\n{p.stderr[-4000:]}"
-    return json.loads(lines[-1]), p
+def fly_through(tmp_path, kind: str, fault: str, duration: float):
+    """A 26 s circle with ``fault`` mid-track: completed, landed and disarmed, the outage
+    reported and excluded, both RMS figures within BAR; returns (metrics, flight-log events)."""
+    m, p = sitl(tmp_path, PORTS[kind], "--trajectory", "circle", "--duration", "26", "--fault", fault)
+    print(f"{kind} {duration:g} s: load RMSE {m['load_rmse_m'] * 100:.2f} cm (window), "
+          f"{m['load_rmse_track_m'] * 100:.2f} cm (track), outages {m['outages']}, exit {m['exit']}")
+    assert m["exit"] == "completed" and p.returncode == 0, (m["exit"], p.stderr[-3000:])
+    landed_and_disarmed(m)
+    check_outage(m, duration)
+    assert m["load_rmse_m"] <= BAR and m["load_rmse_track_m"] <= BAR, m
+    ev = _events(tmp_path / "out")
+    return m, ev
 
 
 def check_outage(m: dict, duration: float) -> None:
@@ -41,14 +41,7 @@ def check_outage(m: dict, duration: float) -> None:
 
 
 def test_a_half_second_blackout_mid_circle_is_flown_through_and_the_track_completes(tmp_path):
-    m, p = sitl(tmp_path, PORTS["blackout"], "--fault", f"mocap_blackout@{FAULT_T:g}:0.5")
-    print(f"blackout 0.5 s: load RMSE {m['load_rmse_m'] * 100:.2f} cm (window), "
-          f"{m['load_rmse_track_m'] * 100:.2f} cm (track), outages {m['outages']}, exit {m['exit']}")
-    assert m["exit"] == "completed" and p.returncode == 0, (m["exit"], p.stderr[-3000:])
-    landed_and_disarmed(m)
-    check_outage(m, 0.5)
-    assert m["load_rmse_m"] <= BAR and m["load_rmse_track_m"] <= BAR, m
-    ev = _events(tmp_path / "out")
+    m, ev = fly_through(tmp_path, "blackout", f"mocap_blackout@{FAULT_T:g}:0.5", 0.5)
     kinds = [k for _, k, _ in ev]
     assert {"coast", "mocap_back", "reacquire", "rejoin"} <= set(kinds), kinds
     assert "mocap_lost" not in kinds and "land_request" not in kinds  # not the brake-and-land path
@@ -59,14 +52,8 @@ def test_a_half_second_blackout_mid_circle_is_flown_through_and_the_track_comple
 
 
 def test_a_two_second_load_occlusion_mid_circle_is_flown_through_on_the_vehicle_pose(tmp_path):
-    m, p = sitl(tmp_path, PORTS["occlusion"], "--fault", f"load_occlusion@{FAULT_T:g}:2")
-    print(f"occlusion 2 s: load RMSE {m['load_rmse_m'] * 100:.2f} cm (window), "
-          f"{m['load_rmse_track_m'] * 100:.2f} cm (track), outages {m['outages']}, exit {m['exit']}")
-    assert m["exit"] == "completed" and p.returncode == 0, (m["exit"], p.stderr[-3000:])
-    landed_and_disarmed(m)
-    check_outage(m, 2.0)
-    assert m["load_rmse_m"] <= BAR and m["load_rmse_track_m"] <= BAR, m
-    kinds = [k for _, k, _ in _events(tmp_path / "out")]
+    m, ev = fly_through(tmp_path, "occlusion", f"load_occlusion@{FAULT_T:g}:2", 2.0)
+    kinds = [k for _, k, _ in ev]
     assert {"coast_load", "mocap_back", "reacquire", "rejoin"} <= set(kinds), kinds
     assert "coast" not in kinds and "mocap_lost" not in kinds and "land_request" not in kinds
     assert m["counters"]["observer_vehicle_frames"] >= 150  # ~200 vehicle poses corrected the model meanwhile
