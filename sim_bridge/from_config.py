@@ -1,8 +1,8 @@
-"""The plant's parameters from a validated configuration (companion.config.Config).
+"""The plant's parameters from a validated configuration (slungload_core.config.Config).
 
 One mapping, used by the in-process simulation (``companion sim``) and by ``sim-bridge run``:
 the *true* vehicle is ``cfg.plant`` (the ``[vehicle]``, ``[load]``, ``[cable]`` sections with the
-``[plant.vehicle]``, ``[plant.load]``, ``[plant.cable]`` overrides on top; companion.config_plant),
+``[plant.vehicle]``, ``[plant.load]``, ``[plant.cable]`` overrides on top; slungload_core.config_plant),
 with the impairment, autopilot and world sections. The unprefixed sections are the companion's
 model; nothing here reads them directly.
 """
@@ -17,7 +17,7 @@ G = 9.81
 
 
 def plant_params(cfg) -> PlantParams:
-    """The true plant of ``cfg`` (companion.config.Config): vehicle, load and cable from
+    """The true plant of ``cfg`` (slungload_core.config.Config): vehicle, load and cable from
     ``cfg.plant`` (model + ``[plant.*]`` overrides), the rest from impairments/autopilot/world."""
     v, load, cable = cfg.plant.vehicle, cfg.plant.load, cfg.plant.cable
     imp, ap = cfg.impairments, cfg.autopilot
@@ -45,13 +45,16 @@ def bridge_options(cfg, **cli):
     vehicle 0, replacing the configured ports), signing_key, truth_dir, start, seed.
 
     Raises:
-        companion.config.ConfigError: a radio jitter larger than its latency (a negative
-            delay), naming the keys.
+        slungload_core.config.ConfigError: a parameter or stream the emulated autopilot does not
+            have (sim_bridge.config_check), or a radio jitter larger than its latency (a
+            negative delay), naming the keys.
     """
-    from companion.config import ConfigError
+    from slungload_core.config import ConfigError
     from sim_bridge.bridge import BridgeOptions
+    from sim_bridge.config_check import check_bridge
     from sim_bridge.impairments import LinkProfile
 
+    check_bridge(cfg)
     b, imp = cfg.bridge, cfg.impairments
     if imp.link_latency_jitter > imp.link_latency:
         raise ConfigError(f"impairments.link_latency_jitter: expected <= impairments.link_latency = "

@@ -9,7 +9,7 @@ constant offset, e.g. to stamp in epoch time), frame_id ``"world"``, pose in wor
 FLU (REP-103). The load is a point: its position with the identity orientation. Publishers:
 express, drop on congestion, real-time priority.
 
-Frames: the NED->ENU and NED/FRD->ENU/FLU maps are `companion.frames` (the only place with
+Frames: the NED->ENU and NED/FRD->ENU/FLU maps are `slungload_core.frames` (the only place with
 them). Its functions take numpy arrays (~8-15 us per call), so at import the linear maps are
 read off those functions on the basis vectors and applied here with plain floats (~1 us);
 `tests/unit/mocap/test_mocap_pub.py` checks the two agree on random inputs.
@@ -24,8 +24,8 @@ import math
 import numpy as np
 import zenoh
 
-from companion import frames
-from companion.mocap.cdr import pose_stamped_layout, stamp_from_seconds
+from slungload_core import frames
+from slungload_core.cdr import pose_stamped_layout, stamp_from_seconds
 from sim_bridge.zenoh_session import FaultListener  # noqa: F401  (re-export for the bridge)
 from sim_bridge.zenoh_session import check_namespace
 
@@ -47,7 +47,7 @@ _M_Q = _probe(lambda q: frames.quat_xyzw_from_wxyz(frames.quat_enu_flu_from_ned_
 
 
 def p_enu_from_ned(p_ned) -> tuple[float, float, float]:
-    """World position NED -> ENU as a float tuple (== `companion.frames.p_enu_from_ned`)."""
+    """World position NED -> ENU as a float tuple (== `slungload_core.frames.p_enu_from_ned`)."""
     a, b, c = p_ned
     (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = _M_P
     return (m00 * a + m01 * b + m02 * c, m10 * a + m11 * b + m12 * c, m20 * a + m21 * b + m22 * c)
@@ -81,7 +81,7 @@ def pose_key(namespace: str, body: str) -> str:
 
 class _PoseEncoder:
     """PoseStamped CDR (little endian) for one frame_id: the layout of
-    `companion.mocap.cdr` (the one place the wire format is written down), with the validation
+    `slungload_core.cdr` (the one place the wire format is written down), with the validation
     hoisted out of the per-frame path (the publisher checks finiteness itself).
     rosbags itself costs 75-100 us per message at 100 Hz (cold caches); this ~5 us.
     """

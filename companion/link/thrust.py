@@ -73,7 +73,7 @@ class ThrustCurve:
 
     @classmethod
     def from_config(cls, cfg) -> "ThrustCurve":
-        """From a `companion.config.Config`: ``[vehicle] hover_throttle`` (> 0: calibrated at
+        """From a `slungload_core.config.Config`: ``[vehicle] hover_throttle`` (> 0: calibrated at
         vehicle + load mass, g = 9.81) else ``[vehicle] max_thrust``; shape
         ``[vehicle] thrust_curve``. Same numbers as the in-process sim's throttle map."""
         v = cfg.vehicle

@@ -35,7 +35,7 @@ import zenoh
 
 from companion.estimation.types import MocapFrame
 from companion.mocap.assembler import FrameAssembler, FrameCallback, VehicleOnlyCallback, VehiclePose
-from companion.mocap.cdr import MALFORMED_REASONS
+from slungload_core.cdr import MALFORMED_REASONS
 from companion.mocap.clocksync import ClockSync
 from companion.mocap.validate import KINDS, SampleValidator
 from companion.mocap.zenoh_source import (DEFAULT_CONNECT, PoseSample, ZenohMocapSource,

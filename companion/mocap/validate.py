@@ -7,7 +7,7 @@ rejection counted in `SampleValidator.rejected` under one of `REJECT_REASONS`.
 Frames (``cfg.frame``): ``"enu"`` (ROS REP-103: world ENU, body FLU, as a ROS 2 mocap driver
 seen through zenoh-bridge-ros2dds publishes) is converted to NED/FRD; ``"ned"`` (a mocap that
 already publishes NED/FRD) is taken as is. Either way the message's quaternion order
-(x, y, z, w) becomes (w, x, y, z). The maps are `companion.frames` (the only place with them),
+(x, y, z, w) becomes (w, x, y, z). The maps are `slungload_core.frames` (the only place with them),
 read off on the basis vectors at import and applied here with plain floats: the numpy
 functions cost ~10 us per call, the per-sample budget is a few us
 (tests/unit/mocap/test_validate.py checks both agree). The load is a point: its orientation is
@@ -48,7 +48,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from companion import frames
+from slungload_core import frames
 from companion.mocap.clocksync import ClockSync
 
 if TYPE_CHECKING:                                      # pragma: no cover

@@ -3,8 +3,8 @@ samples, stamped on arrival, to a callback or a bounded queue (DESIGN.md §6).
 
 This is the wire layer only: samples stay in the sender's frames (world ENU / body FLU,
 REP-103, quaternion (x, y, z, w)) as tuples of floats; the estimation side converts once
-with `companion.frames` and validates ages and quaternion norms. Malformed payloads are
-dropped and counted by reason (`companion.mocap.cdr.MALFORMED_REASONS`).
+with `slungload_core.frames` and validates ages and quaternion norms. Malformed payloads are
+dropped and counted by reason (`slungload_core.cdr.MALFORMED_REASONS`).
 
 Session: `open_mocap_session` is peer mode, multicast scouting off, no listener, connecting to
 ``tcp/127.0.0.1:7447`` (the sim bridge's default); it keeps retrying in the background until
@@ -30,7 +30,7 @@ from typing import Callable
 
 import zenoh
 
-from companion.mocap.cdr import MALFORMED_REASONS, MalformedPoseError, decode_pose_stamped
+from slungload_core.cdr import MALFORMED_REASONS, MalformedPoseError, decode_pose_stamped
 
 DEFAULT_CONNECT = ("tcp/127.0.0.1:7447",)
 NAMESPACE = "mocap"

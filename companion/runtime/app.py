@@ -15,7 +15,7 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
-from companion.config import Config
+from slungload_core.config import Config
 from companion.runtime.clock import ScaledClock
 from companion.runtime.flight import Flight, FlightResult, VehicleLost
 from companion.runtime.mission import MissionConfig, SafetyConfig

@@ -1,6 +1,6 @@
 """The exit rules (DESIGN.md §9): when a flight is ``crashed: <what> at t=<s> s`` or
 ``diverged: <what> at t=<s> s`` instead of ``completed``. Shared by ``companion sim`` (the plant's
-truth, companion.runtime.sim.flight_judge), ``companion sitl`` (the bridge's truth log too,
+truth, slungload_tools.sim.flight_judge), ``companion sitl`` (the bridge's truth log too,
 `truth_ground_contact`) and the real loop (mocap estimates; the flight director's
 `ExitJudging`). The CLI exits 0 only for ``completed``.
 

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from companion.config import Config
+from slungload_core.config import Config
 from companion.control.quad_only import QuadOnlyController
 from companion.control.slungload import SlungLoadController
 from companion.estimation.estimator import StateEstimator
@@ -50,9 +50,9 @@ from companion.mocap.assembler import VehiclePose
 from companion.runtime.gcmode import loop_gc
 from companion.runtime.mission import OUTAGE_PHASES, FlightDirector, MissionConfig, SafetyConfig, VehicleView
 from companion.runtime.recorder import FlightRecorder
-from companion.geometry.so3 import R_to_quat
+from slungload_core.geometry.so3 import R_to_quat
 from companion.estimation.drag import LoadForceFeedforward
-from companion.runtime.sim import (drag_fit_on, estimate_control_state, predicted_control_state, slungload_gains,
+from companion.runtime.controller_setup import (drag_fit_on, estimate_control_state, predicted_control_state, slungload_gains,
                                    vehicle_model)
 from companion.runtime.timing import TimingStats
 

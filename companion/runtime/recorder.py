@@ -5,7 +5,7 @@ companion.runtime.flightlog_topics. Every call is a no-op without a log."""
 
 from __future__ import annotations
 
-from companion.geometry.so3 import R_to_quat
+from slungload_core.geometry.so3 import R_to_quat
 
 _LANDED = {"undefined": 0, "on_ground": 1, "in_air": 2, "takeoff": 3, "landing": 4}  # MAV_LANDED_STATE
 

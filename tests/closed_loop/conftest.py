@@ -6,9 +6,9 @@ import functools
 
 import pytest
 
-from companion.cli import trajectory_path
-from companion.config import load_config, profile_path
-from companion.runtime.sim import SimResult, run_sim
+from slungload_core.config import trajectory_path
+from slungload_core.config import load_config, profile_path
+from slungload_tools.sim import SimResult, run_sim
 
 
 @functools.lru_cache(maxsize=None)

@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from companion.cli import trajectory_path
-from companion.config import load_config, profile_path
+from slungload_core.config import trajectory_path
+from slungload_core.config import load_config, profile_path
 from companion.runtime.exits import LOAD_ERR_BOUND_M, LOAD_ERR_HOLD_S
-from companion.runtime.sim import run_sim
+from slungload_tools.sim import run_sim
 
 REPO = Path(__file__).resolve().parents[2]
 EXIT_T = re.compile(r" at t=(\d+\.\d\d) s$")

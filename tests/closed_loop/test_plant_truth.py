@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from companion.cli import main as companion_main
-from companion.cli import trajectory_path
-from companion.config import load_config, profile_path
-from companion.runtime.sim import run_sim, vehicle_model
+from slungload_core.config import trajectory_path
+from slungload_core.config import load_config, profile_path
+from slungload_tools.sim import run_sim, vehicle_model
 
 G = 9.81
 SETTLED_S = 8.0          # hover from the `ideal` offset start: settled well before this

@@ -13,9 +13,9 @@ import os
 
 import pytest
 
-from companion.cli import trajectory_path
-from companion.config import load_config, profile_path
-from companion.runtime.sim import run_sim
+from slungload_core.config import trajectory_path
+from slungload_core.config import load_config, profile_path
+from slungload_tools.sim import run_sim
 
 DRAG_WIND = {"plant.load": {"drag_coeff": 0.01}, "plant.vehicle": {"drag_coeff": 0.01},
              "impairments": {"wind": [1.5, -0.8, 0.0]}}

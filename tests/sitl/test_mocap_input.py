@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from companion.mocap.cdr import encode_pose_stamped, pose_stamped_layout
+from slungload_core.cdr import encode_pose_stamped, pose_stamped_layout
 from companion.mocap.input import MocapInput, MocapInputConfig
 from sim_bridge.mocap_pub import MocapPublisher
 from sim_bridge.truthlog import read_truth

@@ -262,7 +262,7 @@ def test_that_rates_are_100_hz_within_1_percent_from_stamps_and_arrivals(flight)
 
 
 def test_that_poses_are_world_enu_body_flu_with_the_load_l_below(flight):
-    from companion import frames
+    from slungload_core import frames
     msgs = by_key(flight)
     for i, (kq, kl) in KEYS.items():
         loads = {stamp(m): m for m, _ in msgs[kl]}

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import json
 
-from companion import cli, cli_flight
-from companion.runtime import sitl
+from companion import cli, cli_common as cli_flight
+from slungload_tools import sitl
 
 
 def test_that_only_completed_exits_zero():

@@ -1,4 +1,4 @@
-"""companion.config: defaults, overlays, overrides, validation errors that name the key."""
+"""slungload_core.config: defaults, overlays, overrides, validation errors that name the key."""
 
 import dataclasses
 import json
@@ -9,14 +9,23 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from companion import config as cfgmod
-from companion.config import ConfigError, load_config, profile_path
+from slungload_core import config as cfgmod
+from slungload_core.config import ConfigError, load_config, profile_path
 
 
 def write(tmp_path: Path, text: str, name: str = "overlay.toml") -> Path:
     path = tmp_path / name
     path.write_text(text)
     return path
+
+
+def load_bridge_config(paths, overrides=None):
+    """What sim-bridge run does: the loader, then the emulated autopilot's tables."""
+    from sim_bridge.config_check import check_bridge
+
+    cfg = load_config(paths, overrides)
+    check_bridge(cfg)
+    return cfg
 
 
 def raises(match: str):
@@ -27,7 +36,7 @@ def raises(match: str):
 def test_defaults_load_with_the_documented_values():
     import tomllib
 
-    from companion.config import DEFAULT_CONFIG_PATH
+    from slungload_core.config import DEFAULT_CONFIG_PATH
 
     raw = tomllib.loads(DEFAULT_CONFIG_PATH.read_text())
     c = load_config()
@@ -320,7 +329,7 @@ def test_bridge_tables_merge_per_entry_across_layers(tmp_path):
 def test_bad_bridge_values_name_file_key_expected_and_got(tmp_path, toml, message):
     path = write(tmp_path, toml)
     with raises("^" + re.escape(str(path)) + ": " + message):
-        load_config([path])
+        load_bridge_config([path])
 
 
 def test_a_later_personality_change_is_blamed_for_parameters_it_does_not_have(tmp_path):
@@ -328,6 +337,6 @@ def test_a_later_personality_change_is_blamed_for_parameters_it_does_not_have(tm
     b = write(tmp_path, "[bridge]\npersonality = \"ardupilot\"\n", "b.toml")
     with raises("^" + re.escape(str(b)) + r": bridge\.params\.COM_OF_LOSS_T: expected a parameter "
                 r"of the ardupilot personality"):
-        load_config([a, b])
+        load_bridge_config([a, b])
     with raises(r"^<overrides>: bridge\.params\.GUID_TIMEOUT: expected a finite number in \[0\.1, 5\]"):
-        load_config([b], overrides={"bridge": {"params": {"GUID_TIMEOUT": 0.0}}})
+        load_bridge_config([b], overrides={"bridge": {"params": {"GUID_TIMEOUT": 0.0}}})

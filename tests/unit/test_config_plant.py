@@ -1,4 +1,4 @@
-"""companion.config: the [plant.vehicle] / [plant.load] / [plant.cable] overrides (DESIGN.md §9,
+"""slungload_core.config: the [plant.vehicle] / [plant.load] / [plant.cable] overrides (DESIGN.md §9,
 truth vs model) -- per-key layering over the model sections, errors that name plant.<section>.<key>
 and the file, the plant's own hover check, to_dict round trip."""
 
@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from companion.config import load_config, profile_path
+from slungload_core.config import load_config, profile_path
 from tests.unit.test_config import raises, write
 
 
@@ -135,7 +135,7 @@ def test_that_replace_keeps_the_overrides_and_moves_inherited_plant_keys():
 
 
 def test_that_the_commented_example_in_default_toml_is_a_valid_overlay(tmp_path):
-    from companion.config import DEFAULT_CONFIG_PATH
+    from slungload_core.config import DEFAULT_CONFIG_PATH
 
     lines = DEFAULT_CONFIG_PATH.read_text().splitlines()
     start = lines.index(next(ln for ln in lines if ln.startswith("# [plant.vehicle]")))

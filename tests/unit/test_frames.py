@@ -1,4 +1,4 @@
-"""companion.frames: ENU/FLU (REP-103, ROS order) <-> NED/FRD (Hamilton w-first)."""
+"""slungload_core.frames: ENU/FLU (REP-103, ROS order) <-> NED/FRD (Hamilton w-first)."""
 
 import math
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from hypothesis import given
 
-from companion import frames
-from companion.geometry import so3
+from slungload_core import frames
+from slungload_core.geometry import so3
 from tests.unit.geometry.strategies import unit_quat, vec3
 
 T = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])

@@ -1,10 +1,10 @@
-"""Properties of companion.geometry.s2 (cable direction projections and checks)."""
+"""Properties of slungload_core.geometry.s2 (cable direction projections and checks)."""
 
 import numpy as np
 import pytest
 from hypothesis import given
 
-from companion.geometry import s2
+from slungload_core.geometry import s2
 from tests.unit.geometry.strategies import unit_vec3, vec3
 
 

@@ -1,4 +1,4 @@
-"""Properties of companion.geometry.so3: hat/vee, exp/log, quaternions, rotation checks."""
+"""Properties of slungload_core.geometry.so3: hat/vee, exp/log, quaternions, rotation checks."""
 
 import math
 
@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from companion.geometry import so3
+from slungload_core.geometry import so3
 from tests.unit.geometry.strategies import rotvec, unit_quat, vec3
 
 TOL = 1e-12

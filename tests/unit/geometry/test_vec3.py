@@ -1,9 +1,9 @@
-"""The tuple fast paths of companion.geometry.vec3 agree with numpy."""
+"""The tuple fast paths of slungload_core.geometry.vec3 agree with numpy."""
 
 import numpy as np
 from hypothesis import given
 
-from companion.geometry import so3, vec3 as v3
+from slungload_core.geometry import so3, vec3 as v3
 from tests.unit.geometry.strategies import rotvec, unit_vec3, vec3
 
 
@@ -25,7 +25,7 @@ def test_add_sub_scale(a, b):
 
 @given(unit_vec3(), vec3)
 def test_projections_match_s2(q, x):
-    from companion.geometry import s2
+    from slungload_core.geometry import s2
     np.testing.assert_allclose(v3.proj_par3(q, x), s2.proj_par(q, x), rtol=0, atol=1e-12)
     np.testing.assert_allclose(v3.proj_perp3(q, x), s2.proj_perp(q, x), rtol=0, atol=1e-12)
 

@@ -1,4 +1,4 @@
-"""PoseStamped CDR codec (companion.mocap.cdr, hand-rolled): round trips, byte equality with
+"""PoseStamped CDR codec (slungload_core.cdr, hand-rolled): round trips, byte equality with
 the rosbags typestore both ways, malformed payloads rejected with a named reason."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_typestore
 
-from companion.mocap.cdr import (MALFORMED_REASONS, MalformedPoseError, decode_pose_stamped,
+from slungload_core.cdr import (MALFORMED_REASONS, MalformedPoseError, decode_pose_stamped,
                                  encode_pose_stamped, stamp_from_seconds)
 
 TS = get_typestore(Stores.ROS2_HUMBLE)

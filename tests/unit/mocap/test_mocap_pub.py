@@ -1,5 +1,5 @@
 """sim_bridge.mocap_pub without a network (a recording fake session): keys, publisher QoS,
-NED/FRD -> ENU/FLU conversion against companion.frames, the hanging load, occlusion, bad
+NED/FRD -> ENU/FLU conversion against slungload_core.frames, the hanging load, occlusion, bad
 input, stamps, byte equality with the companion's encoder, CPU cost."""
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_typestore
 
-from companion import frames
-from companion.mocap.cdr import encode_pose_stamped
+from slungload_core import frames
+from slungload_core.cdr import encode_pose_stamped
 from sim_bridge.impairments import MocapSampler
 from sim_bridge.mocap_pub import (MocapPublisher, body_names, p_enu_from_ned, pose_key,
                                   quat_xyzw_enu_flu_from_ned_frd)

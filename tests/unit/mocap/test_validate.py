@@ -1,4 +1,4 @@
-"""companion.mocap.validate: ENU/FLU and NED/FRD conversion against companion.frames, every
+"""companion.mocap.validate: ENU/FLU and NED/FRD conversion against slungload_core.frames, every
 rejection reason with exact counts, the relocation and clock-reset policies, a property test
 of the jump filter; and MocapInputConfig's refusals."""
 
@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from companion import frames
+from slungload_core import frames
 from companion.mocap.clocksync import ClockSync
 from companion.mocap.input import MocapInputConfig
 from companion.mocap.validate import (REJECT_REASONS, SampleValidator, position_ned,
@@ -55,7 +55,7 @@ def test_that_the_float_maps_equal_companion_frames(rng):
 
 @pytest.mark.parametrize("frame", ["enu", "ned"])
 def test_that_ned_truth_round_trips_through_the_wire_frame(rng, frame):
-    """NED/FRD truth -> what a mocap in ``frame`` sends (via companion.frames) -> validator ->
+    """NED/FRD truth -> what a mocap in ``frame`` sends (via slungload_core.frames) -> validator ->
     the truth again, both quaternion signs."""
     va = validator(frame=frame)
     p_ned = rng.normal(size=(40, 3))

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from companion.mocap.cdr import MALFORMED_REASONS, encode_pose_stamped
+from slungload_core.cdr import MALFORMED_REASONS, encode_pose_stamped
 from companion.mocap.zenoh_source import PoseSample, ZenohMocapSource, open_mocap_session
 
 

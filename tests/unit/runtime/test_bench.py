@@ -1,4 +1,4 @@
-"""Tests for companion.runtime.bench: structure and sanity of the measurements, small counts.
+"""Tests for slungload_tools.bench: structure and sanity of the measurements, small counts.
 
 No timing targets here (those are claims for BENCHMARKS.md): only orderings that must hold
 for any machine (p50 <= p90 <= p99 <= max, counts exact) and generous upper bounds that only
@@ -14,7 +14,7 @@ import pytest
 
 from companion.control.types import ControlState
 from companion.estimation.types import MocapFrame
-from companion.runtime import bench, sim
+from slungload_tools import bench, sim
 from companion.trajectory.reference import RefJet
 
 GENEROUS_US = 50_000.0  # 50 ms per call: far above any sane step on any machine

@@ -1,4 +1,4 @@
-"""Tests for companion.runtime.logplot: the PNGs of a synthetic MCAP flight log, what the figures
+"""Tests for slungload_tools.logplot: the PNGs of a synthetic MCAP flight log, what the figures
 show (window RMS, truth overlays, Euler angles, alignment gaps, timing numbers), and the errors."""
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from companion.runtime import logplot
+from slungload_tools import logplot
 from companion.runtime.flightlog import FlightLog, NotAnMcapError, load_log
-from companion.runtime.logplot import FIGURE_NAMES, build_log_figures, euler_zyx_deg, plot_log
+from slungload_tools.logplot import FIGURE_NAMES, build_log_figures, euler_zyx_deg, plot_log
 from tests.unit.runtime.test_flightlog import (
     T0, _quat_yaw_pitch_roll, synthetic_flight, write_synthetic_log,
 )

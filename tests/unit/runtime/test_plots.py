@@ -1,4 +1,4 @@
-"""Tests for companion.runtime.plots: files, PNG validity, content checks on the built figures."""
+"""Tests for slungload_tools.plots: files, PNG validity, content checks on the built figures."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from companion.runtime import plots
-from companion.runtime.plots import FIGURE_NAMES, build_figures, window_rms, write_plots
+from slungload_tools import plots
+from slungload_tools.plots import FIGURE_NAMES, build_figures, window_rms, write_plots
 
 N = 2000
 DT = 0.01
@@ -272,7 +272,7 @@ def test_that_plotting_leaves_pyplot_and_the_global_backend_alone(tmp_path):
         "from pathlib import Path\n"
         "sys.path.insert(0, sys.argv[1])\n"
         "from test_plots import make_log\n"
-        "from companion.runtime.plots import write_plots\n"
+        "from slungload_tools.plots import write_plots\n"
         "write_plots(make_log(200), Path(sys.argv[2]), title='x', window_start_s=0.5)\n"
         "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'\n"
     )

@@ -1,13 +1,13 @@
 """`companion sitl` judges the exit on the bridge's truth too: ground contact of either body
 while the director carried the load (its CARRY_PHASES, from its events) is a crash, even when
-the companion's mocap-based check saw nothing (companion.runtime.sitl.truth_verdict)."""
+the companion's mocap-based check saw nothing (slungload_tools.sitl.truth_verdict)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from companion.runtime.exits import truth_ground_contact
-from companion.runtime.sitl import carry_windows, truth_verdict
+from slungload_tools.sitl import carry_windows, truth_verdict
 
 EVENTS = [
     (1.0, "phase", "preflight -> arming"), (3.0, "phase", "arming -> takeoff"),

@@ -1,13 +1,13 @@
 """`companion sitl`'s outage metrics (DESIGN.md §9 ``outages``, ``rmse_excluded``): the windows in
 track time, the RMS metrics without them, the track's end when it was cut short, and the coasts
-counted as carrying the load (companion.runtime.sitl)."""
+counted as carrying the load (slungload_tools.sitl)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from companion.runtime.sitl import OUTAGE_SETTLE_S, carry_windows, outage_windows, track_cut, truth_metrics
+from slungload_tools.sitl import OUTAGE_SETTLE_S, carry_windows, outage_windows, track_cut, truth_metrics
 from companion.trajectory import make_trajectory
 
 TRACK_T0 = 11.5  # [s] companion clock

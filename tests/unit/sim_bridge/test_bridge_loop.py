@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from companion.config import load_config, profile_path
+from slungload_core.config import load_config, profile_path
 from sim_bridge.bridge import Bridge
 from sim_bridge.faults import parse_fault
 from sim_bridge.from_config import bridge_options, plant_params

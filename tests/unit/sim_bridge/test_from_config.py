@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from companion.config import ConfigError, load_config
+from slungload_core.config import ConfigError, load_config
 from sim_bridge.bridge import vehicle_address
 from sim_bridge.from_config import bridge_options
 

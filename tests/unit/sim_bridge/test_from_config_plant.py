@@ -1,6 +1,6 @@
 """`sim_bridge.from_config.plant_params` builds the *true* plant from `cfg.plant` (the model
 sections with the [plant.vehicle] / [plant.load] / [plant.cable] overrides, DESIGN.md §9), while
-the companion's model (`companion.runtime.sim.vehicle_model`) keeps the unprefixed sections; and
+the companion's model (`slungload_tools.sim.vehicle_model`) keeps the unprefixed sections; and
 `sim-bridge run --config FILE` hands that plant to its Bridge."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import signal
 import numpy as np
 import pytest
 
-from companion.config import load_config
-from companion.runtime.sim import vehicle_model
+from slungload_core.config import load_config
+from companion.runtime.controller_setup import vehicle_model
 from sim_bridge import cli
 from sim_bridge.from_config import plant_params
 

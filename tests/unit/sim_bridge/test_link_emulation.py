@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
-from companion.config import load_config, profile_path
+from slungload_core.config import load_config, profile_path
 from sim_bridge.autopilot import EmulatedAutopilot
 from sim_bridge.impairments import DelayLine, LinkProfile
 from sim_bridge.mavlink_endpoint import VehicleEndpoint

@@ -3,7 +3,7 @@
 DESIGN.md §6: a mocap body is published on ``<namespace>/<body>/pose`` as a PoseStamped the
 way a ROS 2 mocap driver looks through zenoh-bridge-ros2dds: header.stamp = capture time,
 frame_id (e.g. ``"world"``), pose in world ENU / body FLU (REP-103), quaternion (x, y, z, w).
-This module only (de)serializes; frame conversion to NED/FRD is `companion.frames`.
+This module only (de)serializes; frame conversion to NED/FRD is `slungload_core.frames`.
 
 Codec: hand-rolled with `struct` for exactly this message, byte-for-byte equal to the
 `rosbags` typestore (ROS 2 Humble types) both ways (tests/unit/mocap/test_cdr.py). Why not

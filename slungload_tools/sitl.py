@@ -161,7 +161,7 @@ def truth_metrics(truth: dict, ref_traj, *, t_map_offset: float, track_t0: float
     d = p_L - p_Q
     q = d / np.linalg.norm(d, axis=1, keepdims=True)
     quat = np.column_stack([truth["q_w"], truth["q_x"], truth["q_y"], truth["q_z"]])[sel]
-    from companion.geometry.so3 import quat_to_R
+    from slungload_core.geometry.so3 import quat_to_R
 
     R = np.array([quat_to_R(v) for v in quat]) if len(quat) else np.zeros((0, 3, 3))
     if control is not None and len(control.get("t", [])):

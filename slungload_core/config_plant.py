@@ -5,7 +5,7 @@
 ``sim-bridge run``; read through ``sim_bridge.from_config.plant_params``). The controller,
 observer and estimator keep the unprefixed sections as their model. A key the plant tables leave
 out follows the model section, whichever layer set it; the tables layer per key like every
-section (companion.config). Each value is validated with the schema of its model key, and an
+section (slungload_core.config). Each value is validated with the schema of its model key, and an
 error names ``plant.<section>.<key>``.
 
 One key of the model sections is refused in the plant tables: ``vehicle.hover_throttle`` is the
@@ -18,8 +18,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
-from companion.config_sections import CableConfig, LoadConfig, VehicleConfig
-from companion.config_spec import ConfigError, _SPEC, _Invalid, _Section, _coerce, _fmt, _got, _key, _suggest
+from slungload_core.config_sections import CableConfig, LoadConfig, VehicleConfig
+from slungload_core.config_spec import ConfigError, _SPEC, _Invalid, _Section, _coerce, _fmt, _got, _key, _suggest
 
 PLANT_SECTIONS: tuple[str, ...] = ("vehicle", "load", "cable")
 _CLASSES: dict[str, type[_Section]] = {"vehicle": VehicleConfig, "load": LoadConfig, "cable": CableConfig}

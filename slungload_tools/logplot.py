@@ -38,10 +38,10 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from companion.runtime import plots
+from slungload_tools import plots
 from companion.runtime.flightlog_read import FlightLogData, load_log
 from companion.runtime.metrics import window_start_for
-from companion.runtime.plots import TimeStyle, finish_time_axes, new_time_figure
+from slungload_tools.plots import TimeStyle, finish_time_axes, new_time_figure
 
 FIGURE_NAMES = ("path3d", "load_error", "disturbance", "attitude_psi", "attitude", "cable",
                 "thrust_rates", "timing", "timeline")

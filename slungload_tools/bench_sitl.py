@@ -16,14 +16,13 @@ import sys
 import tempfile
 from pathlib import Path
 
-from companion.config import load_config, profile_path
+from slungload_core.config import load_config, profile_path, trajectory_path
 
 
 def run_bench_sitl(progress: bool = False, *, duration_s: float = 30.0,
                    cases=(("px4", "pymavlink"), ("px4", "mavsdk"), ("ardupilot", "pymavlink"))) -> dict:
-    from companion.cli import trajectory_path
-    from companion.runtime.bench import machine_info
-    from companion.runtime.sitl import SitlOptions, run_sitl
+    from slungload_tools.bench import machine_info
+    from slungload_tools.sitl import SitlOptions, run_sitl
 
     out = machine_info()
     flights = []

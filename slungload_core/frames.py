@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from companion.geometry._validate import as_float_array
+from slungload_core.geometry._validate import as_float_array
 
 _S = 1.0 / math.sqrt(2.0)
 

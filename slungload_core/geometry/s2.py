@@ -5,16 +5,16 @@ Projections of DESIGN.md §4: ``Π∥_q x = q qᵀ x`` (component along the cabl
 at q (q̇, and ω_L when the cable spin about itself is zero) satisfy ``q · v = 0``.
 
 Shapes: q and x are (3,) or broadcastable (..., 3).  For per-step hot loops use the tuple
-versions in ``companion.geometry.vec3`` (proj_par3, proj_perp3).
+versions in ``slungload_core.geometry.vec3`` (proj_par3, proj_perp3).
 """
 
 import math
 
 import numpy as np
 
-from companion.geometry._validate import as_float_array
-from companion.geometry.so3 import exp_map
-from companion.geometry.vec3 import cross3
+from slungload_core.geometry._validate import as_float_array
+from slungload_core.geometry.so3 import exp_map
+from slungload_core.geometry.vec3 import cross3
 
 _UNIT_TOL = 1e-9
 

@@ -1,5 +1,5 @@
 """The config sections: one frozen dataclass per TOML section, the schema of each key in its
-field metadata (companion.config_spec); defaults live only in configs/default.toml."""
+field metadata (slungload_core.config_spec); defaults live only in configs/default.toml."""
 
 import dataclasses
 import difflib
@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from companion.config_spec import (_POS, _NONNEG, _FRAC, _G, _SPEC, _OVERRIDES, ConfigError, Spec, _spec, _num, _vec, _enum, _str, _table, _Invalid, _is_real, _got, _check_number, _coerce, _key, _fmt, _to_plain, _entry_key, _Section, _section)  # noqa: F401
+from slungload_core.config_spec import (_POS, _NONNEG, _FRAC, _G, _SPEC, _OVERRIDES, ConfigError, Spec, _spec, _num, _vec, _enum, _str, _table, _Invalid, _is_real, _got, _check_number, _coerce, _key, _fmt, _to_plain, _entry_key, _Section, _section)  # noqa: F401
 
 # --------------------------------------------------------------------------- sections
 @_section("vehicle")

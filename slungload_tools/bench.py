@@ -17,7 +17,7 @@ Timed on this machine with ``time.perf_counter_ns`` around each single call:
   * real-time factor: whole 60 s ``run_sim`` flights, flown s / wall s as ``run_sim`` reports
     it; median, min, max and each run (the machines are shared and noisy).
 Recording swaps ``make_controller``, ``StateEstimator`` and the predictor class in
-``companion.runtime.sim`` for timing wrappers during one flight (always restored).
+``slungload_tools.sim`` for timing wrappers during one flight (always restored).
 """
 
 from __future__ import annotations
@@ -38,10 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.config import Config, load_config, profile_path
+from slungload_core.config import Config, load_config, profile_path, trajectory_path
 
-REPO = Path(__file__).resolve().parents[2]
-TRAJECTORY_FILE = REPO / "configs" / "trajectory" / "lissajous.toml"
+HERE = Path(__file__).resolve().parent  # git describes the checkout this runs from, if any
+TRAJECTORY = "lissajous"
 PROFILE = "paper-lab"
 _clock = time.perf_counter_ns
 
@@ -49,7 +49,7 @@ _clock = time.perf_counter_ns
 def bench_config(duration_s: float | None = None) -> Config:
     """defaults + paper-lab profile + Lissajous preset, optionally with another duration [s]."""
     overrides = {"trajectory": {"duration": float(duration_s)}} if duration_s is not None else None
-    return load_config([profile_path(PROFILE), TRAJECTORY_FILE], overrides)
+    return load_config([profile_path(PROFILE), trajectory_path(TRAJECTORY)], overrides)
 
 
 def percentiles_us(ns) -> dict:
@@ -121,10 +121,10 @@ class _Timed:
 @contextmanager
 def _instrumented_sim():
     """Swap the sim loop's factories (those of ``_WRAPPED`` it has) for timing wrappers."""
-    from companion.runtime import sim
+    from slungload_tools import sim
 
     if not hasattr(sim, "make_controller"):
-        raise RuntimeError("bench: companion.runtime.sim no longer defines make_controller; "
+        raise RuntimeError("bench: slungload_tools.sim no longer defines make_controller; "
                            "expected it (update companion/runtime/bench.py)")
     rec = _Recorder()
     orig = {n: getattr(sim, n) for n in _WRAPPED if hasattr(sim, n)}
@@ -148,7 +148,7 @@ def _instrumented_sim():
 def record_flight(duration_s: float = 60.0) -> FlightRecording:
     """Fly the paper-lab Lissajous for ``duration_s`` [s] (at least ``2 * blend_time``, the
     shortest valid flight) and keep every controller and estimator input."""
-    from companion.runtime.sim import run_sim
+    from slungload_tools.sim import run_sim
 
     cfg = bench_config(max(duration_s, 2.0 * bench_config().trajectory.blend_time))
     with _instrumented_sim() as rec:
@@ -172,7 +172,7 @@ def record_flight(duration_s: float = 60.0) -> FlightRecording:
 
 def _controller(cfg: Config, kind: str, law: str):
     """``sim.make_controller`` for ``kind`` with the attitude law ``law`` ("rate" | "torque")."""
-    from companion.runtime.sim import make_controller
+    from slungload_tools.sim import make_controller
 
     return make_controller(replace(cfg, sim=replace(cfg.sim, control_law=law)), kind)
 
@@ -297,7 +297,7 @@ def time_plant(n: int = 20000, *, path: str = "rates", integrator: str | None = 
 def time_sim(duration_s: float = 60.0, runs: int = 3) -> dict:
     """Whole paper-lab Lissajous ``run_sim`` flights: real-time factor (flown s / wall s)
     ``median``, ``min``, ``max``, and per-run lists ``runs``, ``wall_s``, ``flown_s``, ``exits``."""
-    from companion.runtime.sim import run_sim
+    from slungload_tools.sim import run_sim
 
     cfg = bench_config(duration_s)
     rtf, rtf_cpu, wall, flown, exits = [], [], [], [], []
@@ -315,7 +315,7 @@ def time_sim(duration_s: float = 60.0, runs: int = 3) -> dict:
 
 def _git(*args: str) -> str | None:
     try:
-        out = subprocess.run(["git", "--no-optional-locks", *args], cwd=REPO, capture_output=True,
+        out = subprocess.run(["git", "--no-optional-locks", *args], cwd=HERE, capture_output=True,
                              text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return None

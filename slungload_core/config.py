@@ -1,9 +1,9 @@
 """Configuration: TOML defaults + overlays -> validated, frozen dataclasses.
 
 ``configs/default.toml`` is the single source of truth for default *values*; the section
-dataclasses (companion.config_sections) have no defaults.  The *schema* (type, unit, allowed
+dataclasses (slungload_core.config_sections) have no defaults.  The *schema* (type, unit, allowed
 strings, range) is declared once, in the field metadata of those dataclasses
-(companion.config_spec), and drives all validation -- of files, of programmatic overrides, and
+(slungload_core.config_spec), and drives all validation -- of files, of programmatic overrides, and
 of direct construction (``dataclasses.replace`` re-validates).
 
 Layering (later wins, per key within a section; vectors are replaced whole, tables such as
@@ -17,7 +17,7 @@ expected and what arrived.  Nothing here ever writes a config file.
 Truth vs model (DESIGN.md §9): ``[plant.vehicle]``, ``[plant.load]`` and ``[plant.cable]`` hold
 *overrides* of keys of ``[vehicle]``, ``[load]``, ``[cable]`` for the simulated plant only
 (``companion sim`` and ``sim-bridge run``, through ``sim_bridge.from_config.plant_params``;
-companion.config_plant, which also says why ``vehicle.hover_throttle`` is refused there); the
+slungload_core.config_plant, which also says why ``vehicle.hover_throttle`` is refused there); the
 controller, observer and estimator read the unprefixed sections as their model.  They layer per
 key like every section, and a key they leave out follows the model section (whichever layer set
 it).  ``cfg.plant.vehicle`` / ``cfg.plant.load`` / ``cfg.plant.cable`` are the full, merged
@@ -31,6 +31,7 @@ Units are SI unless the key carries a suffix (``_deg``, ``_hz``).  Vectors are r
 
 import dataclasses
 import difflib
+from importlib import resources
 import math
 import numbers
 import re
@@ -43,13 +44,28 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-CONFIG_DIR: Path = Path(__file__).resolve().parent.parent / "configs"
+from slungload_core.config_spec import (_POS, _NONNEG, _FRAC, _G, _SPEC, _OVERRIDES, ConfigError, Spec, _spec, _num, _vec, _enum, _str, _table, _Invalid, _is_real, _got, _check_number, _coerce, _key, _fmt, _to_plain, _entry_key, _Section, _section, _suggest)  # noqa: F401
+from slungload_core.config_plant import PLANT_SECTIONS, PlantConfig, check_plant_key, check_plant_table, plant_config  # noqa: F401
+from slungload_core.config_sections import (VehicleConfig, LoadConfig, CableConfig, GainsConfig, QuadOnlyConfig, TrajectoryConfig, ImpairmentsConfig, AutopilotConfig, SimConfig, EstimationConfig, PredictionConfig, WorldConfig, _LOOPBACK, _HOSTPORT, BridgeConfig, _URL, LinkSection, MocapSection, MissionSection, SafetySection)  # noqa: F401
+
+
+def _config_dir() -> Path:
+    """The shipped configs: package data ``slungload_core/configs`` in an installed wheel (read
+    through importlib.resources; pyproject.toml maps the repo's top-level ``configs/`` there),
+    the repo's ``configs/`` in a source checkout (tests, ``pip install -e``)."""
+    packaged = resources.files("slungload_core") / "configs"
+    if packaged.is_dir():
+        if not isinstance(packaged, Path):  # a zip import: the loaders below need real files
+            raise ConfigError(f"the shipped configs are not on the file system ({packaged}); "
+                              "install slungload-companion unzipped")
+        return packaged
+    return Path(__file__).resolve().parent.parent / "configs"
+
+
+CONFIG_DIR: Path = _config_dir()
 DEFAULT_CONFIG_PATH: Path = CONFIG_DIR / "default.toml"
 PROFILE_DIR: Path = CONFIG_DIR / "sim"
-
-from companion.config_spec import (_POS, _NONNEG, _FRAC, _G, _SPEC, _OVERRIDES, ConfigError, Spec, _spec, _num, _vec, _enum, _str, _table, _Invalid, _is_real, _got, _check_number, _coerce, _key, _fmt, _to_plain, _entry_key, _Section, _section, _suggest)  # noqa: E402,F401
-from companion.config_plant import PLANT_SECTIONS, PlantConfig, check_plant_key, check_plant_table, plant_config  # noqa: E402,F401
-from companion.config_sections import (VehicleConfig, LoadConfig, CableConfig, GainsConfig, QuadOnlyConfig, TrajectoryConfig, ImpairmentsConfig, AutopilotConfig, SimConfig, EstimationConfig, PredictionConfig, WorldConfig, _LOOPBACK, _HOSTPORT, BridgeConfig, _URL, LinkSection, MocapSection, MissionSection, SafetySection)  # noqa: E402,F401
+TRAJECTORY_DIR: Path = CONFIG_DIR / "trajectory"
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -76,15 +92,27 @@ class Config:
     mission: MissionSection
     safety: SafetySection
     plant_overrides: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
+    sources: Mapping[tuple[str, ...], tuple[str, int]] = field(default_factory=dict, repr=False)
     plant: PlantConfig = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         _check_consistency(self.vehicle, self.load, self.sim, None, self.trajectory)
-        _check_bridge(self.bridge, None)
         plant = plant_config({s: getattr(self, s) for s in PLANT_SECTIONS}, self.plant_overrides)
         _check_plant(plant, None)
         object.__setattr__(self, "plant_overrides", plant.overrides)
         object.__setattr__(self, "plant", plant)
+
+    def source_of(self, section: str, key: str, entry: str | None = None,
+                  also: Sequence[str] = ()) -> str | None:
+        """The file (or ``<overrides>``) of the latest layer that set ``section.key`` (the table
+        entry ``entry`` of it, if given) or any key of ``also`` in the same section; None for a
+        config built directly rather than loaded (``sources`` empty).  For checks made outside
+        the loader, such as the simulator's parameter tables (sim_bridge.config_check)."""
+        cands = [self.sources.get((section, key, entry)) if entry is not None else None]
+        cands = [c for c in cands if c is not None] or [self.sources.get((section, key))]
+        cands += [self.sources.get((section, k)) for k in also]
+        found = [c for c in cands if c is not None]
+        return max(found, key=lambda c: c[1])[0] if found else None
 
     def to_dict(self) -> dict[str, dict[str, object]]:
         """{section: {toml_key: value}}, vectors as lists: for logging the effective config.
@@ -156,45 +184,6 @@ def _layer_of(merged: "_Merged", section: str, key: str) -> tuple[object, str, i
     return entry  # type: ignore[return-value]
 
 
-def _check_bridge(bridge: BridgeConfig, merged: "_Merged | None") -> None:
-    """bridge.params against the personality's parameter table (name, range, integer) and
-    bridge.telemetry_rates against the emulated streams. The tables live with the emulated
-    autopilot (sim_bridge.autopilot), imported only when there is something to check."""
-    if not bridge.params and not bridge.telemetry_rates:
-        return
-
-    def where(key: str, entry: str, also: tuple[str, ...] = ()) -> str | None:
-        if not merged:
-            return None
-        table = merged["bridge"][key][0]
-        cands = [table.sources[entry]] if isinstance(table, _Table) else [merged["bridge"][key][1:]]
-        cands += [merged["bridge"][k][1:] for k in also]
-        return max(cands, key=lambda c: c[1])[0]
-
-    if bridge.params:
-        from sim_bridge.autopilot.core import param_table
-        pers = bridge.personality
-        defs = param_table(pers)
-        for name, value in bridge.params.items():
-            d = defs.get(name)
-            if d is None:
-                raise ConfigError(
-                    f"{where('params', name, ('personality',)) or '<config>'}: bridge.params.{name}: "
-                    f"expected a parameter of the {pers} personality{_suggest(name, list(defs))} "
-                    f"known: {', '.join(defs)}; got {name!r}")
-            if not d.accepts(value):
-                raise ConfigError(_fmt(where("params", name, ("personality",)), "bridge",
-                                       f"params.{name}", d.expected(), repr(value)))
-    if bridge.telemetry_rates:
-        from sim_bridge.autopilot.telemetry import DEFAULT_RATES
-        for name in bridge.telemetry_rates:
-            if name not in DEFAULT_RATES:
-                raise ConfigError(
-                    f"{where('telemetry_rates', name) or '<config>'}: bridge.telemetry_rates.{name}: "
-                    f"expected one of the emulated streams{_suggest(name, list(DEFAULT_RATES))} "
-                    f"{', '.join(DEFAULT_RATES)}; got {name!r}")
-
-
 # --------------------------------------------------------------------------- loading
 def available_profiles() -> list[str]:
     """Names of the simulation profiles in configs/sim/ (sorted)."""
@@ -208,6 +197,21 @@ def profile_path(name: str) -> Path:
         names = available_profiles()
         raise ConfigError(f"unknown profile {name!r}{_suggest(name, names)} available: "
                           f"{', '.join(names) or '(none)'} (in {PROFILE_DIR})")
+    return path
+
+
+def available_trajectories() -> list[str]:
+    """Names of the trajectory presets in configs/trajectory/ (sorted)."""
+    return sorted(p.stem for p in TRAJECTORY_DIR.glob("*.toml"))
+
+
+def trajectory_path(name: str) -> Path:
+    """Path of configs/trajectory/<name>.toml; ConfigError listing the presets if absent."""
+    path = TRAJECTORY_DIR / f"{name}.toml"
+    if not path.is_file():
+        names = available_trajectories()
+        raise ConfigError(f"unknown trajectory {name!r}{_suggest(name, names)} available: "
+                          f"{', '.join(names) or '(none)'} (in {TRAJECTORY_DIR})")
     return path
 
 
@@ -298,13 +302,18 @@ def _build(merged: _Merged) -> Config:
                                        str(exc))) from None
         sections[section] = cls(**kwargs)
     _check_consistency(sections["vehicle"], sections["load"], sections["sim"], merged, sections["trajectory"])
-    _check_bridge(sections["bridge"], merged)
     tables = {name: merged.get(f"plant.{name}", {}) for name in PLANT_SECTIONS}
     plant = plant_config(sections, {n: {k: e[0] for k, e in t.items()} for n, t in tables.items()},
                          sources={n: {k: e[1] for k, e in t.items()} for n, t in tables.items()})
     _check_plant(plant, merged)
     overrides = plant.overrides
-    return Config(**sections, plant_overrides=overrides)
+    sources: dict[tuple[str, ...], tuple[str, int]] = {}
+    for section, table in merged.items():
+        for key, (value, source, layer) in table.items():
+            sources[(section, key)] = (source, layer)
+            if isinstance(value, _Table):
+                sources.update({(section, key, name): src for name, src in value.sources.items()})
+    return Config(**sections, plant_overrides=overrides, sources=MappingProxyType(sources))
 
 
 def load_config(paths: Sequence[Path | str] = (),

@@ -1,7 +1,7 @@
 """The config schema machinery: `Spec` (type, unit, range of one key), the field helpers
 (`_num`, `_vec`, `_enum`, `_str`, `_table`), value coercion with errors that name the key, and
-the `_Section` base of the section dataclasses (companion.config_sections). Used by
-companion.config, which loads and layers the TOML files."""
+the `_Section` base of the section dataclasses (slungload_core.config_sections). Used by
+slungload_core.config, which loads and layers the TOML files."""
 
 import dataclasses
 import difflib

@@ -1,6 +1,6 @@
 """Mocap timing of a real-time `sim-bridge run`, seen by an independent zenoh subscriber.
 
-    python -m sim_bridge.timing [DURATION_S]      # default 60; prints one JSON object
+    python -m slungload_tools.mocap_timing [DURATION_S]      # default 60; prints one JSON object
 
 Starts the bridge (ideal profile, own ports), subscribes to ``mocap/quad/pose`` for DURATION_S,
 and reports the arrival rate, period jitter (|period − 10 ms|: p50, p99, max) and the drift of

@@ -7,14 +7,14 @@ to a-frame coordinates (``v_a = R_a_b @ v_b``); quaternions are Hamilton, scalar
 
 Shapes: hat/vee/quat_to_R/quat_normalize/quat_mul accept batches (leading dims); exp_map,
 log_map, R_to_quat, orthonormalize work on a single rotation.  These are numpy helpers for
-module boundaries; per-step hot loops should use ``companion.geometry.vec3`` on tuples.
+module boundaries; per-step hot loops should use ``slungload_core.geometry.vec3`` on tuples.
 """
 
 import math
 
 import numpy as np
 
-from companion.geometry._validate import as_float_array
+from slungload_core.geometry._validate import as_float_array
 
 _SMALL_ANGLE = 1e-4  # [rad] below it, exp/log use Taylor series (error < 1e-17)
 
