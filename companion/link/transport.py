@@ -9,9 +9,10 @@ decoding them costs ~3 ms of GIL time per second, time a submit() could have to 
 It also sends the 1 Hz HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID,
 MAV_STATE_ACTIVE); over udpin only once a peer is known.
 
-Sending: `send(msg)` packs with pymavlink; `send_setpoint(...)` packs with
-`SetpointPacker` (same seq / signing state) and, over UDP, writes straight to the socket.
-Both hold the send lock and account every byte (`Accounting.out`).
+Sending: `send(msg)` packs and writes with pymavlink's `MAVLink.send`; `send_setpoint(...)`
+has pymavlink pack (and sign) SET_ATTITUDE_TARGET (`pack_setpoint`: the same `MAVLink` object,
+so one seq and one signing timestamp for every frame the link sends) and, over UDP, writes
+straight to the socket. Both hold the send lock and account every byte (`Accounting.out`).
 """
 
 from __future__ import annotations
@@ -27,7 +28,6 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from companion.link.accounting import Accounting
 from companion.link.config import LinkConfig, parse_url
-from companion.link.frame import SetpointPacker
 from companion.link.types import LinkError
 from companion.link.vehicle_state import VehicleState
 
@@ -39,6 +39,22 @@ WANTED = frozenset((0, 1, 22, 32, 33, 77, 147, 148, 245, 253))
 _SIGNING_EPOCH = 1420070400.0        # MAVLink signing time: 10 us units since 2015-01-01
 
 
+def pack_setpoint(mav: mav2.MAVLink, time_boot_ms: int, target: tuple[int, int], type_mask: int,
+                  wx: float, wy: float, wz: float, thrust: float,
+                  q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)) -> bytes:
+    """One SET_ATTITUDE_TARGET frame packed by pymavlink for ``mav`` (MAVLink 2; signed by
+    pymavlink when ``mav.signing.sign_outgoing``, which advances the signing timestamp).
+    Advances ``mav.seq`` and its packet / byte counters as `MAVLink.send` does; the caller
+    writes the bytes. Body rates FRD [rad/s], thrust normalized [0, 1], ``q`` (w, x, y, z)
+    NED<-FRD (used by the vehicle only when type_mask lets it), target (sysid, compid)."""
+    buf = mav.set_attitude_target_encode(time_boot_ms, target[0], target[1], type_mask, q,
+                                         wx, wy, wz, thrust).pack(mav)
+    mav.seq = (mav.seq + 1) % 256
+    mav.total_packets_sent += 1
+    mav.total_bytes_sent += len(buf)
+    return buf
+
+
 class MavlinkTransport:
     """Connection, receiver thread and heartbeat (module docstring)."""
 
@@ -48,7 +64,6 @@ class MavlinkTransport:
         self.lock = threading.Lock()
         self.conn = None
         self.mav = None
-        self.packer: SetpointPacker | None = None
         self._udp = None                           # (socket, is_server) for the fast path
         self._stop = threading.Event()
         self._rx: threading.Thread | None = None
@@ -74,7 +89,6 @@ class MavlinkTransport:
             s.link_id = cfg.source_component & 0xFF
             s.timestamp = int((max(time.time(), _SIGNING_EPOCH) - _SIGNING_EPOCH) * 1e5)
         self.conn, self.mav = conn, mav
-        self.packer = SetpointPacker(mav)
         if isinstance(conn, mavutil.mavudp):
             if not conn.udp_server:                 # resolve once, not per frame
                 h, p = conn.destination_addr
@@ -131,8 +145,7 @@ class MavlinkTransport:
                       q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)) -> int:
         """Pack and write one SET_ATTITUDE_TARGET; returns the frame size [B]."""
         with self.lock:
-            buf = self.packer.pack(time_boot_ms, target[0], target[1], type_mask, wx, wy, wz,
-                                   thrust, q)
+            buf = pack_setpoint(self.mav, time_boot_ms, target, type_mask, wx, wy, wz, thrust, q)
             self._write(buf)
             self.acc.out(now, len(buf))
         return len(buf)
