@@ -155,7 +155,7 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
     duration = tc.duration
     params = plant_params(cfg)
     ref0 = traj.sample(0.0)
-    plant = Plant(params, start_state(cfg, params, ref0.p_ned[0], float(ref0.yaw[0])), integrator=sc.integrator)
+    plant = Plant(params, start_state(cfg, params, ref0.p_ned_derivs[0], float(ref0.yaw_derivs[0])), integrator=sc.integrator)
     ctrl = make_controller(cfg, controller)
     torque = sc.control_law == "torque"
     throttle = thrust_to_throttle(cfg)
@@ -277,8 +277,8 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
             refn = traj.sample(t)
             cols["t"].append(t)
             cols["p_L"].append(ps.p_L_ned)
-            cols["p_L_ref"].append(refn.p_ned[0])
-            cols["a_L_ref"].append(refn.p_ned[2])
+            cols["p_L_ref"].append(refn.p_ned_derivs[0])
+            cols["a_L_ref"].append(refn.p_ned_derivs[2])
             cols["p_Q"].append(ps.p_Q_ned)
             cols["q"].append(ps.q)
             cols["q_d"].append(out.q_d)
@@ -292,7 +292,7 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
             cols["thrust_n"].append(out.thrust_n)
             cols["R_ned_frd"].append(ps.R_ned_frd)
             cols["saturated"].append(bool(plant.saturated))
-            verdict = judge(t, ps, refn.p_ned[0])
+            verdict = judge(t, ps, refn.p_ned_derivs[0])
             if verdict is not None:
                 exit_reason = verdict
                 break

@@ -154,8 +154,8 @@ def truth_metrics(truth: dict, ref_traj, *, t_map_offset: float, track_t0: float
         return {"load_rmse_m": None, "note": "no ground truth inside the track phase"}
     t_rel = t_loc[sel] - track_t0
     refs = [ref_traj.sample(float(t)) for t in t_rel]
-    p_ref = np.array([r.p_ned[0] for r in refs])
-    a_ref = np.array([r.p_ned[2] for r in refs])
+    p_ref = np.array([r.p_ned_derivs[0] for r in refs])
+    a_ref = np.array([r.p_ned_derivs[2] for r in refs])
     p_L = np.column_stack([truth["p_L_n"], truth["p_L_e"], truth["p_L_d"]])[sel]
     p_Q = np.column_stack([truth["p_Q_n"], truth["p_Q_e"], truth["p_Q_d"]])[sel]
     d = p_L - p_Q

@@ -74,18 +74,18 @@ class QuadOnlyController:
         g, ell = m.g, (0.0 if self.ref_is_vehicle else m.cable_length)
         R = tuple(tuple(r) for r in s.R_ned_frd.tolist())
         om = tuple(s.omega_frd.tolist())
-        derivs = ref.p_ned.tolist()
+        derivs = ref.p_ned_derivs.tolist()
         derivs[0] = [derivs[0][0], derivs[0][1], derivs[0][2] - ell]
         x0, v0 = tuple(s.p_Q_ned.tolist()), tuple(s.v_Q_ned.tolist())
         torque = self.law == "torque"
         if self._fn is not None:
-            F0, eQ, b1, b2, r3, wd, wdd, flags = self._fn(derivs, ref.yaw.tolist(), x0, v0, self._int, m_T)
+            F0, eQ, b1, b2, r3, wd, wdd, flags = self._fn(derivs, ref.yaw_derivs.tolist(), x0, v0, self._int, m_T)
             R_d = ((b1[0], b2[0], r3[0]), (b1[1], b2[1], r3[1]), (b1[2], b2[2], r3[2]))
             des = DesiredAttitude(R_d, wd, wdd, flags[0] or flags[1])
         else:
             G = vehicle_graph(jet.vconst_from_derivatives(derivs), x0, v0, self._int, jet.SConst([m_T]),
                               g, self.k_x, self.k_v, self.k_i)
-            des = desired_attitude(G.F, jet.sconst_from_derivatives(ref.yaw.tolist()), k.force_floor,
+            des = desired_attitude(G.F, jet.sconst_from_derivatives(ref.yaw_derivs.tolist()), k.force_floor,
                                    with_rate_derivative=torque)
             F0, eQ = G.F.get(0), G.e_x.get(0)
             G.release()
@@ -105,7 +105,7 @@ class QuadOnlyController:
             if self.i_max > 0.0 and n > self.i_max:
                 acc = [v * self.i_max / n for v in acc]
             self._int = tuple(acc)
-        P0, P1 = ref.p_ned[0].tolist(), ref.p_ned[1].tolist()
+        P0, P1 = ref.p_ned_derivs[0].tolist(), ref.p_ned_derivs[1].tolist()
         pL, vL, q = s.p_L_ned.tolist(), s.v_L_ned.tolist(), s.q.tolist()
         e_x = np.array([pL[0] - P0[0], pL[1] - P0[1], pL[2] - P0[2]])
         e_v = np.array([vL[0] - P1[0], vL[1] - P1[1], vL[2] - P1[2]])

@@ -139,17 +139,17 @@ class SlungLoadController:
             terms = external_terms(m, ext)
         dh = self._delta_hat
 
-        P = ref.p_ned.tolist()
+        P = ref.p_ned_derivs.tolist()
         torque_law = self.law == "torque"
         if self._fn is not None:
             F0, qd0, eq0, ew0, b1, b2, r3, wd, wdd, flags = self._fn(
-                P, ref.yaw.tolist(), x0, v0, q0, wL0, attitude.mat_vec(R, dh), attitude.mat_vec(R, om), *terms)
+                P, ref.yaw_derivs.tolist(), x0, v0, q0, wL0, attitude.mat_vec(R, dh), attitude.mat_vec(R, om), *terms)
             R_d = ((b1[0], b2[0], r3[0]), (b1[1], b2[1], r3[1]), (b1[2], b2[2], r3[2]))
             des = DesiredAttitude(R_d, wd, wdd, flags[1] or flags[2])
             floor_c = flags[0]
         else:
             G = closed_loop_jets(m, k, x0, v0, q0, wL0, R, om, dh, P, terms[:3], terms[3:] or None)
-            des = desired_attitude(G.F, jet.sconst_from_derivatives(ref.yaw.tolist()), k.force_floor,
+            des = desired_attitude(G.F, jet.sconst_from_derivatives(ref.yaw_derivs.tolist()), k.force_floor,
                                    with_rate_derivative=torque_law)
             F0, qd0, eq0, ew0 = G.F.get(0), G.qd.get(0), G.e_q.get(0), G.e_w.get(0)
             floor_c = G.floor_c.engaged

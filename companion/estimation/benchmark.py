@@ -43,12 +43,15 @@ class EstimateTrace:
     q_dot: np.ndarray
 
 
+_STATE_FIELD = {"q": "q_ned", "q_dot": "q_dot_ned"}  # trace column -> EstimatedState field
+
+
 def run_estimator(estimator: StateEstimator, frames: list[MocapFrame]) -> EstimateTrace:
     """Feed ``frames`` in order; stack the outputs."""
     states: list[EstimatedState] = [estimator.update(f) for f in frames]
 
     def stack(name: str) -> np.ndarray:
-        return np.array([getattr(s, name) for s in states])
+        return np.array([getattr(s, _STATE_FIELD.get(name, name)) for s in states])
 
     return EstimateTrace(t=np.array([s.t for s in states]),
                          **{name: stack(name) for name in EstimateTrace.__slots__ if name != "t"})

@@ -100,7 +100,7 @@ class MocapFrame:
 
 
 _VEC3_FIELDS = ("p_L_ned", "v_L_ned", "a_L_ned", "p_Q_ned", "v_Q_ned", "a_Q_ned",
-                "omega_frd", "q", "q_dot", "omega_L")
+                "omega_frd", "q_ned", "q_dot_ned", "omega_L_ned")
 
 
 @dataclass(frozen=True, slots=True)
@@ -113,14 +113,14 @@ class EstimatedState:
         p_Q_ned, v_Q_ned, a_Q_ned: vehicle position, velocity, acceleration.
         R_ned_frd: shape (3, 3), vehicle attitude, ``v_ned = R_ned_frd @ v_frd``.
         omega_frd: vehicle body rate [rad/s], FRD.
-        q: unit cable direction, quad -> load, NED: ``q = (p_L - p_Q)/|p_L - p_Q|``.
-        q_dot: [1/s] cable direction rate, ``Pi_perp_q (v_L - v_Q) / l`` (DESIGN §5).
-        omega_L: [rad/s] cable angular velocity, NED, ``q x q_dot`` (perpendicular to q).
+        q_ned: unit cable direction q, quad -> load, NED: ``q = (p_L - p_Q)/|p_L - p_Q|``.
+        q_dot_ned: [1/s] cable direction rate, ``Pi_perp_q (v_L - v_Q) / l`` (DESIGN §5).
+        omega_L_ned: [rad/s] cable angular velocity, NED, ``q x q_dot`` (perpendicular to q).
         cable_length_measured: ``|p_L - p_Q|`` [m].
         taut: ``|cable_length_measured - l| <= taut_tolerance``.
 
     The estimator returns read-only arrays. Raises ``ValueError`` (expected vs got) on a
-    wrong shape, a non-finite value or a non-unit ``q``.
+    wrong shape, a non-finite value or a non-unit ``q_ned``.
     """
 
     t: float
@@ -132,9 +132,9 @@ class EstimatedState:
     a_Q_ned: np.ndarray
     R_ned_frd: np.ndarray
     omega_frd: np.ndarray
-    q: np.ndarray
-    q_dot: np.ndarray
-    omega_L: np.ndarray
+    q_ned: np.ndarray
+    q_dot_ned: np.ndarray
+    omega_L_ned: np.ndarray
     cable_length_measured: float
     taut: bool
 
@@ -144,9 +144,9 @@ class EstimatedState:
         for name in _VEC3_FIELDS:
             _check_array("EstimatedState", name, getattr(self, name), (3,), ValueError)
         _check_array("EstimatedState", "R_ned_frd", self.R_ned_frd, (3, 3), ValueError)
-        qx, qy, qz = self.q.tolist()
+        qx, qy, qz = self.q_ned.tolist()
         if abs(qx * qx + qy * qy + qz * qz - 1.0) > _UNIT_TOL:
-            raise ValueError(f"EstimatedState.q: expected unit vector, got {self.q.tolist()}")
+            raise ValueError(f"EstimatedState.q_ned: expected unit vector, got {self.q_ned.tolist()}")
         length = self.cable_length_measured
         if not isinstance(length, float) or not math.isfinite(length) or length < 0.0:
             raise ValueError("EstimatedState.cable_length_measured: expected finite float "
@@ -168,8 +168,8 @@ class EstimatedState:
         buf = np.array(values, dtype=float)
         buf.flags.writeable = False
         fields = dict(p_L_ned=buf[0:3], v_L_ned=buf[6:9], a_L_ned=buf[12:15], p_Q_ned=buf[3:6], v_Q_ned=buf[9:12],
-                      a_Q_ned=buf[15:18], R_ned_frd=buf[18:27].reshape(3, 3), omega_frd=buf[27:30], q=buf[30:33],
-                      q_dot=buf[33:36], omega_L=buf[36:39])
+                      a_Q_ned=buf[15:18], R_ned_frd=buf[18:27].reshape(3, 3), omega_frd=buf[27:30], q_ned=buf[30:33],
+                      q_dot_ned=buf[33:36], omega_L_ned=buf[36:39])
         if not ok:
             return cls(t=t, cable_length_measured=cable_length_measured, taut=taut, **fields)  # the errors
         self = object.__new__(cls)

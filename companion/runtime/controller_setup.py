@@ -70,7 +70,7 @@ def thrust_to_throttle(cfg: Config) -> Callable[[float], float]:
 
 
 def estimate_control_state(e) -> ControlState:
-    return ControlState.from_floats(e.t, e.p_L_ned.tolist(), e.v_L_ned.tolist(), e.q.tolist(), e.omega_L.tolist(),
+    return ControlState.from_floats(e.t, e.p_L_ned.tolist(), e.v_L_ned.tolist(), e.q_ned.tolist(), e.omega_L_ned.tolist(),
                                     e.R_ned_frd.tolist(), e.omega_frd.tolist(), e.p_Q_ned.tolist(), e.v_Q_ned.tolist())
 
 

@@ -195,7 +195,7 @@ class ExitJudging:
                     found = crashed(f"{name} touched the ground", t)
                     break
         if ph in LOAD_REF_PHASES and self._load_plan.traj is not None:
-            ref = self._load_plan.traj.sample(float(est.t)).p_ned[0].tolist()
+            ref = self._load_plan.traj.sample(float(est.t)).p_ned_derivs[0].tolist()
             p = est.p_L_ned.tolist()
             div = self._err_watch.update(t, math.dist(p, ref))
             found = found or div

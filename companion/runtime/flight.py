@@ -370,7 +370,7 @@ class Flight:
         delta_ned = self.model.m_T * self.cfg.quad_only.k_i * I
         self.slung.reset(R.T @ delta_ned)
         quat = R_to_quat(R)
-        self.observer.reset(e.t, e.p_L_ned, e.v_L_ned, e.q, e.omega_L, quat, e.omega_frd, self._last_thrust)
+        self.observer.reset(e.t, e.p_L_ned, e.v_L_ned, e.q_ned, e.omega_L_ned, quat, e.omega_frd, self._last_thrust)
         self.observer_on = True
         if self.load_ff is not None:
             self.load_ff.restart()
@@ -420,7 +420,7 @@ class Flight:
         the companion cannot close the attitude loop; the autopilot's own estimator can)."""
         e = self.est
         if dem.ref_load is not None:
-            yaw = float(dem.ref_load.sample(t).yaw[0])
+            yaw = float(dem.ref_load.sample(t).yaw_derivs[0])
         else:
             yaw = 0.0 if e is None else math.atan2(float(e.R_ned_frd[1, 0]), float(e.R_ned_frd[0, 0]))
         q = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))

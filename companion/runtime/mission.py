@@ -341,7 +341,7 @@ class FlightDirector(LandingPhases, OutagePhases, ExitJudging):
                 p = as_xyz(est.p_L_ned)
                 if nxt == "goto_start":
                     r0 = self.traj.sample(0.0)
-                    self._plan(self._load_plan, t, p, as_xyz(r0.p_ned[0]), c.move_speed, yaw1=float(r0.yaw[0]))
+                    self._plan(self._load_plan, t, p, as_xyz(r0.p_ned_derivs[0]), c.move_speed, yaw1=float(r0.yaw_derivs[0]))
                 else:
                     self._plan_land(t, p)
                 return self._slung(t)
@@ -352,17 +352,17 @@ class FlightDirector(LandingPhases, OutagePhases, ExitJudging):
                 self._enter(t, "track")
                 self.track_t0 = t
                 # the segment ended on the start heading mod 2π; continue on the trajectory's own
-                self._yaw_ref = float(self.traj.sample(0.0).yaw[0])
+                self._yaw_ref = float(self.traj.sample(0.0).yaw_derivs[0])
                 self._load_plan = Plan(Shifted(self.traj, t), t + self.traj.duration)
                 self.event(t, "track_start", f"{getattr(self.traj, 'kind', '')} for {self.traj.duration:.1f} s")
             return self._slung(t)
         if ph == "track":
             if t >= self._load_plan.t_end:
                 self.track_t1 = t
-                self._yaw_ref = float(self._load_plan.traj.sample(t).yaw[0])
+                self._yaw_ref = float(self._load_plan.traj.sample(t).yaw_derivs[0])
                 self.event(t, "track_end", "")
                 self._enter(t, "goto_land")
-                self._plan_land(t, as_xyz(self._load_plan.traj.sample(t).p_ned[0]))
+                self._plan_land(t, as_xyz(self._load_plan.traj.sample(t).p_ned_derivs[0]))
             return self._slung(t)
         d = self._landing_step(ph, t, est, vehicle, dt)
         if d is None:

@@ -25,7 +25,7 @@ class LandingPhases:
         if ph == "goto_land":
             if t >= self._load_plan.t_end:
                 self._enter(t, "lower")
-                p = as_xyz(self._load_plan.traj.sample(t).p_ned[0])
+                p = as_xyz(self._load_plan.traj.sample(t).p_ned_derivs[0])
                 self._plan(self._load_plan, t, p, (p[0], p[1], self.ground_L_z + 0.03), 0.5 * c.climb_speed)
             elif t > self._load_plan.t_end + c.phase_timeout_s:
                 self._autoland(t, "landing approach timed out")

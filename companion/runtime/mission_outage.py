@@ -198,7 +198,7 @@ class OutagePhases:
         back = self._before_lost
         state = load_now() if load_now is not None else None
         if state is None:
-            state = (est.p_L_ned, est.v_L_ned, est.q, est.omega_L)
+            state = (est.p_L_ned, est.v_L_ned, est.q_ned, est.omega_L_ned)
         p, v, q, w = (as_xyz(x) for x in state)
         base = self._load_plan.traj
         rj = Rejoin.from_load(base, t, p, v, q, w, self.cfg.rejoin_s, g=self.m.g)

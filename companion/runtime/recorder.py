@@ -39,13 +39,13 @@ class FlightRecorder:
         if est is not None:
             f.write("/state", t, {
                 "t": t, "phase": dem.phase, "p_L_ned": est.p_L_ned.tolist(), "v_L_ned": est.v_L_ned.tolist(),
-                "p_Q_ned": est.p_Q_ned.tolist(), "v_Q_ned": est.v_Q_ned.tolist(), "q": est.q.tolist(),
-                "omega_L": est.omega_L.tolist(), "quat_ned_frd": R_to_quat(est.R_ned_frd).tolist(),
+                "p_Q_ned": est.p_Q_ned.tolist(), "v_Q_ned": est.v_Q_ned.tolist(), "q": est.q_ned.tolist(),
+                "omega_L": est.omega_L_ned.tolist(), "quat_ned_frd": R_to_quat(est.R_ned_frd).tolist(),
                 "omega_frd": est.omega_frd.tolist()})
         if dem.ref_load is not None:
             r = dem.ref_load.sample(t)
-            f.write("/reference", t, {"t": t, "p_L_ref_ned": r.p_ned[0].tolist(), "v_L_ref_ned": r.p_ned[1].tolist(),
-                                      "a_L_ref_ned": r.p_ned[2].tolist(), "yaw_ref": float(r.yaw[0])})
+            f.write("/reference", t, {"t": t, "p_L_ref_ned": r.p_ned_derivs[0].tolist(), "v_L_ref_ned": r.p_ned_derivs[1].tolist(),
+                                      "a_L_ref_ned": r.p_ned_derivs[2].tolist(), "yaw_ref": float(r.yaw_derivs[0])})
         if out is not None:
             x = out.extra
             f.write("/control", t, {

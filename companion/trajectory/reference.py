@@ -22,21 +22,21 @@ class RefJet:
     """Load reference and heading, with time derivatives 0..6, at one time.
 
     t:     [s] the time that was sampled (as passed to ``Trajectory.sample``).
-    p_ned: shape (7, 3); row k = k-th time derivative of the load reference position
+    p_ned_derivs: shape (7, 3); row k = k-th time derivative of the load reference position
            [m/s^k], NED.
-    yaw:   shape (7,); row k = k-th time derivative of the heading psi [rad/s^k]; the heading
+    yaw_derivs: shape (7,); row k = k-th time derivative of the heading psi [rad/s^k]; the heading
            direction is ``r1 = (cos psi, sin psi, 0)`` in NED (psi from North toward East).
            psi is continuous in time, not wrapped to (-pi, pi].
     """
 
     t: float
-    p_ned: np.ndarray
-    yaw: np.ndarray
+    p_ned_derivs: np.ndarray
+    yaw_derivs: np.ndarray
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.t):
             raise ValueError(f"t: expected a finite time [s], got {self.t!r}")
-        for name, shape in (("p_ned", (JET_ORDER + 1, 3)), ("yaw", (JET_ORDER + 1,))):
+        for name, shape in (("p_ned_derivs", (JET_ORDER + 1, 3)), ("yaw_derivs", (JET_ORDER + 1,))):
             value = getattr(self, name)
             if not isinstance(value, np.ndarray) or value.dtype != np.float64:
                 value = np.asarray(value, dtype=np.float64)
@@ -49,7 +49,7 @@ class RefJet:
 
     @classmethod
     def from_rows(cls, t: float, p_flat: list[float], yaw: list[float]) -> RefJet:
-        """A sample from plain floats, ``p_flat`` the 21 entries of p_ned row by row: read-only
+        """A sample from plain floats, ``p_flat`` the 21 entries of p_ned_derivs row by row: read-only
         arrays, the same checks in pure Python (the trajectories' hot path, 100 Hz and more)."""
         if len(p_flat) != 3 * (JET_ORDER + 1) or len(yaw) != JET_ORDER + 1 or not (
                 math.isfinite(t) and math.isfinite(sum(p_flat)) and math.isfinite(sum(yaw))):
@@ -62,15 +62,15 @@ class RefJet:
         """The same jet labelled with another time (a trajectory shifted on the clock)."""
         if not math.isfinite(t):
             raise ValueError(f"t: expected a finite time [s], got {t!r}")
-        return RefJet._checked(t, self.p_ned, self.yaw)
+        return RefJet._checked(t, self.p_ned_derivs, self.yaw_derivs)
 
     @classmethod
-    def _checked(cls, t: float, p_ned: np.ndarray, yaw: np.ndarray) -> RefJet:
+    def _checked(cls, t: float, p_ned_derivs: np.ndarray, yaw: np.ndarray) -> RefJet:
         """Without __post_init__: for arrays that were already checked."""
         self = object.__new__(cls)
         object.__setattr__(self, "t", t)
-        object.__setattr__(self, "p_ned", p_ned)
-        object.__setattr__(self, "yaw", yaw)
+        object.__setattr__(self, "p_ned_derivs", p_ned_derivs)
+        object.__setattr__(self, "yaw_derivs", yaw)
         return self
 
 

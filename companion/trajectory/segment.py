@@ -154,7 +154,7 @@ class Rejoin:
         if not (math.isfinite(duration) and duration > 0.0):
             raise ValueError(f"rejoin duration: expected > 0 s, got {duration!r}")
         self.base, self.t0, self.T = base, float(t0), float(duration)
-        r = base.sample(self.t0).p_ned
+        r = base.sample(self.t0).p_ned_derivs
         e = []
         for k, (name, x) in enumerate((("p0", p0), ("v0", v0), ("a0", a0), ("j0", j0))):
             if x is None:
@@ -186,7 +186,7 @@ class Rejoin:
         Measured (SITL circle, 0.5 s blackout): matching the jerk too, its τ³ term swung the
         reference's acceleration 2 m/s² off the circle's within the blend after a flight whose
         cable was already swinging, and the vehicle tilted past 45°."""
-        r = base.sample(float(t0)).p_ned
+        r = base.sample(float(t0)).p_ned_derivs
         d = r[2] - np.array([0.0, 0.0, g])
         n = float(np.linalg.norm(d))
         q = np.asarray(q, float)
@@ -233,7 +233,7 @@ class Rejoin:
         w = [1.0 - sj[0]] + [-sj[j] * inv ** j for j in range(1, 7)]
         e0, e1, e2, e3 = self.e
         tau2, tau3 = 0.5 * tau * tau, tau * tau * tau / 6.0
-        p = ref.p_ned.tolist()
+        p = ref.p_ned_derivs.tolist()
         for i in range(3):
             ed = (e0[i] + e1[i] * tau + e2[i] * tau2 + e3[i] * tau3,  # e and its derivatives
                   e1[i] + e2[i] * tau + e3[i] * tau2, e2[i] + e3[i] * tau, e3[i])
@@ -242,7 +242,7 @@ class Rejoin:
                 for j in range(max(0, k - 3), k + 1):  # C(k, j) w^(j) e^(k−j), e^(m) = 0 for m > 3
                     acc += _BINOM[k][j] * w[j] * ed[k - j]
                 p[k][i] += acc
-        return RefJet(t, np.array(p), ref.yaw)
+        return RefJet(t, np.array(p), ref.yaw_derivs)
 
 
 _BINOM = tuple(tuple(math.comb(k, j) for j in range(7)) for k in range(7))

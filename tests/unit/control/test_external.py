@@ -115,7 +115,7 @@ def test_that_the_vehicle_drag_coefficient_adapts_only_with_a_drag_model_and_sta
     gains = SlungLoadGains(**{**{f: getattr(GAINS, f) for f in GAINS.__slots__}, "g_c": 5.0, "c_max": 0.05})
     s = ControlState(0.0, np.array([0.3, 0.0, -1.0]), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]),
                      np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3))
-    ref = SimpleNamespace(p_ned=np.array([(0.0, 0.0, -1.0)] + [(0.0, 0.0, 0.0)] * 6), yaw=np.zeros(7))
+    ref = SimpleNamespace(p_ned_derivs=np.array([(0.0, 0.0, -1.0)] + [(0.0, 0.0, 0.0)] * 6), yaw_derivs=np.zeros(7))
     ctrl = SlungLoadController(MODEL, gains, drag_model=True)
     for _ in range(200):
         ctrl.update(s, ref, 0.01, None, DragModel(0.0, 0.0, (0.0, 0.0, 0.0)))
@@ -158,7 +158,7 @@ def test_that_the_compiled_saturated_law_equals_the_interpreted_one():
         x, v, q, wL, R = _case(rng)
         s = ControlState(0.0, np.array(x), np.array(v), np.array(q), np.array(wL), np.array(R), np.zeros(3),
                          np.zeros(3), np.zeros(3))
-        ref = SimpleNamespace(p_ned=np.array(lissajous_derivs(rng.uniform(0, 20))), yaw=np.zeros(7))
+        ref = SimpleNamespace(p_ned_derivs=np.array(lissajous_derivs(rng.uniform(0, 20))), yaw_derivs=np.zeros(7))
         a, b = fast.update(s, ref, 0.01), slow.update(s, ref, 0.01)
         np.testing.assert_allclose(a.F_ned, b.F_ned, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(a.omega_d_frd, b.omega_d_frd, rtol=1e-10, atol=1e-10)

@@ -40,7 +40,7 @@ def ref_at(x_L_d, yaw: float = 0.0, a_d=(0.0, 0.0, 0.0)) -> SimpleNamespace:
     P[0], P[2] = x_L_d, a_d
     Y = np.zeros(7)
     Y[0] = yaw
-    return SimpleNamespace(p_ned=P, yaw=Y)
+    return SimpleNamespace(p_ned_derivs=P, yaw_derivs=Y)
 
 
 def state(p_Q, v_Q=(0.0, 0.0, 0.0), R=np.eye(3), omega=(0.0, 0.0, 0.0), p_L=None, v_L=(0.0, 0.0, 0.0),
@@ -162,7 +162,7 @@ def reference_derivs(t: float):
 
 
 def ref_t(t: float) -> SimpleNamespace:
-    return SimpleNamespace(p_ned=reference_derivs(t), yaw=np.array([0.4 + 0.3 * t, 0.3, 0, 0, 0, 0, 0.0]))
+    return SimpleNamespace(p_ned_derivs=reference_derivs(t), yaw_derivs=np.array([0.4 + 0.3 * t, 0.3, 0, 0, 0, 0, 0.0]))
 
 
 def model_rhs(t, y):

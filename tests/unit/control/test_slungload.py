@@ -165,7 +165,7 @@ def test_that_hover_with_hanging_load_needs_thrust_mT_g_and_zero_rates(law, yaw)
     c = SlungLoadController(MODEL, GAINS, law=law)
     P = np.zeros((7, 3))
     P[0] = [0.3, -0.2, -1.0]
-    ref = SimpleNamespace(p_ned=P, yaw=np.array([yaw, 0, 0, 0, 0, 0, 0.0]))
+    ref = SimpleNamespace(p_ned_derivs=P, yaw_derivs=np.array([yaw, 0, 0, 0, 0, 0, 0.0]))
     out = c.update(hover_state(yaw), ref, 0.01)
     assert out.thrust_n == pytest.approx(MODEL.m_T * MODEL.g, rel=1e-12)
     assert np.allclose(out.omega_cmd_frd, 0.0, atol=1e-9)
@@ -180,7 +180,7 @@ def test_that_a_tiny_desired_force_engages_the_floor_instead_of_dividing_by_zero
     P = np.zeros((7, 3))
     P[0] = [0.3, -0.2, -1.0]
     P[2] = [0, 0, MODEL.g]  # reference in free fall: F_c = 0
-    ref = SimpleNamespace(p_ned=P, yaw=np.zeros(7))
+    ref = SimpleNamespace(p_ned_derivs=P, yaw_derivs=np.zeros(7))
     out = c.update(hover_state(), ref, 0.01)
     assert out.force_floor_active
     assert np.all(np.isfinite(out.omega_cmd_frd)) and math.isfinite(out.thrust_n)
@@ -192,7 +192,7 @@ def test_that_the_disturbance_estimate_is_bounded_by_delta_max():
     c = SlungLoadController(MODEL, gains)
     P = np.zeros((7, 3))
     P[0] = [0.0, 0.0, -1.0]
-    ref = SimpleNamespace(p_ned=P, yaw=np.zeros(7))
+    ref = SimpleNamespace(p_ned_derivs=P, yaw_derivs=np.zeros(7))
     for _ in range(50):
         out = c.update(hover_state(), ref, 0.01)
     assert np.linalg.norm(out.delta_hat_frd) == pytest.approx(0.1, rel=1e-12)

@@ -81,10 +81,10 @@ def test_that_omega_L_is_perpendicular_to_q_and_reproduces_q_dot(stream, vf):
     est = StateEstimator(cable_length=L, vel_filter=vf)
     for f in frames[:500]:
         s = est.update(f)
-        scale = max(1.0, float(np.linalg.norm(s.omega_L)))
-        assert abs(float(s.omega_L @ s.q)) < 1e-14 * scale
-        assert abs(float(s.q_dot @ s.q)) < 1e-14 * scale
-        np.testing.assert_allclose(np.cross(s.omega_L, s.q), s.q_dot, atol=1e-14 * scale)
+        scale = max(1.0, float(np.linalg.norm(s.omega_L_ned)))
+        assert abs(float(s.omega_L_ned @ s.q_ned)) < 1e-14 * scale
+        assert abs(float(s.q_dot_ned @ s.q_ned)) < 1e-14 * scale
+        np.testing.assert_allclose(np.cross(s.omega_L_ned, s.q_ned), s.q_dot_ned, atol=1e-14 * scale)
         assert s.cable_length_measured == pytest.approx(
             float(np.linalg.norm(s.p_L_ned - s.p_Q_ned)), rel=1e-15)
 
@@ -105,7 +105,7 @@ def test_that_taut_flag_requires_the_distance_within_tolerance_of_l(vf, dist, ta
         s = est.update(make_frame(0.01 * k, sep=dist * direction))
     assert s.taut is taut
     assert s.cable_length_measured == pytest.approx(dist, abs=1e-9)
-    np.testing.assert_allclose(s.q, direction, atol=1e-9)
+    np.testing.assert_allclose(s.q_ned, direction, atol=1e-9)
 
 
 @pytest.mark.parametrize("vf", ["lowpass", "kalman"])
@@ -129,7 +129,7 @@ def test_that_first_frame_returns_measurement_and_zero_rates():
     s = est.update(make_frame(3.0, quat=(0.0, 0.0, 0.0, -1.0)))
     assert s.t == 3.0 and est.samples_seen == 1
     np.testing.assert_allclose(s.p_Q_ned, [0.0, 0.0, -2.0])
-    for name in ("v_L_ned", "a_L_ned", "v_Q_ned", "a_Q_ned", "omega_frd", "q_dot", "omega_L"):
+    for name in ("v_L_ned", "a_L_ned", "v_Q_ned", "a_Q_ned", "omega_frd", "q_dot_ned", "omega_L_ned"):
         assert getattr(s, name).tolist() == [0.0, 0.0, 0.0]
     np.testing.assert_allclose(s.R_ned_frd, np.diag([-1.0, -1.0, 1.0]), atol=1e-15)
 
@@ -145,7 +145,7 @@ def test_that_lowpass_passes_the_measured_attitude_through_for_either_sign(strea
 
 def test_that_outputs_are_read_only(stream):
     s = StateEstimator(cable_length=L).update(stream[0][0])
-    for name in ("p_L_ned", "v_Q_ned", "R_ned_frd", "q"):
+    for name in ("p_L_ned", "v_Q_ned", "R_ned_frd", "q_ned"):
         with pytest.raises(ValueError, match="read-only"):
             getattr(s, name)[0] = 1.0
 
@@ -184,7 +184,7 @@ def test_that_bad_samples_raise_and_leave_the_state_untouched(stream, vf, kind):
             with pytest.raises(BadSampleError, match=match):
                 dirty.update(make_bad(f.t_capture))
     assert dirty.samples_seen == clean.samples_seen == len(frames)
-    for name in ("p_L_ned", "v_L_ned", "a_Q_ned", "R_ned_frd", "omega_frd", "omega_L"):
+    for name in ("p_L_ned", "v_L_ned", "a_Q_ned", "R_ned_frd", "omega_frd", "omega_L_ned"):
         np.testing.assert_array_equal(getattr(got, name), getattr(expected, name))
 
 

@@ -21,8 +21,8 @@ def frame(**overrides) -> MocapFrame:
 def state_kwargs() -> dict:
     z = np.zeros(3)
     return dict(t=1.0, p_L_ned=z, v_L_ned=z, a_L_ned=z, p_Q_ned=z, v_Q_ned=z, a_Q_ned=z,
-                R_ned_frd=np.eye(3), omega_frd=z, q=np.array([0.0, 0.0, 1.0]), q_dot=z,
-                omega_L=z, cable_length_measured=1.0, taut=True)
+                R_ned_frd=np.eye(3), omega_frd=z, q_ned=np.array([0.0, 0.0, 1.0]), q_dot_ned=z,
+                omega_L_ned=z, cable_length_measured=1.0, taut=True)
 
 
 def test_that_bad_sample_error_is_a_value_error():
@@ -82,7 +82,7 @@ def test_that_frame_accepts_huge_but_finite_values():
 
 def test_that_state_accepts_a_valid_state():
     s = EstimatedState(**state_kwargs())
-    assert s.taut is True and s.q.tolist() == [0.0, 0.0, 1.0]
+    assert s.taut is True and s.q_ned.tolist() == [0.0, 0.0, 1.0]
 
 
 @pytest.mark.parametrize("name,value,match", [
@@ -90,7 +90,7 @@ def test_that_state_accepts_a_valid_state():
     ("R_ned_frd", np.eye(4), r"EstimatedState.R_ned_frd: expected shape \(3, 3\), got \(4, 4\)"),
     ("omega_frd", np.array([0.0, math.nan, 0.0]), "omega_frd: expected finite"),
     ("a_Q_ned", [0.0, 0.0, 0.0], "a_Q_ned: expected numpy array"),
-    ("q", np.array([0.0, 0.0, 1.1]), "q: expected unit vector"),
+    ("q_ned", np.array([0.0, 0.0, 1.1]), "q_ned: expected unit vector"),
     ("t", math.inf, "t: expected finite"),
     ("cable_length_measured", -1.0, "cable_length_measured"),
     ("taut", 1, "taut: expected bool"),
@@ -110,16 +110,16 @@ def test_that_from_floats_lays_the_fields_out_in_the_estimators_order():
     assert s.p_L_ned.tolist() == [0.0, 1.0, 2.0] and s.p_Q_ned.tolist() == [3.0, 4.0, 5.0]
     assert s.v_L_ned.tolist() == [6.0, 7.0, 8.0] and s.a_Q_ned.tolist() == [15.0, 16.0, 17.0]
     assert s.R_ned_frd.tolist() == [[18.0, 19.0, 20.0], [21.0, 22.0, 23.0], [24.0, 25.0, 26.0]]
-    assert s.omega_frd.tolist() == [27.0, 28.0, 29.0] and s.q.tolist() == [0.0, 0.6, 0.8]
+    assert s.omega_frd.tolist() == [27.0, 28.0, 29.0] and s.q_ned.tolist() == [0.0, 0.6, 0.8]
     assert s.t == 2.0 and s.taut is True and s.cable_length_measured == 1.0
     with pytest.raises(ValueError):
-        s.q[0] = 1.0  # read-only, as from the constructor's estimator path
+        s.q_ned[0] = 1.0  # read-only, as from the constructor's estimator path
 
 
 @pytest.mark.parametrize("index,value,match", [
     (27, math.nan, "omega_frd: expected finite"),
     (4, math.inf, "p_Q_ned: expected finite"),
-    (32, 0.9, "q: expected unit vector"),
+    (32, 0.9, "q_ned: expected unit vector"),
 ])
 def test_that_from_floats_rejects_what_the_constructor_rejects(index, value, match):
     values = list(FLOATS)

@@ -70,7 +70,7 @@ def test_ground_start_streams_before_the_mode_switch_then_offboard_then_arm():
     assert first_ok >= MissionConfig().stream_before_s
     dem = r.step(ground(r.t))
     assert dem.mode == "vehicle" and dem.mass_ff == pytest.approx(MODEL.m_Q, abs=1e-12)
-    climb_to = dem.ref_vehicle.sample(1e3).p_ned[0]
+    climb_to = dem.ref_vehicle.sample(1e3).p_ned_derivs[0]
     assert climb_to[2] == pytest.approx(0.0 - 0.5 - 0.15)  # ℓ + lift above the load's ground
 
 
@@ -152,7 +152,7 @@ def test_mocap_back_within_a_second_brakes_vehicle_only_then_lands():
         dem = r.step(hanging(r.t))
     assert r.d.phase == "brake" and dem.mode == "vehicle" and dem.seed == "vehicle"
     ref = dem.ref_vehicle.sample(r.t)
-    np.testing.assert_allclose(ref.p_ned[0], hanging(r.t).p_Q_ned)  # picks the vehicle up where it is
+    np.testing.assert_allclose(ref.p_ned_derivs[0], hanging(r.t).p_Q_ned)  # picks the vehicle up where it is
     assert dem.mass_ff == pytest.approx(MODEL.m_T)
     r.until("lower_vehicle", lambda t: hanging(t))
     assert r.t - min(t for t, k, _ in r.d.events if k == "mocap_back") >= MissionConfig().recover_settle_s - 1e-9
@@ -214,10 +214,10 @@ def test_heading_never_steps_between_phases():
     yaws, last = [], None
     r.to_track()
     while r.d.phase in ("track", "goto_land"):  # the load where its reference is (no exit rule fires)
-        p_L = r.d._load_plan.traj.sample(r.t).p_ned[0]
+        p_L = r.d._load_plan.traj.sample(r.t).p_ned_derivs[0]
         dem = r.step(state(r.t, p_L - np.array([0.0, 0.0, 0.5]), p_L))
         if dem.ref_load is not None:
-            y = float(dem.ref_load.sample(r.t).yaw[0])
+            y = float(dem.ref_load.sample(r.t).yaw_derivs[0])
             if last is not None:
                 yaws.append(abs(y - last))
             last = y

@@ -15,7 +15,7 @@ from tests.unit.runtime.test_mission import DT, MODEL, OFF, ON, Run, hanging, st
 
 
 def ref_now(r) -> np.ndarray:
-    return r.d._load_plan.traj.sample(r.t).p_ned[0]
+    return r.d._load_plan.traj.sample(r.t).p_ned_derivs[0]
 
 
 def at_ref(r, offset=(0.0, 0.0, 0.0), R=None):
@@ -89,7 +89,7 @@ def test_that_leaving_the_geofence_in_track_is_a_crash_and_lands():
     assert r.d.verdict.endswith(f"m NED at t={t_out:.2f} s")
     # vehicle-only brake from where the vehicle is (the landing path after a mocap outage)
     assert r.d.phase == "brake" and dem.mode == "vehicle" and dem.seed == "vehicle"
-    np.testing.assert_allclose(dem.ref_vehicle.sample(t_out).p_ned[0], now.p_Q_ned)
+    np.testing.assert_allclose(dem.ref_vehicle.sample(t_out).p_ned_derivs[0], now.p_Q_ned)
     assert dem.mass_ff == pytest.approx(MODEL.m_T)
     assert "autoland" not in r.actions
     brake_and_land(r)

@@ -24,7 +24,7 @@ def circle_run(**kw) -> Run:
 
 def on_ref(r: Run, age=0.005, pose_age=None, off=(0.0, 0.0, 0.0), load=None):
     """One step with the load at its reference (+ ``off``), the frame ``age`` old."""
-    p_L = r.d._load_plan.traj.sample(r.t).p_ned[0] + np.asarray(off)
+    p_L = r.d._load_plan.traj.sample(r.t).p_ned_derivs[0] + np.asarray(off)
     est = state(r.t - age, p_L - np.array([0.0, 0.0, 0.5]), p_L)
     dem = r.d.step(r.t, est, ON, age, pose_age_s=pose_age, load_now=load)
     r.t = round(r.t + DT, 9)
@@ -33,7 +33,7 @@ def on_ref(r: Run, age=0.005, pose_age=None, off=(0.0, 0.0, 0.0), load=None):
 
 def lost(r: Run, t_last: float, pose_age=None):
     """One step without a new frame since ``t_last`` (the last frame's capture time)."""
-    p_L = r.d._load_plan.traj.sample(t_last).p_ned[0]
+    p_L = r.d._load_plan.traj.sample(t_last).p_ned_derivs[0]
     est = state(t_last, p_L - np.array([0.0, 0.0, 0.5]), p_L)
     age = r.t - t_last
     dem = r.d.step(r.t, est, ON, age, pose_age_s=pose_age if pose_age is not None else age)
@@ -63,7 +63,7 @@ def test_a_short_blackout_in_the_track_coasts_on_the_running_reference_then_rejo
     # frames back: still the coasted law while the observer re-acquires (mission.reacquire_s)
     t_back = r.t
     load_state = []
-    ref = base.sample(t_back + 0.08).p_ned
+    ref = base.sample(t_back + 0.08).p_ned_derivs
     p_act = ref[0] + [0.02, -0.01, 0.0]
     v_act = ref[1] + [0.05, 0.0, 0.0]
     u = ref[2] - G
@@ -79,7 +79,7 @@ def test_a_short_blackout_in_the_track_coasts_on_the_running_reference_then_rejo
     assert r.d.phase == "track" and dem.mode == "slungload" and len(load_state) == 1
     rj = dem.ref_load
     assert isinstance(rj, Rejoin) and rj.base is base and rj.T == MissionConfig().rejoin_s  # small offsets
-    jet = rj.sample(r.t - DT).p_ned  # the re-join's start: the load's state
+    jet = rj.sample(r.t - DT).p_ned_derivs  # the re-join's start: the load's state
     np.testing.assert_allclose(jet[0], p_act, atol=1e-12)
     np.testing.assert_allclose(jet[1], v_act, atol=1e-12)
     u = jet[2] - G
@@ -181,8 +181,8 @@ def test_without_the_observer_the_rejoin_starts_from_the_estimate_and_the_missio
         lost(r, t_last)
     while r.d.phase != "track":
         dem = on_ref(r, off=(0.03, 0.0, 0.0))  # the load 3 cm off where the reference ran
-    np.testing.assert_allclose(dem.ref_load.sample(r.t - DT).p_ned[0],
-                               dem.ref_load.base.sample(r.t - DT).p_ned[0] + [0.03, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(dem.ref_load.sample(r.t - DT).p_ned_derivs[0],
+                               dem.ref_load.base.sample(r.t - DT).p_ned_derivs[0] + [0.03, 0.0, 0.0], atol=1e-9)
     t2 = r.t - DT
     while r.d.phase != "coast":
         lost(r, t2)

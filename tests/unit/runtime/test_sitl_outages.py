@@ -24,7 +24,7 @@ def truth_on(traj, err, t_end=30.0, dt=0.01):
     """A truth log whose load is ``err(t)`` [m, north] off the trajectory (track time = bridge time
     − TRACK_T0), the vehicle hanging 0.5 m above it."""
     t = np.arange(TRACK_T0, TRACK_T0 + t_end, dt)
-    p = np.array([traj.sample(x - TRACK_T0).p_ned[0] for x in t])
+    p = np.array([traj.sample(x - TRACK_T0).p_ned_derivs[0] for x in t])
     p[:, 0] += [err(x - TRACK_T0) for x in t]
     tr = {"t": t, "p_L_n": p[:, 0], "p_L_e": p[:, 1], "p_L_d": p[:, 2],
           "p_Q_n": p[:, 0], "p_Q_e": p[:, 1], "p_Q_d": p[:, 2] - 0.5}

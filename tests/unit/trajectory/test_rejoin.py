@@ -23,7 +23,7 @@ def circle():
 
 
 def jet(traj, t):
-    return traj.sample(t).p_ned
+    return traj.sample(t).p_ned_derivs
 
 
 def test_sigma_jet_matches_the_warp_table_and_its_own_differences():
@@ -76,7 +76,7 @@ def test_rejoin_without_acceleration_and_jerk_keeps_the_bases():
     np.testing.assert_allclose(r[1], b[1] - 0.1, atol=1e-12)
     np.testing.assert_allclose(r[2:], b[2:], atol=1e-12)
     assert rj.t_end == T0 + 1.5 and rj.duration == base.duration and rj.kind == "circle"
-    np.testing.assert_array_equal(rj.sample(T0 + 0.4).yaw, base.sample(T0 + 0.4).yaw)  # the heading kept running
+    np.testing.assert_array_equal(rj.sample(T0 + 0.4).yaw_derivs, base.sample(T0 + 0.4).yaw_derivs)  # the heading kept running
 
 
 def cable_near(base, t, tilt):

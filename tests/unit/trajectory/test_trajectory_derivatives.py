@@ -20,7 +20,7 @@ TIMES = (0.0, 0.45, 1.5, 2.6, BLEND, 9.0, 13.7, DURATION - BLEND, 18.2, 19.6, DU
 def _matrix(traj, t: float) -> np.ndarray:
     """Jet as a (7, 4) array: columns N, E, D, psi; row k = k-th time derivative."""
     ref = traj.sample(t)
-    return np.column_stack([ref.p_ned, ref.yaw])
+    return np.column_stack([ref.p_ned_derivs, ref.yaw_derivs])
 
 
 def _five_point(traj, t: float, h: float) -> np.ndarray:

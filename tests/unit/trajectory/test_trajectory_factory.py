@@ -98,14 +98,14 @@ def test_that_integer_arguments_are_accepted():
     traj = make_trajectory("circle", radius=1, omega=2, altitude=1, heading=90,
                            duration=20, blend_time=2)
     ref = traj.sample(5.0)
-    assert ref.yaw[0] == pytest.approx(math.pi / 2, abs=1e-15)
+    assert ref.yaw_derivs[0] == pytest.approx(math.pi / 2, abs=1e-15)
     assert traj.duration == 20.0 and isinstance(traj.duration, float)
 
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_that_altitude_defaults_per_kind(kind):
     traj = make_trajectory(kind, duration=20.0, blend_time=2.0)
-    z0 = traj.sample(10.0).p_ned[0, 2]
+    z0 = traj.sample(10.0).p_ned_derivs[0, 2]
     if kind == "lissajous":
         assert z0 == pytest.approx(-1.0 + 0.25 * math.cos(0.5 * 9.0), abs=1e-12)
     else:

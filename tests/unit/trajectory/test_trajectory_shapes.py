@@ -41,7 +41,7 @@ def test_that_the_lissajous_equals_eq_17_in_cruise(a, b, altitude):
                            duration=DURATION, blend_time=BLEND)
     for t in CRUISE_TIMES:
         want = _lissajous_unwarped(a, b, altitude, t - BLEND / 2)
-        np.testing.assert_allclose(traj.sample(t).p_ned, want, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(traj.sample(t).p_ned_derivs, want, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("radius, omega, altitude", [(0.75, 1.7, 0.8), (1.2, -0.6, 2.0)])
@@ -51,24 +51,24 @@ def test_that_the_circle_equals_its_formula_in_cruise(radius, omega, altitude):
     for t in CRUISE_TIMES:
         ref = traj.sample(t)
         tau = t - BLEND / 2
-        np.testing.assert_allclose(ref.p_ned, _circle_unwarped(radius, omega, altitude, tau),
+        np.testing.assert_allclose(ref.p_ned_derivs, _circle_unwarped(radius, omega, altitude, tau),
                                    rtol=0, atol=1e-12)
         # psi(tau) = omega tau + sign(omega) pi/2, analytic
-        assert ref.yaw[0] == pytest.approx(omega * tau + math.copysign(math.pi / 2, omega),
+        assert ref.yaw_derivs[0] == pytest.approx(omega * tau + math.copysign(math.pi / 2, omega),
                                            abs=1e-12)
-        np.testing.assert_array_equal(ref.yaw[1:], [omega, 0, 0, 0, 0, 0])
+        np.testing.assert_array_equal(ref.yaw_derivs[1:], [omega, 0, 0, 0, 0, 0])
 
 
 def test_that_the_defaults_are_the_seed_figure_eight_and_circle():
     liss = make_trajectory("lissajous", duration=DURATION, blend_time=BLEND)
-    np.testing.assert_allclose(liss.sample(BLEND).p_ned,
+    np.testing.assert_allclose(liss.sample(BLEND).p_ned_derivs,
                                _lissajous_unwarped(1.0, 0.5, 1.0, BLEND / 2), atol=1e-12)
     circle = make_trajectory("circle", duration=DURATION, blend_time=BLEND)
-    np.testing.assert_allclose(circle.sample(BLEND).p_ned,
+    np.testing.assert_allclose(circle.sample(BLEND).p_ned_derivs,
                                _circle_unwarped(0.75, 1.7, 0.8, BLEND / 2), atol=1e-12)
-    assert circle.sample(10.0).p_ned[0, 2] == -0.8
+    assert circle.sample(10.0).p_ned_derivs[0, 2] == -0.8
     hover = make_trajectory("hover", duration=DURATION, blend_time=BLEND)
-    np.testing.assert_array_equal(hover.sample(10.0).p_ned[0], [0.0, 0.0, -1.0])
+    np.testing.assert_array_equal(hover.sample(10.0).p_ned_derivs[0], [0.0, 0.0, -1.0])
 
 
 @pytest.mark.parametrize("kind", ["lissajous", "circle"])
@@ -80,8 +80,8 @@ def test_that_tangent_heading_is_parallel_to_the_horizontal_velocity(kind, b_sig
                             np.linspace(DURATION - BLEND, DURATION - 0.05, 9)])
     for t in times:
         ref = traj.sample(t)
-        v = ref.p_ned[1, :2]
-        r1 = np.array([math.cos(ref.yaw[0]), math.sin(ref.yaw[0])])
+        v = ref.p_ned_derivs[1, :2]
+        r1 = np.array([math.cos(ref.yaw_derivs[0]), math.sin(ref.yaw_derivs[0])])
         speed = np.linalg.norm(v)
         assert speed > 0.0, t
         assert abs(r1[0] * v[1] - r1[1] * v[0]) <= 1e-12 * speed, t  # angle error <= 1e-12
@@ -92,11 +92,11 @@ def test_that_tangent_heading_is_parallel_to_the_horizontal_velocity(kind, b_sig
 def test_that_tangent_heading_is_defined_at_rest_from_the_path_tangent(kind):
     traj = make_trajectory(kind, duration=DURATION, blend_time=BLEND)
     ref = traj.sample(0.0)
-    assert np.abs(ref.p_ned[1:]).max() == 0.0  # at rest...
+    assert np.abs(ref.p_ned_derivs[1:]).max() == 0.0  # at rest...
     if kind == "circle":
-        assert ref.yaw[0] == pytest.approx(math.pi / 2, abs=1e-15)  # dp/dtau = (0, r w, 0)
+        assert ref.yaw_derivs[0] == pytest.approx(math.pi / 2, abs=1e-15)  # dp/dtau = (0, r w, 0)
     else:
-        assert ref.yaw[0] == pytest.approx(math.atan2(2.0, 1.0), abs=1e-15)  # a b (1, 2)
+        assert ref.yaw_derivs[0] == pytest.approx(math.atan2(2.0, 1.0), abs=1e-15)  # a b (1, 2)
 
 
 def test_that_the_lissajous_tangent_heading_angle_formula_holds_in_cruise():
@@ -105,7 +105,7 @@ def test_that_the_lissajous_tangent_heading_angle_formula_holds_in_cruise():
     for t in CRUISE_TIMES:
         d = _lissajous_unwarped(1.0, 0.5, 1.0, t - BLEND / 2)
         want = (d[1, 0] * d[2, 1] - d[1, 1] * d[2, 0]) / (d[1, 0] ** 2 + d[1, 1] ** 2)
-        assert traj.sample(t).yaw[1] == pytest.approx(want, rel=1e-12, abs=1e-12)
+        assert traj.sample(t).yaw_derivs[1] == pytest.approx(want, rel=1e-12, abs=1e-12)
 
 
 @pytest.mark.parametrize("b", [0.5, -0.5])
@@ -113,8 +113,8 @@ def test_that_the_lissajous_heading_never_jumps_by_two_pi(b):
     traj = make_trajectory("lissajous", b=b, duration=60.0, blend_time=BLEND)
     dt = 0.01
     times = np.arange(-0.5, 61.0, dt)
-    psi = np.array([traj.sample(t).yaw[0] for t in times])
-    rate = np.array([traj.sample(t).yaw[1] for t in times])
+    psi = np.array([traj.sample(t).yaw_derivs[0] for t in times])
+    rate = np.array([traj.sample(t).yaw_derivs[1] for t in times])
     # consecutive steps stay within what the analytic rate allows (no 2 pi branch jumps)
     assert (np.abs(np.diff(psi)) <= dt * np.maximum(np.abs(rate[:-1]), np.abs(rate[1:])) * 1.5
             + 1e-9).all()
@@ -126,7 +126,7 @@ def test_that_the_lissajous_heading_never_jumps_by_two_pi(b):
 def test_that_a_numeric_heading_is_constant_and_in_degrees(kind, heading_deg):
     traj = make_trajectory(kind, heading=heading_deg, duration=DURATION, blend_time=BLEND)
     for t in (-1.0, 0.0, 1.3, 20.0, 38.0, 50.0):
-        yaw = traj.sample(t).yaw
+        yaw = traj.sample(t).yaw_derivs
         assert yaw[0] == math.radians(heading_deg)
         assert not yaw[1:].any()
 
@@ -135,9 +135,9 @@ def test_that_hover_stays_put_with_tangent_heading_north():
     traj = make_trajectory("hover", altitude=1.3, duration=DURATION, blend_time=BLEND)
     for t in (-1.0, 0.0, 2.0, 20.0, 40.0, 41.0):
         ref = traj.sample(t)
-        np.testing.assert_array_equal(ref.p_ned[0], [0.0, 0.0, -1.3])
-        assert not ref.p_ned[1:].any()
-        np.testing.assert_array_equal(ref.yaw, np.zeros(7))
+        np.testing.assert_array_equal(ref.p_ned_derivs[0], [0.0, 0.0, -1.3])
+        assert not ref.p_ned_derivs[1:].any()
+        np.testing.assert_array_equal(ref.yaw_derivs, np.zeros(7))
 
 
 def test_that_samples_obey_the_refjet_contract():
@@ -148,10 +148,10 @@ def test_that_samples_obey_the_refjet_contract():
         ref = traj.sample(t)
         assert isinstance(ref, RefJet)
         assert ref.t == t
-        assert ref.p_ned.shape == (7, 3) and ref.p_ned.dtype == np.float64
-        assert ref.yaw.shape == (7,) and ref.yaw.dtype == np.float64
+        assert ref.p_ned_derivs.shape == (7, 3) and ref.p_ned_derivs.dtype == np.float64
+        assert ref.yaw_derivs.shape == (7,) and ref.yaw_derivs.dtype == np.float64
         with pytest.raises(ValueError):
-            ref.p_ned[0, 0] = 1.0  # read-only: the held jets are shared between samples
+            ref.p_ned_derivs[0, 0] = 1.0  # read-only: the held jets are shared between samples
         with pytest.raises(AttributeError):
             ref.t = 0.0  # frozen
 
@@ -166,37 +166,37 @@ def test_that_sampling_a_non_finite_time_raises(t):
 def test_that_refjet_validates_shape_and_finiteness():
     good_p, good_yaw = np.zeros((7, 3)), np.zeros(7)
     RefJet(0.0, good_p, good_yaw)
-    with pytest.raises(ValueError, match=r"p_ned: expected shape \(7, 3\), got \(6, 3\)"):
+    with pytest.raises(ValueError, match=r"p_ned_derivs: expected shape \(7, 3\), got \(6, 3\)"):
         RefJet(0.0, np.zeros((6, 3)), good_yaw)
-    with pytest.raises(ValueError, match=r"yaw: expected shape \(7,\), got \(7, 1\)"):
+    with pytest.raises(ValueError, match=r"yaw_derivs: expected shape \(7,\), got \(7, 1\)"):
         RefJet(0.0, good_p, np.zeros((7, 1)))
     bad = good_p.copy()
     bad[3, 1] = math.nan
-    with pytest.raises(ValueError, match="p_ned: expected finite"):
+    with pytest.raises(ValueError, match="p_ned_derivs: expected finite"):
         RefJet(0.0, bad, good_yaw)
     with pytest.raises(ValueError, match="t: expected a finite"):
         RefJet(math.nan, good_p, good_yaw)
     coerced = RefJet(1.0, [[0] * 3] * 7, [0] * 7)
-    assert coerced.p_ned.dtype == np.float64 and coerced.yaw.shape == (7,)
+    assert coerced.p_ned_derivs.dtype == np.float64 and coerced.yaw_derivs.shape == (7,)
 
 
 def test_that_the_fast_refjet_constructors_check_what_the_dataclass_checks():
     p = [float(i) for i in range(21)]
     y = [0.5] * 7
     r = RefJet.from_rows(2.0, p, y)
-    np.testing.assert_array_equal(r.p_ned, np.reshape(p, (7, 3)))
-    assert r.yaw.tolist() == y and r.t == 2.0
+    np.testing.assert_array_equal(r.p_ned_derivs, np.reshape(p, (7, 3)))
+    assert r.yaw_derivs.tolist() == y and r.t == 2.0
     with pytest.raises(ValueError):
-        r.p_ned[0, 0] = 1.0  # read-only like every sample
+        r.p_ned_derivs[0, 0] = 1.0  # read-only like every sample
     s = r.retimed(7.0)
-    assert s.t == 7.0 and s.p_ned is r.p_ned and r.t == 2.0
+    assert s.t == 7.0 and s.p_ned_derivs is r.p_ned_derivs and r.t == 2.0
     bad = list(p)
     bad[10] = math.inf
-    with pytest.raises(ValueError, match="p_ned: expected finite"):
+    with pytest.raises(ValueError, match="p_ned_derivs: expected finite"):
         RefJet.from_rows(0.0, bad, y)
-    with pytest.raises(ValueError, match="yaw: expected finite"):
+    with pytest.raises(ValueError, match="yaw_derivs: expected finite"):
         RefJet.from_rows(0.0, p, [math.nan] * 7)
-    with pytest.raises(ValueError, match=r"p_ned: expected shape \(7, 3\), got \(6, 3\)"):
+    with pytest.raises(ValueError, match=r"p_ned_derivs: expected shape \(7, 3\), got \(6, 3\)"):
         RefJet.from_rows(0.0, p[:18], y)
     for t in (math.nan, math.inf):
         with pytest.raises(ValueError, match="t: expected a finite"):
@@ -211,21 +211,21 @@ def test_that_the_fast_refjet_constructors_check_what_the_dataclass_checks():
 def test_that_every_sample_is_finite_and_held_values_match_the_ends(kind, t):
     traj = make_trajectory(kind, duration=DURATION, blend_time=BLEND)
     ref = traj.sample(t)
-    assert np.isfinite(ref.p_ned).all() and np.isfinite(ref.yaw).all()
+    assert np.isfinite(ref.p_ned_derivs).all() and np.isfinite(ref.yaw_derivs).all()
     if t <= 0.0:
-        np.testing.assert_array_equal(ref.p_ned, traj.sample(0.0).p_ned)
+        np.testing.assert_array_equal(ref.p_ned_derivs, traj.sample(0.0).p_ned_derivs)
     if t >= DURATION:
-        np.testing.assert_array_equal(ref.p_ned, traj.sample(DURATION).p_ned)
-        assert not ref.p_ned[1:].any() and not ref.yaw[1:].any()
+        np.testing.assert_array_equal(ref.p_ned_derivs, traj.sample(DURATION).p_ned_derivs)
+        assert not ref.p_ned_derivs[1:].any() and not ref.yaw_derivs[1:].any()
 
 
 def test_that_zero_blend_time_flies_the_unwarped_path_between_held_ends():
     traj = make_trajectory("lissajous", duration=20.0, blend_time=0.0)
     for t in (1e-6, 0.5, 7.3, 19.99):
-        np.testing.assert_allclose(traj.sample(t).p_ned, _lissajous_unwarped(1.0, 0.5, 1.0, t),
+        np.testing.assert_allclose(traj.sample(t).p_ned_derivs, _lissajous_unwarped(1.0, 0.5, 1.0, t),
                                    rtol=0, atol=1e-12)
     start, end = traj.sample(0.0), traj.sample(20.0)
-    np.testing.assert_allclose(start.p_ned[0], _lissajous_unwarped(1.0, 0.5, 1.0, 0.0)[0])
-    np.testing.assert_allclose(end.p_ned[0], _lissajous_unwarped(1.0, 0.5, 1.0, 20.0)[0],
+    np.testing.assert_allclose(start.p_ned_derivs[0], _lissajous_unwarped(1.0, 0.5, 1.0, 0.0)[0])
+    np.testing.assert_allclose(end.p_ned_derivs[0], _lissajous_unwarped(1.0, 0.5, 1.0, 20.0)[0],
                                atol=1e-12)
-    assert not start.p_ned[1:].any() and not end.p_ned[1:].any()  # held, by contract
+    assert not start.p_ned_derivs[1:].any() and not end.p_ned_derivs[1:].any()  # held, by contract
