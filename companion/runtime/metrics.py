@@ -36,7 +36,8 @@ def quad_reference(p_L_ref: np.ndarray, a_L_ref: np.ndarray, cable_length: float
 def compute_metrics(
     log: Mapping[str, np.ndarray], *, window_start_s: float, cable_length: float,
 ) -> dict[str, float]:
-    """Accuracy metrics over t ≥ window_start_s.
+    """Accuracy metrics over t ≥ window_start_s, or over the whole log when it ends before
+    window_start_s (a short flight); ``window_start_s`` in the result is the window's real start.
 
     Keys of ``log`` used: t, p_L, p_L_ref, a_L_ref, p_Q, q, q_d, psi_att, R_ned_frd (N,3,3),
     saturated (N,) bool. Non-finite samples make the metric NaN (reported, not hidden).
@@ -45,6 +46,7 @@ def compute_metrics(
     w = t >= window_start_s - 1e-9
     if not np.any(w):
         w = np.ones_like(t, dtype=bool)
+        window_start_s = float(t[0]) if len(t) else math.nan
     e = np.linalg.norm(log["p_L"] - log["p_L_ref"], axis=1)[w]
     qref = quad_reference(log["p_L_ref"], log["a_L_ref"], cable_length)
     eq = np.linalg.norm(log["p_Q"] - qref, axis=1)[w]
@@ -53,6 +55,7 @@ def compute_metrics(
     psi = np.asarray(log["psi_att"])[w]
     tilt = np.degrees(np.arccos(np.clip(np.asarray(log["R_ned_frd"])[:, 2, 2], -1.0, 1.0)))
     return {
+        "window_start_s": float(window_start_s),
         "load_rmse_m": float(np.sqrt(np.mean(e**2))),
         "load_max_err_m": float(np.max(e)),
         "quad_rmse_m": float(np.sqrt(np.mean(eq**2))),
