@@ -12,8 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from sim_bridge.plant.params import PlantParams
-
-G = 9.81
+from slungload_core.maths import G
 
 
 def plant_params(cfg) -> PlantParams:

@@ -17,7 +17,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-_G = 9.81  # [m/s^2] only for the hover-feasibility check below
+from slungload_core.maths import G as _G  # [m/s^2] only for the hover-feasibility check below
 _SPEC = "config_spec"
 _OVERRIDES = "<overrides>"
 

@@ -21,6 +21,7 @@ from companion.estimation.estimator import StateEstimator
 from companion.estimation.synthetic import MotionTruth, sample_frames, slung_lissajous_truth
 from companion.estimation.translation import ConstantAccelerationKalman
 from companion.estimation.types import EstimatedState, MocapFrame
+from slungload_core.geometry.so3 import quat_to_R
 
 MOCAP_RATE_HZ = 100.0
 LAG_GRID_S = np.arange(0.0, 0.0605, 0.0005)
@@ -71,11 +72,7 @@ def best_lag(t: np.ndarray, estimate: np.ndarray, truth_at, field: str) -> tuple
 
 def attitude_error_rms_deg(R_est: np.ndarray, quat_true: np.ndarray) -> float:
     """RMS rotation angle [deg] between estimated R (N, 3, 3) and true quaternions (N, 4)."""
-    w, x, y, z = quat_true.T
-    R_true = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-                       2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-                       2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-                      axis=-1).reshape(-1, 3, 3)
+    R_true = quat_to_R(quat_true)
     cos = (np.einsum("nij,nij->n", R_est, R_true) - 1.0) / 2.0
     return float(np.degrees(np.sqrt(np.mean(np.arccos(np.clip(cos, -1.0, 1.0)) ** 2))))
 

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import math
 
-from companion.estimation.quaternion import Quat, Vec3, quat_conj, quat_exp, quat_log, quat_mul
 from companion.estimation.translation import ca_riccati_step, lowpass_gain
+from slungload_core.maths import Quat, Vec3, quat_conj, quat_exp, quat_log, quat_mul
 
 _ZERO3: Vec3 = (0.0, 0.0, 0.0)
 

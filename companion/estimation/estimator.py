@@ -62,12 +62,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from companion.estimation.body_rate import AttitudeKalman, LogMapLowpassRate
-from companion.estimation.quaternion import quat_to_rotation
 from companion.estimation.translation import BackwardDifferenceLowpass, ConstantAccelerationKalman
 from companion.estimation.types import QUAT_NORM_TOL, BadSampleError, EstimatedState, MocapFrame
+from slungload_core.maths import quat_to_R9
 
 VEL_FILTERS = ("kalman", "lowpass")
 
@@ -214,7 +212,7 @@ class StateEstimator:
         taut = abs(length - self.cable_length) <= self.taut_tolerance
 
         # ---- pack: one read-only buffer, views per field ----
-        return EstimatedState.from_floats(t, p + v + a + list(quat_to_rotation(q_est)) + [
+        return EstimatedState.from_floats(t, p + v + a + list(quat_to_R9(q_est)) + [
             wx, wy, wz, cx, cy, cz, qdx, qdy, qdz,
             cy * qdz - cz * qdy, cz * qdx - cx * qdz, cx * qdy - cy * qdx,  # q x q_dot
         ], length, taut)

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from companion.estimation.types import MocapFrame
+from slungload_core.geometry.so3 import quat_mul
 
 
 @dataclass(frozen=True, slots=True)
@@ -37,16 +38,6 @@ class MotionTruth:
     omega_frd: np.ndarray
     q: np.ndarray
     q_dot: np.ndarray
-
-
-def quat_mul_np(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise Hamilton product of (N, 4) (or (4,)) quaternion arrays."""
-    aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=float), -1, 0)
-    bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=float), -1, 0)
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
 
 
 def quat_exp_np(r: np.ndarray) -> np.ndarray:
@@ -121,7 +112,7 @@ def constant_rate_truth(t: np.ndarray, *, omega_frd: tuple[float, float, float],
     n = t.shape[0]
     omega = np.broadcast_to(np.asarray(omega_frd, dtype=float), (n, 3)).copy()
     quat0 = np.broadcast_to(np.asarray(quat0_ned_frd, dtype=float), (n, 4))
-    quat = quat_mul_np(quat0, quat_exp_np(omega * t[:, None]))
+    quat = quat_mul(quat0, quat_exp_np(omega * t[:, None]))
     zeros = np.zeros((n, 3))
     p_Q = np.broadcast_to(np.asarray(p_Q_ned, dtype=float), (n, 3)).copy()
     q = np.broadcast_to(np.array([0.0, 0.0, 1.0]), (n, 3)).copy()
@@ -148,7 +139,7 @@ def sample_frames(truth: MotionTruth, *, pos_sigma: float = 5e-4,
     sign = np.where(flip, -1.0, 1.0) if flip_signs else np.ones(n)
     drop = rng.random(n) < drop_fraction
     drop[0] = False
-    quat = quat_mul_np(truth.quat_ned_frd, quat_exp_np(n_att)) * sign[:, None]
+    quat = quat_mul(truth.quat_ned_frd, quat_exp_np(n_att)) * sign[:, None]
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
     p_L = truth.p_L_ned + n_L
     p_Q = truth.p_Q_ned + n_Q

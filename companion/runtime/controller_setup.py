@@ -12,8 +12,7 @@ from slungload_core.config import Config
 from companion.control.quad_only import QuadOnlyController
 from companion.control.slungload import SlungLoadController
 from companion.control.types import ControlState, SlungLoadGains, VehicleModel
-
-G = 9.81
+from slungload_core.maths import G
 
 
 def vehicle_model(cfg: Config) -> VehicleModel:

@@ -51,6 +51,7 @@ from companion.runtime.gcmode import loop_gc
 from companion.runtime.mission import OUTAGE_PHASES, FlightDirector, MissionConfig, SafetyConfig, VehicleView
 from companion.runtime.recorder import FlightRecorder
 from slungload_core.geometry.so3 import R_to_quat
+from slungload_core.maths import G
 from companion.estimation.drag import LoadForceFeedforward
 from companion.runtime.controller_setup import (drag_fit_on, estimate_control_state, predicted_control_state, slungload_gains,
                                    vehicle_model)
@@ -58,7 +59,6 @@ from companion.runtime.timing import TimingStats
 
 log = logging.getLogger("companion.flight")
 SWITCH_INTERVAL_S = 0.0005
-G = 9.81
 
 
 class VehicleLost(RuntimeError):

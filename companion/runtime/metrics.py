@@ -7,7 +7,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-G = 9.81
+from slungload_core.maths import G
 
 METRIC_KEYS = (
     "trajectory", "controller", "profile", "seed", "duration_s", "window_start_s", "load_rmse_m",

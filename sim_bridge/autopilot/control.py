@@ -26,38 +26,9 @@ from __future__ import annotations
 
 import math
 
-G = 9.81
+from slungload_core.maths import G, quat_from_rows, quat_mul
+
 _I_BAND = 0.5             # [m/s] velocity integrators run only inside this error band
-
-
-def quat_mul(a: tuple, b: tuple) -> tuple[float, float, float, float]:
-    """Hamilton product a ⊗ b of (w, x, y, z) quaternions."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw)
-
-
-def quat_from_rows(r00, r01, r02, r10, r11, r12, r20, r21, r22) -> tuple:
-    """Unit quaternion (w, x, y, z), w >= 0, of the rotation matrix given row by row."""
-    tr = r00 + r11 + r22
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        q = (0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s)
-    elif r00 > r11 and r00 > r22:
-        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
-        q = ((r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s)
-    elif r11 > r22:
-        s = 2.0 * math.sqrt(1.0 - r00 + r11 - r22)
-        q = ((r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s)
-    else:
-        s = 2.0 * math.sqrt(1.0 - r00 - r11 + r22)
-        q = ((r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s)
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    sgn = 1.0 / n if q[0] >= 0.0 else -1.0 / n
-    return (q[0] * sgn, q[1] * sgn, q[2] * sgn, q[3] * sgn)
 
 
 def quat_from_b3_yaw(b3x: float, b3y: float, b3z: float, yaw: float) -> tuple:

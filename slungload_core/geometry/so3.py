@@ -7,13 +7,16 @@ to a-frame coordinates (``v_a = R_a_b @ v_b``); quaternions are Hamilton, scalar
 
 Shapes: hat/vee/quat_to_R/quat_normalize/quat_mul accept batches (leading dims); exp_map,
 log_map, R_to_quat, orthonormalize work on a single rotation.  These are numpy helpers for
-module boundaries; per-step hot loops should use ``slungload_core.geometry.vec3`` on tuples.
+module boundaries, checking shapes; the quaternion formulas are those of
+``slungload_core.maths``, and per-step hot loops use that module and
+``slungload_core.geometry.vec3`` on tuples directly.
 """
 
 import math
 
 import numpy as np
 
+from slungload_core import maths
 from slungload_core.geometry._validate import as_float_array
 
 _SMALL_ANGLE = 1e-4  # [rad] below it, exp/log use Taylor series (error < 1e-17)
@@ -91,70 +94,31 @@ def quat_normalize(q: object) -> np.ndarray:
 def quat_to_R(q_wxyz: object) -> np.ndarray:
     """Rotation matrix of Hamilton quaternion(s) (w, x, y, z), normalized first.
 
-    Shape (..., 4) -> (..., 3, 3).  q and -q give the same matrix.
+    Shape (..., 4) -> (..., 3, 3).  q and -q give the same matrix.  The formula is
+    ``slungload_core.maths.quat_to_R9`` (floats for one quaternion, elementwise for a batch).
     """
     Q = quat_normalize(q_wxyz)
-    if Q.ndim == 1:  # fast path: plain floats
-        w, x, y, z = Q.tolist()
-        return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-    w, x, y, z = np.moveaxis(Q, -1, 0)
-    R = np.empty(w.shape + (3, 3))
-    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    R[..., 0, 1] = 2 * (x * y - w * z)
-    R[..., 0, 2] = 2 * (x * z + w * y)
-    R[..., 1, 0] = 2 * (x * y + w * z)
-    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    R[..., 1, 2] = 2 * (y * z - w * x)
-    R[..., 2, 0] = 2 * (x * z - w * y)
-    R[..., 2, 1] = 2 * (y * z + w * x)
-    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
+    if Q.ndim == 1:
+        return np.array(maths.quat_to_R(Q.tolist()))
+    return np.stack(maths.quat_to_R9(np.moveaxis(Q, -1, 0)), axis=-1).reshape(Q.shape[:-1] + (3, 3))
 
 
 def R_to_quat(R: object) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) with w >= 0 of a rotation matrix (Shepperd's method).
+    """Unit quaternion (w, x, y, z) with w >= 0 of a rotation matrix; shape (3, 3) -> (4,).
 
-    Shape (3, 3) -> (4,).  Stable for every rotation (picks the largest of w, x, y, z first).
+    Shepperd's method (``slungload_core.maths.quat_from_rows``): stable for every rotation.
     """
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = as_float_array(R, "R", (3, 3)).tolist()
-    tr = m00 + m11 + m22
-    cand = (tr, m00, m11, m22)
-    k = cand.index(max(cand))  # first of the largest, as np.argmax
-    if k == 0:
-        s = 2.0 * math.sqrt(max(1.0 + tr, 0.0))
-        q = (0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s)
-    elif k == 1:
-        s = 2.0 * math.sqrt(max(1.0 + m00 - m11 - m22, 0.0))
-        q = ((m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s)
-    elif k == 2:
-        s = 2.0 * math.sqrt(max(1.0 - m00 + m11 - m22, 0.0))
-        q = ((m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s)
-    else:
-        s = 2.0 * math.sqrt(max(1.0 - m00 - m11 + m22, 0.0))
-        q = ((m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s)
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    if q[0] < 0.0:
-        n = -n
-    return np.array((q[0] / n, q[1] / n, q[2] / n, q[3] / n))
+    return np.array(maths.quat_from_rows(*as_float_array(R, "R", (3, 3)).ravel().tolist()))
 
 
 def quat_mul(p_wxyz: object, q_wxyz: object) -> np.ndarray:
-    """Hamilton product p ⊗ q (quat_to_R(p ⊗ q) == quat_to_R(p) @ quat_to_R(q)); (..., 4)."""
+    """Hamilton product p ⊗ q (quat_to_R(p ⊗ q) == quat_to_R(p) @ quat_to_R(q)); (..., 4),
+    broadcast.  The formula is ``slungload_core.maths.quat_mul``."""
     P = as_float_array(p_wxyz, "p", (4,), batch=True)
     Q = as_float_array(q_wxyz, "q", (4,), batch=True)
-    if P.ndim == 1 and Q.ndim == 1:  # fast path: plain floats
-        (pw, px, py, pz), (qw, qx, qy, qz) = P.tolist(), Q.tolist()
-        stack = np.array
-    else:
-        pw, px, py, pz = np.moveaxis(P, -1, 0)
-        qw, qx, qy, qz = np.moveaxis(Q, -1, 0)
-        stack = lambda parts: np.stack(parts, axis=-1)  # noqa: E731
-    return stack([pw * qw - px * qx - py * qy - pz * qz,
-                  pw * qx + px * qw + py * qz - pz * qy,
-                  pw * qy - px * qz + py * qw + pz * qx,
-                  pw * qz + px * qy - py * qx + pz * qw])
+    if P.ndim == 1 and Q.ndim == 1:
+        return np.array(maths.quat_mul(P.tolist(), Q.tolist()))
+    return np.stack(maths.quat_mul(np.moveaxis(P, -1, 0), np.moveaxis(Q, -1, 0)), axis=-1)
 
 
 def quat_conj(q_wxyz: object) -> np.ndarray:

@@ -1,15 +1,19 @@
-"""Float-tuple quaternion helpers: round trips, both signs, agreement with matrices."""
+"""slungload_core.maths: the float quaternion maths against numpy references, round trips,
+both quaternion signs, associativity, proper orthogonality."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion.estimation.quaternion import (quat_conj, quat_exp, quat_log, quat_mul,
-                                             quat_to_rotation)
+from slungload_core import maths
+from slungload_core.geometry import so3
+from slungload_core.maths import (quat_angle, quat_conj, quat_exp, quat_from_rows, quat_log,
+                                  quat_mul, quat_to_R, quat_to_R9, quat_unit)
 
 finite = st.floats(-1.0, 1.0, allow_nan=False)
 quats = st.tuples(finite, finite, finite, finite).filter(
@@ -20,7 +24,7 @@ rotvecs = st.tuples(*(st.floats(-3.0, 3.0, allow_nan=False),) * 3).filter(
 
 
 def R(q) -> np.ndarray:
-    return np.array(quat_to_rotation(q)).reshape(3, 3)
+    return np.array(quat_to_R9(q)).reshape(3, 3)
 
 
 def hat(r) -> np.ndarray:
@@ -87,3 +91,80 @@ def test_that_small_angle_branches_are_continuous_with_the_general_formula():
 def test_that_hamilton_convention_rotates_body_x_to_ned_y_for_positive_yaw():
     q = quat_exp(0.0, 0.0, math.pi / 2)  # +90 deg about NED down: nose from north to east
     np.testing.assert_allclose(R(q) @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-15)
+
+
+def _np_hamilton(a, b) -> np.ndarray:
+    """Reference product from the scalar/vector form (w_a w_b − a·b, w_a b + w_b a + a × b)."""
+    aw, av = a[0], np.array(a[1:])
+    bw, bv = b[0], np.array(b[1:])
+    return np.concatenate([[aw * bw - av @ bv], aw * bv + bw * av + np.cross(av, bv)])
+
+
+@settings(max_examples=200, deadline=None)
+@given(quats, quats, quats)
+def test_that_the_product_is_associative(a, b, c):
+    np.testing.assert_allclose(quat_mul(quat_mul(a, b), c), quat_mul(a, quat_mul(b, c)),
+                               rtol=0, atol=1e-15)
+
+
+@settings(max_examples=200, deadline=None)
+@given(quats, quats)
+def test_that_the_product_matches_the_numpy_reference(a, b):
+    np.testing.assert_allclose(quat_mul(a, b), _np_hamilton(a, b), rtol=0, atol=1e-15)
+
+
+@settings(max_examples=200, deadline=None)
+@given(quats)
+def test_that_the_matrix_matches_the_rodrigues_form_of_the_quaternion(q):
+    w, v = q[0], np.array(q[1:])
+    expected = np.eye(3) + 2.0 * w * hat(v) + 2.0 * hat(v) @ hat(v)
+    np.testing.assert_allclose(R(q), expected, rtol=0, atol=1e-15)
+    assert quat_to_R(q) == (quat_to_R9(q)[0:3], quat_to_R9(q)[3:6], quat_to_R9(q)[6:9])
+
+
+@settings(max_examples=200, deadline=None)
+@given(quats)
+def test_that_rows_round_trip_to_the_same_rotation_with_w_nonnegative(q):
+    q2 = quat_from_rows(*quat_to_R9(q))
+    assert q2[0] >= 0.0
+    assert abs(sum(c * c for c in q2) - 1.0) < 1e-15
+    sign = 1.0 if q[0] >= 0.0 else -1.0
+    if abs(q[0]) > 1e-6:  # off a half turn the representative is unique
+        np.testing.assert_allclose(q2, [sign * c for c in q], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(R(q2), R(q), rtol=0, atol=1e-14)
+    assert quat_angle(q, q2) < 1e-7
+
+
+@pytest.mark.parametrize("q", [(1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0),
+                               (0.0, 0.0, 0.0, 1.0), (0.0, 0.6, 0.8, 0.0)])
+def test_that_rows_round_trip_at_each_branch_of_shepperds_method(q):
+    np.testing.assert_allclose(quat_from_rows(*quat_to_R9(q)), q, rtol=0, atol=1e-15)
+
+
+@settings(max_examples=100, deadline=None)
+@given(quats, quats)
+def test_that_the_component_array_form_gives_the_float_results(a, b):
+    A, B = np.array([a, b]).T, np.array([b, a]).T  # components first, two quaternions each
+    prod = np.stack(quat_mul(A, B), axis=-1)
+    np.testing.assert_array_equal(prod[0], quat_mul(a, b))
+    np.testing.assert_array_equal(prod[1], quat_mul(b, a))
+    mats = np.stack(quat_to_R9(A), axis=-1)
+    np.testing.assert_array_equal(mats[1], quat_to_R9(b))
+
+
+@settings(max_examples=100, deadline=None)
+@given(quats, quats)
+def test_that_the_numpy_wrappers_of_so3_agree_with_the_float_path(a, b):
+    np.testing.assert_array_equal(so3.quat_mul(a, b), quat_mul(a, b))
+    np.testing.assert_allclose(so3.quat_to_R(a), np.array(quat_to_R(quat_unit(a))), rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(so3.R_to_quat(R(a)), quat_from_rows(*quat_to_R9(a)))
+
+
+def test_that_quat_angle_ignores_the_sign_and_measures_the_rotation():
+    q = quat_exp(0.0, 0.3, 0.0)
+    assert quat_angle((1.0, 0.0, 0.0, 0.0), q) == pytest.approx(0.3, abs=1e-12)
+    assert quat_angle((1.0, 0.0, 0.0, 0.0), tuple(-c for c in q)) == pytest.approx(0.3, abs=1e-12)
+
+
+def test_that_gravity_is_the_one_constant():
+    assert maths.G == 9.81

@@ -10,8 +10,8 @@ import pytest
 
 from companion.estimation.benchmark import lissajous_stream, run_estimator, score
 from companion.estimation.estimator import StateEstimator
-from companion.estimation.quaternion import quat_to_rotation
 from companion.estimation.types import BadSampleError, MocapFrame
+from slungload_core.maths import quat_to_R9
 
 L = 1.0
 
@@ -139,7 +139,7 @@ def test_that_lowpass_passes_the_measured_attitude_through_for_either_sign(strea
     est = StateEstimator(cable_length=L, vel_filter="lowpass")
     for f in frames[:20]:
         s = est.update(f)
-        expected = np.array(quat_to_rotation(tuple(f.quat_ned_frd.tolist()))).reshape(3, 3)
+        expected = np.array(quat_to_R9(tuple(f.quat_ned_frd.tolist()))).reshape(3, 3)
         np.testing.assert_allclose(s.R_ned_frd, expected, atol=1e-15)
 
 

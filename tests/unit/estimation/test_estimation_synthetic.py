@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from companion.estimation.quaternion import quat_conj, quat_log, quat_mul
 from companion.estimation.synthetic import (constant_rate_truth, sample_frames,
                                             slung_lissajous_truth)
+from slungload_core.maths import quat_conj, quat_log, quat_mul
 
 T = np.linspace(0.0, 20.0, 57)
 H = 1e-5
