@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from sim_bridge.plant.autopilot import XMixer
+from sim_bridge.plant.rate_loop import XMixer
 from sim_bridge.plant.dynamics import I_TENSION, make_derivative
 from sim_bridge.plant.params import PlantParams
 from sim_bridge.plant.state import PlantState

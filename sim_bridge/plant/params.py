@@ -20,7 +20,7 @@ m_L, cable_length      0.05 [kg], 0.5 [m]      a light load on a short cable
 drag_quad, drag_load   0, 0 [N/(m/s)^2]        ideal by default; realistic ≈ 0.01, 0.003
 rate_kp/ki/kd          (28,28,20)/(5,5,3)/     rate-loop -3 dB bandwidth ≈ 28 rad/s
                        (0.4,0.4,0.3)           (roll/pitch), ≈ 21 rad/s (yaw) with the
-                                               30 ms motors; see `autopilot.py`
+                                               30 ms motors; see `rate_loop.py`
 rate_i_limit           100 [rad/s^2]           > 16 rad/s^2 needed to hold the 1 cm
                                                attachment-offset torque at hover
 cable_restitution      0 [-]                   a cable jerk is perfectly inelastic along the
@@ -114,7 +114,7 @@ class PlantParams:
         ground_friction: Coulomb friction coefficient μ [-] of the load sliding on the
             ground, >= 0 (the landed quad does not slide: its legs hold it).
         idle_throttle: throttle [0, 1) each motor keeps while the motors run (armed idle,
-            the mixer's floor, `autopilot.XMixer`); `Plant.step_motors_off` stops them.
+            the mixer's floor, `rate_loop.XMixer`); `Plant.step_motors_off` stops them.
     """
 
     m_Q: float = 0.21

@@ -10,7 +10,7 @@ Each step (dt [s], inputs held over the step):
   * ``step_rates(dt, omega_cmd_frd, thrust_norm)``: rate PID -> desired torque, collective
     f_cmd = max_thrust u (linear) or max_thrust u² (quadratic), u = clamp(thrust_norm, 0, 1),
     X-quad mixer with per-motor saturation, first-order motors, then times thrust_factor(t)
-    (see `autopilot.py`). The mixer works in thrust units: the autopilot knows the curve
+    (see `rate_loop.py`). The mixer works in thrust units: the autopilot knows the curve
     (PX4 THR_MDL_FAC calibrated); thrust_gain and battery sag are what it does not know.
 
 Then the rigid-body + cable ODE (`dynamics.py`) is integrated by RK4 or RK2, the quaternion
@@ -33,7 +33,7 @@ import math
 
 import numpy as np
 
-from sim_bridge.plant.autopilot import Motors, RateLoop, XMixer
+from sim_bridge.plant.rate_loop import Motors, RateLoop, XMixer
 from sim_bridge.plant.dynamics import I_TENSION, make_constraint, make_derivative, normalize_quat
 from sim_bridge.plant.equilibrium import hover_state as _hover_state
 from sim_bridge.plant.equilibrium import landed_state as _landed_state

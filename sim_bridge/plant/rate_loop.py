@@ -13,7 +13,7 @@ zero near ki/kp): the defaults kp = 28, kd = 0.4 give ω_n = 30.6 rad/s, ζ = 0.
 pitch; yaw kp = 20, kd = 0.3 give 25.8 rad/s, ζ = 0.84. Measured on the default vehicle
 (30 ms motors, 1 kHz, hovering with the load, 1 rad/s step): 10-90 % rise time 75 ms roll and
 pitch, 99 ms yaw; overshoot 3.4 % / 1.8 %, then a slow <1 % integrator tail; -3 dB bandwidth
-28.5 rad/s roll/pitch, 21 rad/s yaw (tests/unit/sim_bridge/test_plant_autopilot.py).
+28.5 rad/s roll/pitch, 21 rad/s yaw (tests/unit/sim_bridge/test_plant_rate_loop.py).
 The integrator only clamps (no conditional integration), and holds its value while the
 vehicle stands on the ground (``landed``; PX4's RateControl::update does not integrate while
 landed either), so rate commands sent on the ground do not wind it up before takeoff.

@@ -61,7 +61,7 @@ class PlantState:
         omega_frd: body angular velocity [rad/s], FRD, (3,).
         p_L_ned, v_L_ned: load position [m] and velocity [m/s], NED, (3,).
         motor_thrust_n: actual thrust of motors 1..4 [N], (4,) (PX4 quad-X order, see
-            `autopilot.py`), after thrust_gain and battery sag.
+            `rate_loop.py`), after thrust_gain and battery sag.
         cable_taut: True while the cable constraint is active; False = slack (free bodies).
         tension_n: cable tension T [N], >= 0 (0 when slack).
         quad_landed: True while the quad stands on the ground (set by the plant; on input

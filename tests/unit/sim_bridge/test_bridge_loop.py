@@ -14,7 +14,7 @@ from slungload_core.config import load_config, profile_path
 from sim_bridge.bridge import Bridge
 from sim_bridge.faults import parse_fault
 from sim_bridge.from_config import bridge_options, plant_params
-from sim_bridge.plant.autopilot import XMixer
+from sim_bridge.plant.rate_loop import XMixer
 from sim_bridge.zenoh_session import fault_key, open_session
 
 ARM, FORCE = 400, 21196

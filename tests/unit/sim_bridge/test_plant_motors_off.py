@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sim_bridge.plant import Plant, PlantParams
-from sim_bridge.plant.autopilot import XMixer
+from sim_bridge.plant.rate_loop import XMixer
 
 DT = 1e-3
 

@@ -1,5 +1,5 @@
-"""Emulated autopilot: rate-loop step response, X mixer and saturation, motor lag, thrust
-curve, thrust gain and battery sag."""
+"""Emulated rate loop (`sim_bridge.plant.rate_loop`): step response, X mixer and saturation,
+motor lag, thrust curve, thrust gain and battery sag."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sim_bridge.plant import Plant, PlantParams
-from sim_bridge.plant.autopilot import XMixer
+from sim_bridge.plant.rate_loop import XMixer
 
 P_HOVER = np.array([0.0, 0.0, -1.0])
 
