@@ -4,7 +4,7 @@ plant's true state). The MAVLink side is `sim_bridge.mavlink_endpoint.VehicleEnd
 
 API (what the bridge loop uses; SI units, NED / FRD, quaternions (w, x, y, z)):
 
-    Demand(motors_on: bool, omega_cmd_frd: (3 floats) [rad/s], thrust_norm: float [0, 1])
+    ActuatorDemand(motors_on: bool, omega_cmd_frd: (3 floats) [rad/s], thrust_norm: float [0, 1])
         # frozen; motors_on False = disarmed/terminated: the bridge stops the motors
         # (Plant.step_motors_off: 0 N); True with thrust 0 = armed idle (motors spin)
     param_table(personality) -> {name: ParamDef}   # names, types, ranges (config checks)
@@ -12,7 +12,7 @@ API (what the bridge loop uses; SI units, NED / FRD, quaternions (w, x, y, z)):
                       params: dict | None = None, sysid: int = 1, airborne: bool = False,
                       battery_soc: float = 1.0, home_lat_deg=47.397742,
                       home_lon_deg=8.545594, home_alt_m=0.0)
-        .step(t, dt, plant) -> Demand      # 1 kHz; plant.state() only every TICK_S = 10 ms
+        .step(t, dt, plant) -> ActuatorDemand  # 1 kHz; plant.state() only every TICK_S = 10 ms
         .armed: bool; .mode_name: str; .custom_mode: int; .landed: bool
         .base_mode, .system_status, .landed_state (MAVLink enums); .failsafe: str ("" none)
         .counters: dict[str, int]          # setpoints ok / rejected by reason, failsafes
@@ -45,6 +45,7 @@ per 1 kHz step on average. A PX4 body-rate setpoint reaches the demand when it a
 """
 
 from sim_bridge.autopilot.core import TICK_S, EmulatedAutopilot, param_table
-from sim_bridge.autopilot.types import MOTORS_OFF, AutopilotEvent, Demand, ModeSpec
+from sim_bridge.autopilot.types import MOTORS_OFF, AutopilotEvent, ActuatorDemand, ModeSpec
 
-__all__ = ["TICK_S", "AutopilotEvent", "Demand", "EmulatedAutopilot", "MOTORS_OFF", "ModeSpec", "param_table"]
+__all__ = ["TICK_S", "ActuatorDemand", "AutopilotEvent", "EmulatedAutopilot", "MOTORS_OFF", "ModeSpec",
+           "param_table"]

@@ -36,7 +36,7 @@ from pymavlink.dialects.v20 import common as mav
 from sim_bridge.autopilot.params import INT8, INT16, INT32, REAL32, ParamDef
 from sim_bridge.autopilot.px4 import cmd_set_home
 from sim_bridge.autopilot.types import (ALT_HOLD, EXTERNAL, HOLD, LAND, MANUAL_ZERO, TAKEOFF,
-                                        ZERO_RATES, Demand, ModeSpec)
+                                        ZERO_RATES, ActuatorDemand, ModeSpec)
 from sim_bridge.autopilot import control
 
 F = mav
@@ -249,7 +249,7 @@ class ArduPilotCopter:
             ap.sp_kind = ""
             ap.enter_mode(t, ap.mode, "guided re-init (bad setpoint)")
 
-    def external_demand(self, ap, t: float, dt: float) -> Demand:
+    def external_demand(self, ap, t: float, dt: float) -> ActuatorDemand:
         fc, g = ap.fc, ap.params.get
         timed_out = t - ap.sp_last_t > g("GUID_TIMEOUT")
         kind = "" if timed_out and ap.sp_kind == "att" else ap.sp_kind
@@ -258,29 +258,29 @@ class ArduPilotCopter:
             if g("GUID_OPTIONS") & THRUST_IS_THRUST:
                 self._climb_loop = False
                 rates = sp.rates if sp.q is None else fc.attitude(ap.q, sp.q, sp.rates)
-                return Demand(True, rates, sp.thrust)
+                return ActuatorDemand(True, rates, sp.thrust)
             climb = _climb_rate(ap, sp.thrust)
             if ap.landed and climb <= 0.0:
-                return Demand(True, ZERO_RATES, 0.0)
+                return ActuatorDemand(True, ZERO_RATES, 0.0)
             self._enter_climb_loop(ap)
             if sp.q is None:
                 _, u = fc.climb(dt, ap.v, ap.q, ap.q, -climb)
-                return Demand(True, sp.rates, ap.limit_on_ground(u, dt))
+                return ActuatorDemand(True, sp.rates, ap.limit_on_ground(u, dt))
             rates, u = fc.climb(dt, ap.v, ap.q, sp.q, -climb, sp.rates)
-            return Demand(True, rates, ap.limit_on_ground(u, dt))
+            return ActuatorDemand(True, rates, ap.limit_on_ground(u, dt))
         if ap.landed:
-            return Demand(True, ZERO_RATES, 0.0)
+            return ActuatorDemand(True, ZERO_RATES, 0.0)
         if ap.mode.name == "GUIDED":               # position control: target or hold point
             sp = ap.sp_pos if kind == "pos" else None
             yaw = ap.hold_yaw if sp is None or sp.yaw is None else sp.yaw
             rates, u = fc.position(dt, ap.p, ap.v, ap.q, yaw,
                                    p_sp=ap.hold_p if sp is None else sp.p,
                                    v_ff=(0.0, 0.0, 0.0) if sp is None else sp.v)
-            return Demand(True, rates, ap.limit_on_ground(u, dt))
+            return ActuatorDemand(True, rates, ap.limit_on_ground(u, dt))
         self._enter_climb_loop(ap)                 # no (or timed-out) target: level, climb 0
         level = control.quat_from_b3_yaw(0.0, 0.0, 1.0, ap.hold_yaw)
         rates, u = fc.climb(dt, ap.v, ap.q, level, 0.0)
-        return Demand(True, rates, ap.limit_on_ground(u, dt))
+        return ActuatorDemand(True, rates, ap.limit_on_ground(u, dt))
 
     def _enter_climb_loop(self, ap) -> None:
         if not self._climb_loop:               # from thrust-as-thrust / idle: hold this yaw

@@ -6,8 +6,8 @@ the internal controllers (`control.py`) that fly the hold / land / takeoff modes
 plant's true state. What differs between the autopilots (mode numbers and rules, arming
 checks, texts, ack codes, failsafes, thrust semantics) is in `px4.py` / `ardupilot.py`.
 
-Cost: `step()` at 1 kHz returns the cached `Demand` (~0.2 us); every `TICK_S` (10 ms) it
-runs the control tick (one `plant.state()`, land detector, failsafes, controller: ~40 us).
+`step()` at 1 kHz returns the cached `ActuatorDemand`; every `TICK_S` (10 ms) it runs the
+control tick (one `plant.state()`, land detector, failsafes, controller).
 Setpoints that map straight onto the rate loop (PX4 body rates + thrust) take effect at
 once, not at the next tick.
 """
@@ -26,7 +26,7 @@ from sim_bridge.autopilot.control import FlightController
 from sim_bridge.autopilot.params import ParamStore
 from sim_bridge.autopilot.setpoints import SetpointInput
 from sim_bridge.autopilot.types import (ALT_HOLD, EXTERNAL, HOLD, LAND, MANUAL_ZERO, MOTORS_OFF,
-                                        TAKEOFF, ZERO_RATES, AutopilotEvent, Demand, ModeSpec)
+                                        TAKEOFF, ZERO_RATES, AutopilotEvent, ActuatorDemand, ModeSpec)
 from sim_bridge.plant.params import PlantParams
 
 TICK_S = 0.01                 # [s] control tick (100 Hz): plant.state() is read at this rate
@@ -150,10 +150,10 @@ class EmulatedAutopilot(SetpointInput):
         return mav.MAV_LANDED_STATE_IN_AIR
 
     @property
-    def demand(self) -> Demand:
+    def demand(self) -> ActuatorDemand:
         return self._demand
 
-    def set_demand(self, demand: Demand) -> None:
+    def set_demand(self, demand: ActuatorDemand) -> None:
         """Replace the demand now (a setpoint that maps straight onto the rate loop)."""
         self._demand = demand
 
@@ -184,7 +184,7 @@ class EmulatedAutopilot(SetpointInput):
 
     # ------------------------------------------------------------------ 1 kHz
 
-    def step(self, t: float, dt: float, plant) -> Demand:
+    def step(self, t: float, dt: float, plant) -> ActuatorDemand:
         """The demand for the plant step [t, t + dt]; runs the control tick every TICK_S."""
         if t >= self._next_tick:
             self._tick(t, plant)
@@ -327,7 +327,7 @@ class EmulatedAutopilot(SetpointInput):
         self._gc_u = u
         return u
 
-    def _control(self, t: float, dt: float) -> Demand:
+    def _control(self, t: float, dt: float) -> ActuatorDemand:
         self.fc.vz_cmd = 0.0
         if not self.armed or self.terminated:
             return MOTORS_OFF
@@ -335,7 +335,7 @@ class EmulatedAutopilot(SetpointInput):
         if b == EXTERNAL:
             return self.pers.external_demand(self, t, dt)
         if self.landed and b != TAKEOFF:
-            return Demand(True, ZERO_RATES, 0.0)        # armed on the ground: idle
+            return ActuatorDemand(True, ZERO_RATES, 0.0)        # armed on the ground: idle
         fc, p, v, q = self.fc, self.p, self.v, self.q
         if b == HOLD:
             rates, u = fc.position(dt, p, v, q, self.hold_yaw, p_sp=self.hold_p)
@@ -360,7 +360,7 @@ class EmulatedAutopilot(SetpointInput):
             rates, u = fc.attitude(q, level), 0.0
         else:                                            # not emulated: cannot be entered
             rates, u = ZERO_RATES, 0.0
-        return Demand(True, rates, self.limit_on_ground(u, dt))
+        return ActuatorDemand(True, rates, self.limit_on_ground(u, dt))
 
     # ------------------------------------------------------------------ commands
 

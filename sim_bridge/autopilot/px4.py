@@ -35,7 +35,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from sim_bridge.autopilot.params import INT32, REAL32, ParamDef
 from sim_bridge.autopilot.types import (ALT_HOLD, EXTERNAL, HOLD, LAND, MOTORS_OFF, TAKEOFF,
-                                        ZERO_RATES, Demand, ModeSpec)
+                                        ZERO_RATES, ActuatorDemand, ModeSpec)
 
 F = mav
 _AUTO = F.MAV_MODE_FLAG_AUTO_ENABLED | F.MAV_MODE_FLAG_GUIDED_ENABLED | F.MAV_MODE_FLAG_STABILIZE_ENABLED
@@ -284,24 +284,24 @@ class PX4:
         sp = ap.sp_att
         if ap.sp_kind == "att" and sp.q is None and ap.armed and not ap.terminated \
                 and ap.mode.behaviour == EXTERNAL:
-            ap.set_demand(Demand(True, sp.rates, sp.thrust))
+            ap.set_demand(ActuatorDemand(True, sp.rates, sp.thrust))
 
     def on_bad_setpoint(self, ap, t: float) -> None:
         pass
 
-    def external_demand(self, ap, t: float, dt: float) -> Demand:
+    def external_demand(self, ap, t: float, dt: float) -> ActuatorDemand:
         if ap.sp_kind == "att":
             sp = ap.sp_att
             rates = sp.rates if sp.q is None else ap.fc.attitude(ap.q, sp.q, sp.rates)
-            return Demand(True, rates, sp.thrust)
+            return ActuatorDemand(True, rates, sp.thrust)
         if ap.sp_kind == "pos":
             sp = ap.sp_pos
             if ap.landed and (sp.p is None or sp.p[2] > ap.p[2] - 0.2) and sp.v[2] >= 0.0:
-                return Demand(True, ZERO_RATES, 0.0)
+                return ActuatorDemand(True, ZERO_RATES, 0.0)
             yaw = ap.hold_yaw if sp.yaw is None else sp.yaw
             rates, u = ap.fc.position(dt, ap.p, ap.v, ap.q, yaw, p_sp=sp.p, v_ff=sp.v)
-            return Demand(True, rates, u)
-        return MOTORS_OFF if not ap.armed else Demand(True, ZERO_RATES, 0.0)
+            return ActuatorDemand(True, rates, u)
+        return MOTORS_OFF if not ap.armed else ActuatorDemand(True, ZERO_RATES, 0.0)
 
     # ------------------------------------------------------------------ supervision
 

@@ -1,4 +1,4 @@
-"""Interface types of the emulated autopilot: `Demand` (what drives the plant for one step),
+"""Interface types of the emulated autopilot: `ActuatorDemand` (what drives the plant for one step),
 `AutopilotEvent` (timestamped arming / mode / failsafe events for the truth log) and the
 behaviours a flight mode can have.
 """
@@ -19,7 +19,7 @@ BEHAVIOURS = (EXTERNAL, HOLD, ALT_HOLD, LAND, TAKEOFF, MANUAL_ZERO)
 
 
 @dataclass(frozen=True, slots=True)
-class Demand:
+class ActuatorDemand:
     """What the autopilot drives the plant with for one plant step.
 
     Attributes:
@@ -37,13 +37,13 @@ class Demand:
     def __post_init__(self) -> None:
         w = self.omega_cmd_frd
         if not (isinstance(w, tuple) and len(w) == 3 and all(math.isfinite(x) for x in w)):
-            raise ValueError(f"Demand.omega_cmd_frd: expected 3 finite floats, got {w!r}")
+            raise ValueError(f"ActuatorDemand.omega_cmd_frd: expected 3 finite floats, got {w!r}")
         u = self.thrust_norm
         if not (isinstance(u, float) and 0.0 <= u <= 1.0):
-            raise ValueError(f"Demand.thrust_norm: expected a float in [0, 1], got {u!r}")
+            raise ValueError(f"ActuatorDemand.thrust_norm: expected a float in [0, 1], got {u!r}")
 
 
-MOTORS_OFF = Demand(False, (0.0, 0.0, 0.0), 0.0)
+MOTORS_OFF = ActuatorDemand(False, (0.0, 0.0, 0.0), 0.0)
 ZERO_RATES = (0.0, 0.0, 0.0)
 
 
