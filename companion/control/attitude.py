@@ -148,4 +148,4 @@ def torque_law(
     Jw = (J[0] * omega[0], J[1] * omega[1], J[2] * omega[2])
     gyro = cross(omega, Jw)
     c = (J[0] + J[1] + J[2]) / 3.0 * k_R * k_R
-    return tuple(gyro[i] + J[i] * acc[i] - c * e_R[i] for i in range(3))  # type: ignore[return-value]
+    return tuple(gyro[i] + J[i] * acc[i] - c * e_R[i] for i in range(3))

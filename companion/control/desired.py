@@ -20,7 +20,7 @@ from companion.control.jet import Node, Vec
 
 @dataclass(frozen=True, slots=True)
 class DesiredAttitude:
-    R_d: tuple  # row-major 3×3 nested tuples, R_ned_frd
+    R_d: tuple[Vec, Vec, Vec]  # row-major 3×3 nested tuples, R_ned_frd
     omega_d: Vec  # ω_b^d [rad/s, FRD]
     omegadot_d: Vec  # ω̇_b^d [rad/s², FRD] (zeros when not requested)
     floor_active: bool

@@ -62,6 +62,7 @@ fit can do).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from companion.control.types import VehicleModel
@@ -109,7 +110,7 @@ NO_DRAG = DragModel(0.0, 0.0, (0.0, 0.0, 0.0))
 DRAG_EPS = 1e-3  # [m/s] smoothing of ‖u‖ in the drag model (companion.control.jet.drag)
 
 
-def drag_force(c: float, v, wind) -> Vec:
+def drag_force(c: float, v: Sequence[float], wind: Sequence[float]) -> Vec:
     """−c √(‖v − w‖² + ε²) (v − w) [N]: the value the jets' drag node starts from."""
     u = (v[0] - wind[0], v[1] - wind[1], v[2] - wind[2])
     n = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2] + DRAG_EPS * DRAG_EPS)
@@ -117,7 +118,7 @@ def drag_force(c: float, v, wind) -> Vec:
 
 
 def external_terms(m: VehicleModel, ext: ExternalForces | None, drag: DragModel | None = None,
-                   v_L=None, v_Q=None) -> tuple[Vec, Vec, Vec]:
+                   v_L: Sequence[float] | None = None, v_Q: Sequence[float] | None = None) -> tuple[Vec, Vec, Vec]:
     """The law's constant terms (c_Fc, c_v, c_F) [N, m/s², N; NED] (module docstring):
     c_Fc = −m_T g e3 − (m_T/m_L) F̂_L (the constant of F_c*), c_v = g e3 + F̂_L/m_L (of v̇_L),
     c_F = −F̂_Q + (m_Q/m_L) F̂_L (of F). ``None`` gives the seed's law (zero forces).
@@ -127,6 +128,8 @@ def external_terms(m: VehicleModel, ext: ExternalForces | None, drag: DragModel 
     fl = ext.f_load_ned if ext is not None else (0.0, 0.0, 0.0)
     fq = ext.f_vehicle_ned if ext is not None else (0.0, 0.0, 0.0)
     if drag is not None:
+        if v_L is None or v_Q is None:
+            raise ValueError(f"external_terms: a drag model needs the velocities v_L and v_Q, got {v_L}, {v_Q}")
         dl, dq = drag_force(drag.c_load, v_L, drag.wind_ned), drag_force(drag.c_vehicle, v_Q, drag.wind_ned)
         fl = (fl[0] - dl[0], fl[1] - dl[1], fl[2] - dl[2])
         fq = (fq[0] - dq[0], fq[1] - dq[1], fq[2] - dq[2])
@@ -147,10 +150,11 @@ def load_force_across(m: VehicleModel, q: Vec, b_L_ned: Vec) -> Vec:
     """F̂_L across the cable, m_L Π⊥_q b_L [N, NED], from the observer's load-acceleration bias
     b_L [m/s², NED] (module docstring); ``q`` the unit cable direction."""
     qb = q[0] * b_L_ned[0] + q[1] * b_L_ned[1] + q[2] * b_L_ned[2]
-    return tuple(m.m_L * (b_L_ned[i] - qb * q[i]) for i in range(3))  # type: ignore[return-value]
+    m_L = m.m_L
+    return (m_L * (b_L_ned[0] - qb * q[0]), m_L * (b_L_ned[1] - qb * q[1]), m_L * (b_L_ned[2] - qb * q[2]))
 
 
-def clamp_norm(v, limit: float) -> Vec:
+def clamp_norm(v: Sequence[float], limit: float) -> Vec:
     """``v`` scaled down to norm ``limit`` if longer (a bound on what an estimate can do)."""
     n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     if n > limit:

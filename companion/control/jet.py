@@ -21,9 +21,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any, TypeAlias
 
 Vec = tuple[float, float, float]
 ZERO: Vec = (0.0, 0.0, 0.0)
+# A coefficient: a float (scalar jets) or a Vec (vector jets); in the graphs that
+# companion.control.jetcode walks, the leaves hold names (str) instead of floats. Any, since
+# which of these a node holds is known to its caller, not to the node.
+Coef: TypeAlias = Any
+Names = tuple[str, str, str]  # a 3-vector leaf of names (jetcode)
 
 
 class Node:
@@ -32,9 +38,9 @@ class Node:
     __slots__ = ("c",)
 
     def __init__(self) -> None:
-        self.c: list = []
+        self.c: list[Coef] = []
 
-    def get(self, k: int):
+    def get(self, k: int) -> Coef:
         """Coefficient ``k`` (ensuring ``0..k`` are computed)."""
         c = self.c
         n = len(c)
@@ -43,7 +49,7 @@ class Node:
             n += 1
         return c[k]
 
-    def derivative(self, k: int):
+    def derivative(self, k: int) -> Coef:
         """The k-th time derivative at t0: ``k! c[k]``."""
         v = self.get(k)
         f = float(math.factorial(k))
@@ -51,7 +57,7 @@ class Node:
             return (v[0] * f, v[1] * f, v[2] * f)
         return v * f
 
-    def _coef(self, k: int):  # pragma: no cover - abstract
+    def _coef(self, k: int) -> Coef:  # pragma: no cover - abstract
         raise NotImplementedError
 
 
@@ -63,7 +69,7 @@ class VConst(Node):
 
     __slots__ = ()
 
-    def __init__(self, coeffs: Sequence[Vec]) -> None:
+    def __init__(self, coeffs: Sequence[Vec | Names]) -> None:
         super().__init__()
         self.c = [tuple(v) for v in coeffs]  # floats, or names for companion.control.jetcode
 
@@ -74,7 +80,7 @@ class VConst(Node):
 class SConst(Node):
     __slots__ = ()
 
-    def __init__(self, coeffs: Sequence[float]) -> None:
+    def __init__(self, coeffs: Sequence[float | str]) -> None:
         super().__init__()
         self.c = list(coeffs)  # floats, or names for companion.control.jetcode
 
@@ -111,10 +117,10 @@ class VSum(Node):
 
     __slots__ = ("_terms", "_const")
 
-    def __init__(self, terms: Sequence[tuple[float, Node]], const: Vec = ZERO) -> None:
+    def __init__(self, terms: Sequence[tuple[float, Node]], const: Vec | Names = ZERO) -> None:
         super().__init__()
         self._terms = tuple(terms)
-        self._const = const
+        self._const: Coef = const  # a Vec when evaluated; names for jetcode
 
     def _coef(self, k: int) -> Vec:
         if k == 0:
@@ -140,7 +146,7 @@ class Deriv(Node):
         self._x = x
         self._m = m
 
-    def _coef(self, k: int):
+    def _coef(self, k: int) -> Coef:
         m = self._m
         f = 1.0
         for j in range(k + 1, k + m + 1):
@@ -160,13 +166,16 @@ class Integral(Node):
 
     __slots__ = ("d",)
 
-    def __init__(self, x0) -> None:
+    def __init__(self, x0: Coef) -> None:
         super().__init__()
         self.c = [x0]
         self.d: Node | None = None
 
-    def _coef(self, k: int):
-        v = self.d.get(k - 1)  # type: ignore[union-attr]
+    def _coef(self, k: int) -> Coef:
+        d = self.d
+        if d is None:
+            raise ValueError("Integral: expected its derivative jet `d` to be set before coefficient 1")
+        v = d.get(k - 1)
         if isinstance(v, tuple):
             return (v[0] / k, v[1] / k, v[2] / k)
         return v / k
@@ -269,11 +278,12 @@ class Power(Node):
 
     def _coef(self, k: int) -> float:
         s = self._s
-        S = s.c
+        S: list[float] = s.c
         if len(S) <= k:
             s.get(k)
         if k == 0:
-            return S[0] ** self._alpha
+            y0: float = S[0] ** self._alpha  # float ** float is typed Any (a complex for s_0 < 0)
+            return y0
         Y = self.c
         a = self._alpha
         acc = 0.0
@@ -293,7 +303,7 @@ class SShift(Node):
         self._const = const
 
     def _coef(self, k: int) -> float:
-        v = self._s.get(k)
+        v: float = self._s.get(k)
         return v + self._const if k == 0 else v
 
 
@@ -352,14 +362,15 @@ class Rotating(Node):
 
     __slots__ = ("_w",)
 
-    def __init__(self, u0: Vec, w: Vec) -> None:
+    def __init__(self, u0: Vec | Names, w: Vec | Names) -> None:
         super().__init__()
         self.c = [u0]
-        self._w = w
+        self._w: Coef = w  # a Vec when evaluated; names for jetcode
 
     def _coef(self, k: int) -> Vec:
         wx, wy, wz = self._w
-        ux, uy, uz = self.c[k - 1]
+        u: Vec = self.c[k - 1]
+        ux, uy, uz = u
         return ((wy * uz - wz * uy) / k, (wz * ux - wx * uz) / k, (wx * uy - wy * ux) / k)
 
 
@@ -381,7 +392,7 @@ class Guard(Node):
         self.engaged = False
 
     def _coef(self, k: int) -> Vec:
-        v = self._v.get(k)
+        v: Vec = self._v.get(k)
         if k > 0:
             return v
         x, y, z = v
@@ -414,8 +425,8 @@ class HeadingFallback(Node):
 
     def _coef(self, k: int) -> Vec:
         if k == 0:
-            a = self._r3.get(0)
-            b = self._r1.get(0)
+            a: Vec = self._r3.get(0)
+            b: Vec = self._r1.get(0)
             cx = a[1] * b[2] - a[2] * b[1]
             cy = a[2] * b[0] - a[0] * b[2]
             cz = a[0] * b[1] - a[1] * b[0]
@@ -425,4 +436,5 @@ class HeadingFallback(Node):
             return b
         if self.engaged:
             return ZERO
-        return self._r1.get(k)
+        r1_k: Vec = self._r1.get(k)
+        return r1_k

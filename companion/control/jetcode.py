@@ -15,6 +15,8 @@ a tuple of names, ``Rotating`` whose ``u0`` and ``w`` are tuples of names. Guard
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
 
 from companion.control import jet
 
@@ -31,7 +33,7 @@ def _mul(a: str, b: str) -> str | None:
     return f"{a}*{b}"
 
 
-def _sum(terms: list[str | None]) -> str:
+def _sum(terms: Sequence[str | None]) -> str:
     t = [x for x in terms if x is not None]
     return " + ".join(t) if t else ZERO
 
@@ -42,9 +44,9 @@ class Emitter:
     def __init__(self) -> None:
         self.lines: list[str] = []
         self._n = 0
-        self._memo: dict[tuple[int, int], object] = {}
-        self._aux: dict[int, dict] = {}
-        self._keep: list = []  # nodes referenced by id in the memo stay alive
+        self._memo: dict[tuple[int, int], Any] = {}
+        self._aux: dict[int, dict[str, Any]] = {}
+        self._keep: list[jet.Node] = []  # nodes referenced by id in the memo stay alive
 
     def new(self, expr: str) -> str:
         if _is0(expr):
@@ -61,10 +63,13 @@ class Emitter:
         self.lines.append(f"{name} = {expr}")
         return name
 
-    def vec(self, exprs) -> tuple[str, str, str]:
-        return tuple(self.new(e) for e in exprs)  # type: ignore[return-value]
+    def vec(self, exprs: Iterable[str]) -> jet.Names:
+        x, y, z = (self.new(e) for e in exprs)
+        return (x, y, z)
 
-    def coef(self, node: jet.Node, k: int):
+    def coef(self, node: jet.Node, k: int) -> Any:
+        """The name of coefficient ``k`` of a scalar node, a 3-tuple of names for a vector node
+        (a literal such as ``"0.0"`` where the coefficient is known)."""
         key = (id(node), k)
         got = self._memo.get(key)
         if got is None:
@@ -76,14 +81,14 @@ class Emitter:
 
     # ----------------------------------------------------------------- node types
 
-    def _VConst(self, n: jet.VConst, k: int):
+    def _VConst(self, n: jet.VConst, k: int) -> Any:
         return n.c[k] if k < len(n.c) else (ZERO, ZERO, ZERO)
 
-    def _SConst(self, n: jet.SConst, k: int):
+    def _SConst(self, n: jet.SConst, k: int) -> Any:
         return n.c[k] if k < len(n.c) else ZERO
 
-    def _VSum(self, n: jet.VSum, k: int):
-        cols: list[list] = [[], [], []]
+    def _VSum(self, n: jet.VSum, k: int) -> jet.Names:
+        cols: list[list[str | None]] = [[], [], []]
         if k == 0:
             for i in range(3):
                 c = n._const[i]
@@ -95,7 +100,7 @@ class Emitter:
                 cols[i].append(_mul(repr(float(w)), v[i]))
         return self.vec(_sum(c) for c in cols)
 
-    def _Deriv(self, n: jet.Deriv, k: int):
+    def _Deriv(self, n: jet.Deriv, k: int) -> str | jet.Names:
         f = 1.0
         for j in range(k + 1, k + n._m + 1):
             f *= j
@@ -104,17 +109,19 @@ class Emitter:
             return self.vec(_mul(repr(f), x) or ZERO for x in v)
         return self.new(_mul(repr(f), v) or ZERO)
 
-    def _Integral(self, n: jet.Integral, k: int):
+    def _Integral(self, n: jet.Integral, k: int) -> Any:
         if k == 0:
             return n.c[0]
+        if n.d is None:
+            raise ValueError("Integral: expected its derivative jet `d` to be set before coefficient 1")
         v = self.coef(n.d, k - 1)
         r = repr(1.0 / k)
         if isinstance(v, tuple):
             return self.vec(_mul(r, x) or ZERO for x in v)
         return self.new(_mul(r, v) or ZERO)
 
-    def _Cross(self, n: jet.Cross, k: int):
-        cols: list[list] = [[], [], []]
+    def _Cross(self, n: jet.Cross, k: int) -> jet.Names:
+        cols: list[list[str | None]] = [[], [], []]
         for i in range(k + 1):
             a = self.coef(n._a, i)
             b = self.coef(n._b, k - i)
@@ -124,7 +131,7 @@ class Emitter:
                 cols[c].append(None if t is None else "-" + t)
         return self.vec(_sum(c).replace("+ -", "- ") for c in cols)
 
-    def _Dot(self, n: jet.Dot, k: int):
+    def _Dot(self, n: jet.Dot, k: int) -> str:
         terms = []
         for i in range(k + 1):
             a = self.coef(n._a, i)
@@ -132,8 +139,8 @@ class Emitter:
             terms += [_mul(a[j], b[j]) for j in range(3)]
         return self.new(_sum(terms))
 
-    def _Scale(self, n: jet.Scale, k: int):
-        cols: list[list] = [[], [], []]
+    def _Scale(self, n: jet.Scale, k: int) -> jet.Names:
+        cols: list[list[str | None]] = [[], [], []]
         for i in range(k + 1):
             s = self.coef(n._s, i)
             v = self.coef(n._v, k - i)
@@ -146,11 +153,11 @@ class Emitter:
             out.append(e if w == 1.0 or _is0(e) else f"{w!r}*({e})")
         return self.vec(out)
 
-    def _SShift(self, n: jet.SShift, k: int):
+    def _SShift(self, n: jet.SShift, k: int) -> Any:
         v = self.coef(n._s, k)
         return self.new(_sum([v if not _is0(v) else None, repr(float(n._const))])) if k == 0 else v
 
-    def _Power(self, n: jet.Power, k: int):
+    def _Power(self, n: jet.Power, k: int) -> str:
         a = n._alpha
         s0 = self.coef(n._s, 0)
         if k == 0:
@@ -167,7 +174,7 @@ class Emitter:
             return ZERO
         return self.new(f"({_sum(terms)})/({float(k)!r}*{s0})")
 
-    def _Heading(self, n: jet.Heading, k: int):
+    def _Heading(self, n: jet.Heading, k: int) -> jet.Names:
         aux = self._aux.setdefault(id(n), {"S": [], "C": []})
         S, C = aux["S"], aux["C"]
         p = [self.coef(n._psi, j) for j in range(k + 1)]
@@ -185,7 +192,7 @@ class Emitter:
             C.append(self.new(f"-({_sum(ct)})*{1.0 / k!r}") if ct else ZERO)
         return (C[k], S[k], ZERO)
 
-    def _Rotating(self, n: jet.Rotating, k: int):
+    def _Rotating(self, n: jet.Rotating, k: int) -> Any:
         if k == 0:
             return n.c[0]
         wx, wy, wz = n._w
@@ -194,7 +201,7 @@ class Emitter:
         return self.vec((f"({wy}*{uz} - {wz}*{uy})*{r}", f"({wz}*{ux} - {wx}*{uz})*{r}",
                          f"({wx}*{uy} - {wy}*{ux})*{r}"))
 
-    def _Guard(self, n: jet.Guard, k: int):
+    def _Guard(self, n: jet.Guard, k: int) -> Any:
         v = self.coef(n._v, k)
         if k > 0:
             return v
@@ -213,7 +220,7 @@ class Emitter:
         L.append(f"        {o[0]}, {o[1]}, {o[2]} = {d[0] * f!r}, {d[1] * f!r}, {d[2] * f!r}")
         return o
 
-    def _HeadingFallback(self, n: jet.HeadingFallback, k: int):
+    def _HeadingFallback(self, n: jet.HeadingFallback, k: int) -> jet.Names:
         flag = self.flag(n)
         if k == 0:
             a = self.coef(n._r3, 0)
@@ -235,7 +242,8 @@ class Emitter:
         if "flag" not in aux:
             aux["flag"] = f"f{len(self._aux)}"
             self.lines.insert(0, f"{aux['flag']} = False")
-        return aux["flag"]
+        flag: str = aux["flag"]
+        return flag
 
 
 def vec_names(prefix: str) -> tuple[str, str, str]:
@@ -253,7 +261,7 @@ def reference_leaves(order: int = 6) -> tuple[jet.VConst, jet.SConst, list[str]]
     lines that fill them from the generated function's arguments ``P`` (raw derivatives, rows
     0..order) and ``Y`` (heading derivatives): Taylor coefficients are derivatives over k!."""
     fact = [float(math.factorial(i)) for i in range(order + 1)]
-    X = jet.VConst([tuple(f"X{i}_{j}" for j in range(3)) for i in range(order + 1)])
+    X = jet.VConst([(f"X{i}_0", f"X{i}_1", f"X{i}_2") for i in range(order + 1)])
     psi = jet.SConst([f"Y{i}" for i in range(order + 1)])
     lines = [f"X{i}_0, X{i}_1, X{i}_2 = P[{i}][0] / {fact[i]!r}, P[{i}][1] / {fact[i]!r}, P[{i}][2] / {fact[i]!r}"
              for i in range(order + 1)]
@@ -261,17 +269,18 @@ def reference_leaves(order: int = 6) -> tuple[jet.VConst, jet.SConst, list[str]]
     return X, psi, lines
 
 
-def tuple_expr(vectors, flags: str) -> str:
+def tuple_expr(vectors: Iterable[Sequence[str]], flags: str) -> str:
     """The return expression: one tuple per vector of names, then the flags expression."""
     return "(" + ", ".join("(" + ", ".join(v) + ")" for v in vectors) + ", " + flags + ")"
 
 
-def compile_function(name: str, args: list[str], prologue: list[str], em: Emitter, returns: str):
+def compile_function(name: str, args: list[str], prologue: list[str], em: Emitter, returns: str) -> Callable[..., Any]:
     """exec() the emitted lines as ``def name(*args)`` and return the function."""
     body = ["    " + line for line in prologue + em.lines]
     src = f"def {name}({', '.join(args)}):\n" + "\n".join(body) + f"\n    return {returns}\n"
-    ns: dict = {"_sqrt": math.sqrt, "_sin": math.sin, "_cos": math.cos}
+    ns: dict[str, Any] = {"_sqrt": math.sqrt, "_sin": math.sin, "_cos": math.cos}
     exec(compile(src, f"<jetcode {name}>", "exec"), ns)  # noqa: S102 - our own generated code
     fn = ns[name]
     fn.source = src
-    return fn
+    law: Callable[..., Any] = fn
+    return law

@@ -17,12 +17,16 @@ ramps through; the interpreted graph is the same expression with numbers at the 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
+from typing import Any, cast
 
 import numpy as np
 
 from companion.control import attitude, jet
+from companion.control.attitude import Mat
 from companion.control.desired import DesiredAttitude, attitude_jets, desired_attitude
-from companion.control.types import ControlOutput, ControlState, SlungLoadGains, VehicleModel
+from companion.control.jet import Names, Vec
+from companion.control.types import ControlOutput, ControlState, ReferenceJet, SlungLoadGains, VehicleModel
 
 
 class QuadOnlyController:
@@ -47,7 +51,7 @@ class QuadOnlyController:
         self.model, self.gains, self.law = model, gains, law
         self.k_x, self.k_v, self.k_R, self.k_omega_b = k_x, k_v, k_R, k_omega_b
         self.k_i, self.i_max = k_i, i_max
-        self._int = (0.0, 0.0, 0.0)
+        self._int: Vec = (0.0, 0.0, 0.0)
         self.ref_is_vehicle = False
         self.mass_ff: float | None = None
         self._fn = compile_vehicle_law(model.g, k_x, k_v, k_i, gains.force_floor,
@@ -58,21 +62,22 @@ class QuadOnlyController:
         """∫e_x [m s], NED (its force is −m k_i ∫e_x)."""
         return self._int
 
-    def set_integral(self, integral_ned) -> None:
-        self._int = tuple(float(v) for v in integral_ned)
+    def set_integral(self, integral_ned: Sequence[float]) -> None:
+        x, y, z = (float(v) for v in integral_ned)
+        self._int = (x, y, z)
 
     @property
     def delta_hat_frd(self) -> np.ndarray:
         return np.zeros(3)
 
-    def reset(self, delta_hat_frd=(0.0, 0.0, 0.0)) -> None:
+    def reset(self, delta_hat_frd: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
         self._int = (0.0, 0.0, 0.0)
 
-    def update(self, s: ControlState, ref, dt: float) -> ControlOutput:
+    def update(self, s: ControlState, ref: ReferenceJet, dt: float) -> ControlOutput:
         m, k = self.model, self.gains
         m_T = m.m_T if self.mass_ff is None else self.mass_ff
         g, ell = m.g, (0.0 if self.ref_is_vehicle else m.cable_length)
-        R = tuple(tuple(r) for r in s.R_ned_frd.tolist())
+        R = cast(Mat, tuple(tuple(r) for r in s.R_ned_frd.tolist()))  # shape (3, 3): checked by ControlState
         om = tuple(s.omega_frd.tolist())
         derivs = ref.p_ned_derivs.tolist()
         derivs[0] = [derivs[0][0], derivs[0][1], derivs[0][2] - ell]
@@ -104,7 +109,7 @@ class QuadOnlyController:
             n = math.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
             if self.i_max > 0.0 and n > self.i_max:
                 acc = [v * self.i_max / n for v in acc]
-            self._int = tuple(acc)
+            self._int = (acc[0], acc[1], acc[2])
         P0, P1 = ref.p_ned_derivs[0].tolist(), ref.p_ned_derivs[1].tolist()
         pL, vL, q = s.p_L_ned.tolist(), s.v_L_ned.tolist(), s.q.tolist()
         e_x = np.array([pL[0] - P0[0], pL[1] - P0[1], pL[2] - P0[2]])
@@ -131,14 +136,19 @@ class _VehicleJets:
     """Named jets of one vehicle-only evaluation."""
 
     __slots__ = ("x", "v", "I", "e_x", "F")
+    x: jet.Integral
+    v: jet.Integral
+    I: jet.Integral  # ∫e_x
+    e_x: jet.Node
+    F: jet.Node
 
     def release(self) -> None:
         """Break the state ↔ derivative cycles (freed by refcount, not the cyclic GC)."""
         self.x.d = self.v.d = self.I.d = None
 
 
-def vehicle_graph(Xd: jet.Node, x0, v0, I0, mass: jet.Node, g: float, k_x: float, k_v: float,
-                  k_i: float) -> _VehicleJets:
+def vehicle_graph(Xd: jet.Node, x0: Vec | Names, v0: Vec | Names, I0: Vec | Names, mass: jet.Node, g: float,
+                  k_x: float, k_v: float, k_i: float) -> _VehicleJets:
     """The closed-loop jets of the vehicle-only law (module docstring) from its leaves: the
     reference jet ``Xd`` of x_Q^d, the state values x_Q, v_Q, ∫e_x and the scalar jet of the
     carried mass. Leaves may hold numbers (evaluate) or names (jetcode)."""
@@ -158,7 +168,7 @@ def vehicle_graph(Xd: jet.Node, x0, v0, I0, mass: jet.Node, g: float, k_x: float
 
 
 def compile_vehicle_law(g: float, k_x: float, k_v: float, k_i: float, force_floor: float, *,
-                        with_rate_derivative: bool):
+                        with_rate_derivative: bool) -> Callable[..., Any]:
     """Generate the straight-line function of one vehicle-only evaluation (jetcode).
 
     ``fn(P, Y, x0, v0, i0, m) -> (F0, e_x0, b1, b2, r3, wd, wd_dot, flags)`` with P the raw

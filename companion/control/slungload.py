@@ -66,13 +66,17 @@ The rate law needs F to order 1 (x_L^d to order 5); the torque law F to order 2 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
+from typing import Any, cast
 
 import numpy as np
 
 from companion.control import attitude, jet
+from companion.control.attitude import Mat
 from companion.control.desired import DesiredAttitude, desired_attitude, guarded
 from companion.control.external import NO_DRAG, DragModel, ExternalForces, drag_force, external_terms, law_terms
-from companion.control.types import ControlOutput, ControlState, SlungLoadGains, VehicleModel
+from companion.control.jet import Names, Vec
+from companion.control.types import ControlOutput, ControlState, ReferenceJet, SlungLoadGains, VehicleModel
 
 _ZERO3 = np.zeros(3)
 _ZERO3T = (0.0, 0.0, 0.0)
@@ -93,7 +97,7 @@ class SlungLoadController:
         self.model = model
         self.gains = gains
         self.law = law
-        self._delta_hat = (0.0, 0.0, 0.0)
+        self._delta_hat: Vec = (0.0, 0.0, 0.0)
         self._c_Q = 0.0
         self.drag_model = drag_model
         self._fn = compile_law(model, gains, with_rate_derivative=law == "torque",
@@ -103,17 +107,18 @@ class SlungLoadController:
     def delta_hat_frd(self) -> np.ndarray:
         return np.array(self._delta_hat)
 
-    def reset(self, delta_hat_frd=(0.0, 0.0, 0.0)) -> None:
-        self._delta_hat = tuple(float(v) for v in delta_hat_frd)
+    def reset(self, delta_hat_frd: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+        x, y, z = (float(v) for v in delta_hat_frd)
+        self._delta_hat = (x, y, z)
 
-    def update(self, s: ControlState, ref, dt: float, ext: ExternalForces | None = None,
+    def update(self, s: ControlState, ref: ReferenceJet, dt: float, ext: ExternalForces | None = None,
                drag: DragModel | None = None) -> ControlOutput:
         """One control step: state ``s``, reference jet ``ref`` (RefJet), step ``dt`` [s], the
         estimated external forces ``ext`` on the load and the vehicle (None: zero, the seed's
         law) and, for a controller built with ``drag_model``, the drag model whose derivatives
         the jets carry (None: no drag); see companion.control.external."""
         m, k = self.model, self.gains
-        R = tuple(tuple(r) for r in s.R_ned_frd.tolist())
+        R = cast(Mat, tuple(tuple(r) for r in s.R_ned_frd.tolist()))  # shape (3, 3): checked by ControlState
         om = tuple(s.omega_frd.tolist())
         x0 = tuple(s.p_L_ned.tolist())
         v0 = tuple(s.v_L_ned.tolist())
@@ -130,9 +135,10 @@ class SlungLoadController:
             fq = ext.f_vehicle_ned if ext is not None else _ZERO3T
             # residuals F̂ − F(v) (external_terms): the load's fitted drag comes off its value; the
             # vehicle's adapted drag is its own value, ĉ_Q φ_Q, so its residual is just fq
-            dl = drag_force(drag.c_load, v0, w)
+            c_L = drag.c_load
+            dl = drag_force(c_L, v0, w)
             cQ = self._c_Q
-            terms = law_terms(m, _sub(fl, dl), fq) + (-drag.c_load, -cQ, (-w[0], -w[1], -w[2]))
+            terms: tuple[Vec, Vec, Vec] | tuple[Vec, Vec, Vec, float, float, Vec] = law_terms(m, _sub(fl, dl), fq) + (-drag.c_load, -cQ, (-w[0], -w[1], -w[2]))
         elif drag is not None:
             raise ValueError("a drag model needs a controller built with drag_model=True")
         else:
@@ -175,7 +181,9 @@ class SlungLoadController:
         b = attitude.cross(q0, tuple(w_perp * (k.k_qI * eq0[i] + ew0[i]) for i in range(3)))
         inner = tuple(qa * q0[i] + b[i] for i in range(3))
         rate = attitude.mat_t_vec(R, inner)
-        new = _project_delta(tuple(dh[i] + dt * k.g_I * rate[i] for i in range(3)), k.delta_max, k.delta_max_z)
+        step = dt * k.g_I
+        new = _project_delta((dh[0] + step * rate[0], dh[1] + step * rate[1], dh[2] + step * rate[2]),
+                             k.delta_max, k.delta_max_z)
         self._delta_hat = new
         if self.drag_model and k.g_c > 0.0:  # ĉ_Q: (14) with the regressor φ_Q for Rᵀ (module docstring)
             c = self._c_Q + dt * k.g_c * (phi_Q[0] * inner[0] + phi_Q[1] * inner[1] + phi_Q[2] * inner[2])
@@ -198,7 +206,7 @@ class SlungLoadController:
             force_floor_active=floor_c or des.floor_active,
             extra={} if not self.drag_model else {
                 "f_load_ned": fl, "f_vehicle_ned": tuple(fq[i] + cQ * phi_Q[i] for i in range(3)),
-                "c_load": drag.c_load, "c_vehicle": cQ, "wind_ned": w},
+                "c_load": c_L, "c_vehicle": cQ, "wind_ned": w},
         )
 
 
@@ -207,6 +215,20 @@ class _Jets:
     """Named jets of one controller evaluation (for the controller and the derivative tests)."""
 
     __slots__ = ("Xd", "Vd", "x", "v", "q", "wL", "Fc", "qd", "e_q", "wLd", "e_w", "u", "F", "floor_c")
+    Xd: jet.Node
+    Vd: jet.Node
+    x: jet.Integral
+    v: jet.Integral
+    q: jet.Integral
+    wL: jet.Integral
+    Fc: jet.Node
+    qd: jet.Node
+    e_q: jet.Node
+    wLd: jet.Node
+    e_w: jet.Node
+    u: jet.Node
+    F: jet.Node
+    floor_c: jet.Guard
 
     def release(self) -> None:
         """Break the state ↔ derivative reference cycles so the graph is freed at once
@@ -215,8 +237,9 @@ class _Jets:
             n.d = None
 
 
-def closed_loop_jets(m: VehicleModel, k: SlungLoadGains, x0, v0, q0, wL0, R, om, dh, p_ref_derivs,
-                     ext_terms=None, drag_leaves=None) -> _Jets:
+def closed_loop_jets(m: VehicleModel, k: SlungLoadGains, x0: Vec, v0: Vec, q0: Vec, wL0: Vec, R: Mat, om: Vec,
+                     dh: Vec, p_ref_derivs: Sequence[Sequence[float]], ext_terms: tuple[Vec, Vec, Vec] | None = None,
+                     drag_leaves: tuple[float, float, Vec] | None = None) -> _Jets:
     """Build the jets of the closed-loop model about the current state (module docstring).
 
     Inputs are plain tuples: load position/velocity, cable q and ω_L (NED), R_ned_frd rows, ω_b
@@ -229,8 +252,10 @@ def closed_loop_jets(m: VehicleModel, k: SlungLoadGains, x0, v0, q0, wL0, R, om,
     return closed_loop_graph(m, k, Xd, x0, v0, q0, wL0, RD, ext_terms, drag_leaves)
 
 
-def closed_loop_graph(m: VehicleModel, k: SlungLoadGains, Xd: jet.Node, x0, v0, q0, wL0, RD: jet.Node,
-                      ext=None, drag=None) -> _Jets:
+def closed_loop_graph(m: VehicleModel, k: SlungLoadGains, Xd: jet.Node, x0: Vec | Names, v0: Vec | Names,
+                      q0: Vec | Names, wL0: Vec | Names, RD: jet.Node,
+                      ext: tuple[Vec | Names, Vec | Names, Vec | Names] | None = None,
+                      drag: tuple[float | str, float | str, Vec | Names] | None = None) -> _Jets:
     """The graph of ``closed_loop_jets`` from its leaves: the reference jet ``Xd``, the state's
     values (order 0 of the Integral nodes), the jet ``RD`` of R Δ̄ (NED) and ``ext`` = (c_Fc,
     c_v, c_F), the constant (world-frame) terms of F_c, v̇_L and F that the external-force
@@ -249,8 +274,8 @@ def closed_loop_graph(m: VehicleModel, k: SlungLoadGains, Xd: jet.Node, x0, v0, 
     wL = jet.Integral(wL0)
     fc_terms = [(-m_T * k.k_x, _saturated(x, Xd, k.e_x_max)), (-m_T * k.k_v, _saturated(v, Vd, k.e_v_max)),
                 (m_T, Ad)]
-    v_terms = []
-    F_terms = []
+    v_terms: list[tuple[float, jet.Node]] = []
+    F_terms: list[tuple[float, jet.Node]] = []
     if drag is not None:  # F_L(v_L), F_Q(v_Q) with v_Q = v_L − ℓ q̇ (companion.control.external)
         nc_L, nc_Q, n_w = drag
         F_L = jet.drag(jet.VSum([(1.0, v)], const=n_w), jet.SConst([nc_L]))
@@ -310,21 +335,21 @@ def _saturated(a: jet.Node, b: jet.Node, s_max: float) -> jet.Node:
     return jet.VSum([(1.0, e_z), (s_max, jet.Scale(jet.Power(jet.SShift(jet.Dot(e_h, e_h), s_max * s_max), -0.5), e_h))])
 
 
-def _project_delta(d, r: float, z_max: float | None):
+def _project_delta(d: Vec, r: float, z_max: float | None) -> Vec:
     """Δ̄ onto its bound (14): the ball ‖Δ̄‖ ≤ r (z_max None, the seed's), else the cylinder
     ‖(Δ̄_x, Δ̄_y)‖ ≤ r, |Δ̄_z| ≤ z_max. Both are Euclidean projections onto a convex set, which
     holding the true Δ never increase ‖Δ̄ − Δ‖ (the anti-windup keeps (14)'s argument)."""
     if z_max is None:
         n = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
         if n > r > 0.0:
-            return tuple(v * r / n for v in d)
+            return (d[0] * r / n, d[1] * r / n, d[2] * r / n)
         return (0.0, 0.0, 0.0) if r == 0.0 else d
     h = math.sqrt(d[0] ** 2 + d[1] ** 2)
     s = r / h if h > r else 1.0
     return (d[0] * s, d[1] * s, min(max(d[2], -z_max), z_max))
 
 
-def _gate(e, gate_e: float, de, gate_de: float) -> float:
+def _gate(e: Vec, gate_e: float, de: Vec, gate_de: float) -> float:
     """1 (adapt) while ‖e‖ < gate_e or ‖de‖ < gate_de, else 0; gate_e = 0 disables the gate."""
     if gate_e <= 0.0:
         return 1.0
@@ -333,11 +358,12 @@ def _gate(e, gate_e: float, de, gate_de: float) -> float:
     return 1.0 if de[0] * de[0] + de[1] * de[1] + de[2] * de[2] < gate_de * gate_de else 0.0
 
 
-def _sub(a, b):
+def _sub(a: Sequence[float], b: Sequence[float]) -> Vec:
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
-def compile_law(m: VehicleModel, k: SlungLoadGains, *, with_rate_derivative: bool, drag_model: bool = False):
+def compile_law(m: VehicleModel, k: SlungLoadGains, *, with_rate_derivative: bool,
+                drag_model: bool = False) -> Callable[..., Any]:
     """Generate the straight-line function of one controller evaluation (jetcode).
 
     ``fn(P, Y, x0, v0, q0, wL0, u0, w, c_Fc, c_v, c_F) -> (F0, qd0, e_q0, e_w0, b1, b2, r3, wd,

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import numpy as np
+import numpy.typing as npt
 
 
-def _vec(name: str, value, shape=(3,)) -> np.ndarray:
+def _vec(name: str, value: npt.ArrayLike, shape: tuple[int, ...] = (3,)) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != shape:
         raise ValueError(f"expected `{name}` to have shape {shape}, got {arr.shape}")
@@ -130,20 +133,23 @@ class ControlState:
             raise ValueError(f"`q` must be a unit vector, got norm {nq:.9f}")
 
     @classmethod
-    def from_floats(cls, t: float, p_L_ned, v_L_ned, q, omega_L_ned, R_rows, omega_frd, p_Q_ned,
-                    v_Q_ned) -> ControlState:
+    def from_floats(cls, t: float, p_L_ned: Sequence[float], v_L_ned: Sequence[float], q: Sequence[float],
+                    omega_L_ned: Sequence[float], R_rows: Sequence[Sequence[float]], omega_frd: Sequence[float],
+                    p_Q_ned: Sequence[float], v_Q_ned: Sequence[float]) -> ControlState:
         """The same state and checks from 3-sequences of floats (``R_rows``: three rows), with
         one finiteness check over all of them instead of one per field: the control step's
         path from the observer's prediction (a quarter of the constructor's cost)."""
         vecs = (p_L_ned, v_L_ned, q, omega_L_ned, omega_frd, p_Q_ned, v_Q_ned, *R_rows)
+        # the constructor's arguments (it converts them to arrays), for its errors
+        fields: tuple[Any, ...] = (p_L_ned, v_L_ned, q, omega_L_ned, R_rows, omega_frd, p_Q_ned, v_Q_ned)
         if len(R_rows) != 3 or any(len(v) != 3 for v in vecs):
-            return cls(t, p_L_ned, v_L_ned, q, omega_L_ned, R_rows, omega_frd, p_Q_ned, v_Q_ned)  # the errors
+            return cls(t, *fields)  # the errors
         total = 0.0
         for v in vecs:
             total += v[0] + v[1] + v[2]
         nq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
         if not math.isfinite(total) or abs(nq - 1.0) > 1e-6:
-            return cls(t, p_L_ned, v_L_ned, q, omega_L_ned, R_rows, omega_frd, p_Q_ned, v_Q_ned)  # the errors
+            return cls(t, *fields)  # the errors
         self = object.__new__(cls)
         arr = np.array
         for name, v in (("p_L_ned", p_L_ned), ("v_L_ned", v_L_ned), ("q", q), ("omega_L_ned", omega_L_ned),
@@ -152,6 +158,18 @@ class ControlState:
         object.__setattr__(self, "R_ned_frd", arr(R_rows, dtype=float))
         object.__setattr__(self, "t", t)
         return self
+
+
+class ReferenceJet(Protocol):
+    """What the controllers read of a reference sample (companion.trajectory.reference.RefJet):
+    the position's derivatives 0..6 [m/s^k, NED] as rows, shape (7, 3), and the heading's
+    derivatives 0..6 [rad/s^k], shape (7,)."""
+
+    @property
+    def p_ned_derivs(self) -> np.ndarray: ...
+
+    @property
+    def yaw_derivs(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -180,4 +198,4 @@ class ControlOutput:
     e_omega: np.ndarray
     delta_hat_frd: np.ndarray
     force_floor_active: bool = False
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)

@@ -120,7 +120,7 @@ def make_trajectory(
         )
 
     if kind == "hover":
-        path = HoverPath(altitude, 0.0 if yaw0 is None else yaw0)
+        path: HoverPath | LissajousPath | CirclePath = HoverPath(altitude, 0.0 if yaw0 is None else yaw0)
     elif kind == "lissajous":
         _check_positive("a", a, "m")
         _check_nonzero("b", b)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -53,7 +53,8 @@ class RefJet:
         arrays, the same checks in pure Python (the trajectories' hot path, 100 Hz and more)."""
         if len(p_flat) != 3 * (JET_ORDER + 1) or len(yaw) != JET_ORDER + 1 or not (
                 math.isfinite(t) and math.isfinite(sum(p_flat)) and math.isfinite(sum(yaw))):
-            return cls(t, np.reshape(p_flat, (-1, 3)) if len(p_flat) % 3 == 0 else p_flat, yaw)  # the errors
+            bad: tuple[Any, ...] = (np.reshape(p_flat, (-1, 3)) if len(p_flat) % 3 == 0 else p_flat, yaw)
+            return cls(t, *bad)  # the constructor's checks raise the errors
         p, y = np.array(p_flat).reshape(JET_ORDER + 1, 3), np.array(yaw)
         p.flags.writeable = y.flags.writeable = False
         return cls._checked(t, p, y)

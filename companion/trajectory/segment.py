@@ -19,8 +19,10 @@ blend back onto it.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 from companion.trajectory.reference import RefJet, Trajectory
 from companion.trajectory.timewarp import TimeWarp
@@ -34,12 +36,12 @@ class LinePath:
 
     __slots__ = ("_p0", "_u", "_yaw0", "_w")
 
-    def __init__(self, p0, p1, length_tau: float, yaw0: float, yaw1: float) -> None:
+    def __init__(self, p0: Iterable[float], p1: Iterable[float], length_tau: float, yaw0: float, yaw1: float) -> None:
         self._p0 = tuple(float(v) for v in p0)
-        self._u = tuple((float(b) - float(a)) / length_tau for a, b in zip(p0, p1))
+        self._u = tuple((float(b) - float(a)) / length_tau for a, b in zip(p0, p1, strict=True))
         self._yaw0, self._w = float(yaw0), (float(yaw1) - float(yaw0)) / length_tau
 
-    def jet(self, tau: float):
+    def jet(self, tau: float) -> tuple[tuple[float, ...], ...]:
         p0, u = self._p0, self._u
         yaw = (self._yaw0 + self._w * tau, self._w) + _Z6[:5]
         return tuple((p0[i] + u[i] * tau, u[i], 0.0, 0.0, 0.0, 0.0, 0.0) for i in range(3)) + (yaw,)
@@ -50,7 +52,7 @@ def wrap_toward(yaw_from: float, yaw_to: float) -> float:
     return yaw_from + math.remainder(yaw_to - yaw_from, 2.0 * math.pi)
 
 
-def make_segment(p0, p1, duration: float, yaw: float, yaw1: float | None = None) -> WarpedTrajectory:
+def make_segment(p0: npt.ArrayLike, p1: npt.ArrayLike, duration: float, yaw: float, yaw1: float | None = None) -> WarpedTrajectory:
     """A rest-to-rest move p0 → p1 [m NED] in ``duration`` [s] (> 0), the heading turning from
     ``yaw`` to ``yaw1`` [rad] (None: constant) along the same warp, so it too starts and ends at rest."""
     p0 = np.asarray(p0, float)
@@ -66,7 +68,7 @@ def make_segment(p0, p1, duration: float, yaw: float, yaw1: float | None = None)
     return WarpedTrajectory("segment", LinePath(p0, p1, half, yaw, yaw1), TimeWarp(duration, half))
 
 
-def segment_duration(p0, p1, speed: float, min_duration: float = 0.5) -> float:
+def segment_duration(p0: npt.ArrayLike, p1: npt.ArrayLike, speed: float, min_duration: float = 0.5) -> float:
     """Duration [s] of a segment whose *mean* speed is ``speed`` [m/s] (peak is twice that)."""
     d = float(np.linalg.norm(np.asarray(p1, float) - np.asarray(p0, float)))
     return max(min_duration, d / speed)
@@ -99,7 +101,8 @@ class Brake:
 
     __slots__ = ("p0", "v0", "yaw0", "r0", "T", "duration", "kind")
 
-    def __init__(self, p0, v0, yaw0: float, yaw_rate0: float, duration: float) -> None:
+    def __init__(self, p0: Iterable[float], v0: Iterable[float], yaw0: float, yaw_rate0: float,
+                 duration: float) -> None:
         if not (math.isfinite(duration) and duration > 0.0):
             raise ValueError(f"brake duration: expected > 0 s, got {duration!r}")
         self.p0 = tuple(float(v) for v in p0)
@@ -150,26 +153,28 @@ class Rejoin:
 
     __slots__ = ("base", "t0", "T", "e", "duration", "kind")
 
-    def __init__(self, base: Trajectory, t0: float, p0, v0, duration: float, a0=None, j0=None) -> None:
+    def __init__(self, base: Trajectory, t0: float, p0: npt.ArrayLike, v0: npt.ArrayLike, duration: float,
+                 a0: npt.ArrayLike | None = None, j0: npt.ArrayLike | None = None) -> None:
         if not (math.isfinite(duration) and duration > 0.0):
             raise ValueError(f"rejoin duration: expected > 0 s, got {duration!r}")
         self.base, self.t0, self.T = base, float(t0), float(duration)
         r = base.sample(self.t0).p_ned_derivs
-        e = []
+        e: list[tuple[float, ...]] = []
         for k, (name, x) in enumerate((("p0", p0), ("v0", v0), ("a0", a0), ("j0", j0))):
             if x is None:
                 e.append((0.0, 0.0, 0.0))
                 continue
-            x = np.asarray(x, float)
-            if x.shape != (3,) or not np.isfinite(x).all():
-                raise ValueError(f"rejoin {name}: expected a finite 3-vector [NED], got {x.tolist()}")
-            e.append(tuple((x - r[k]).tolist()))
+            xa = np.asarray(x, float)
+            if xa.shape != (3,) or not np.isfinite(xa).all():
+                raise ValueError(f"rejoin {name}: expected a finite 3-vector [NED], got {xa.tolist()}")
+            e.append(tuple((xa - r[k]).tolist()))
         self.e = tuple(e)  # e_0..e_3: the load's state minus the base's at t0, orders 0..3
         self.duration = getattr(base, "duration", 0.0)
         self.kind = getattr(base, "kind", "")
 
     @classmethod
-    def from_load(cls, base: Trajectory, t0: float, p0, v0, q, omega_L, duration: float, *,
+    def from_load(cls, base: Trajectory, t0: float, p0: npt.ArrayLike, v0: npt.ArrayLike, q: npt.ArrayLike,
+                  omega_L: npt.ArrayLike, duration: float, *,
                   max_duration: float | None = None, g: float = 9.81, jerk: bool = False) -> "Rejoin":
         """From the load's position, velocity and cable (unit direction ``q`` vehicle → load and
         rate ``omega_L`` [rad/s], NED): the acceleration a hanging load has with that cable and
@@ -189,13 +194,13 @@ class Rejoin:
         r = base.sample(float(t0)).p_ned_derivs
         d = r[2] - np.array([0.0, 0.0, g])
         n = float(np.linalg.norm(d))
-        q = np.asarray(q, float)
-        q = q / np.linalg.norm(q)
-        a0 = np.array([0.0, 0.0, g]) - n * q
+        q_unit = np.asarray(q, float)
+        q_unit = q_unit / np.linalg.norm(q_unit)
+        a0 = np.array([0.0, 0.0, g]) - n * q_unit
         j0 = None
         if jerk:
             n_dot = float(d @ r[3]) / n
-            j0 = -n_dot * q - n * np.cross(np.asarray(omega_L, float), q)
+            j0 = -n_dot * q_unit - n * np.cross(np.asarray(omega_L, float), q_unit)
         T_max = 2.0 * duration if max_duration is None else max(duration, float(max_duration))
         offs = [float(np.linalg.norm(np.asarray(x, float) - r[k])) for k, x in enumerate((p0, v0))]
         hi = [float(np.linalg.norm(a0 - r[2])), float(np.linalg.norm(j0 - r[3])) if j0 is not None else 0.0]
@@ -206,12 +211,12 @@ class Rejoin:
         return cls(base, t0, p0, v0, T, a0, j0)
 
     @property
-    def e0(self) -> tuple:
+    def e0(self) -> tuple[float, ...]:
         """[m] the load's offset from the base at t0."""
         return self.e[0]
 
     @property
-    def e1(self) -> tuple:
+    def e1(self) -> tuple[float, ...]:
         """[m/s] the load's velocity offset from the base at t0."""
         return self.e[1]
 
@@ -267,20 +272,23 @@ REJOIN_DERIVATIVE_MAX = {4: 50.0, 5: 400.0}
 REJOIN_EXCURSION_MAX = 0.10
 
 
-def rejoin_bound(offsets, T: float, k: int) -> float:
+def rejoin_bound(offsets: Sequence[float], T: float, k: int) -> float:
     """The bound above on ‖r^(k) − base^(k)‖ for offset norms ``offsets`` (orders 0..3) and a
     blend of T [s]."""
     return sum(e * T ** (i - k) * REJOIN_M[i][k] for i, e in enumerate(offsets))
 
 
-def _rejoin_duration(low, high, T_min: float, T_max: float) -> tuple[float, float]:
+def _rejoin_duration(low: Sequence[float], high: Sequence[float], T_min: float, T_max: float) -> tuple[float, float]:
     """(T, λ) for offsets ``low`` (position, velocity) and λ·``high`` (acceleration, jerk): the
     largest λ of 1, 0.9, ..., 0 for which the shortest T in [T_min, T_max] that keeps the snap
     and crackle bounds within REJOIN_DERIVATIVE_MAX also keeps the excursion bound within
     REJOIN_EXCURSION_MAX (else λ = 0 and that T, or T_max)."""
-    def duration(lam):
+    def duration(lam: float) -> tuple[float, bool, float]:
         offs = list(low) + [lam * h for h in high]
-        ok = lambda T: all(rejoin_bound(offs, T, k) <= v for k, v in REJOIN_DERIVATIVE_MAX.items())  # noqa: E731
+
+        def ok(T: float) -> bool:
+            return all(rejoin_bound(offs, T, k) <= v for k, v in REJOIN_DERIVATIVE_MAX.items())
+
         T = T_min
         while T < T_max and not ok(T):
             T = min(T_max, T * 1.1)

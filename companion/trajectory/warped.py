@@ -71,7 +71,7 @@ class WarpedTrajectory:
             east = compose(east, bell)
             down = compose(down, bell)
             psi = compose(psi, bell)
-        p = [
+        p_flat = [
             north[0], east[0], down[0],
             north[1], east[1], down[1],
             north[2], east[2], down[2],
@@ -80,4 +80,4 @@ class WarpedTrajectory:
             north[5], east[5], down[5],
             north[6], east[6], down[6],
         ]
-        return RefJet.from_rows(t, p, list(psi))
+        return RefJet.from_rows(t, p_flat, list(psi))
