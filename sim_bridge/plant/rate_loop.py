@@ -28,16 +28,20 @@ The allocation rows are orthogonal, so the inverse is f_i = f/4 + (B_xi τ_x + B
 
 Saturation to [f_idle, f_max] per motor, f_max = max_thrust/4 (in commanded newtons),
 f_idle = the thrust of one motor at ``idle_throttle`` (armed motors spin at idle, as PX4's
-PWM_MAIN_MIN / ArduPilot's MOT_SPIN_ARM make them; 0 = no floor), priority
-roll/pitch > collective > yaw (airmode-like for roll/pitch):
+PWM_MAIN_MIN / ArduPilot's MOT_SPIN_ARM make them; 0 = no floor). A command whose exact
+inverse (`unmix`) is inside [f_idle, f_max] on every motor is passed through unchanged.
+Otherwise, priority roll/pitch > collective > yaw (airmode-like for roll/pitch):
   1. roll/pitch part ±(|X| + |Y|), X = τ_x/(4a), Y = τ_y/(4a): if its spread 2(|X|+|Y|)
      exceeds f_max - f_idle it is scaled down to fit (direction kept);
   2. the collective f/4 is shifted into [f_idle + |X|+|Y|, f_max - |X|-|Y|]: reduced when a
      motor would exceed f_max, raised when one would go below f_idle (keeps roll/pitch
      authority);
   3. the yaw part is reduced until every motor is inside [f_idle, f_max].
-`saturated` is True when any of the three changed the command. Motors off (disarmed) is not
-a mixer state: `Plant.step_motors_off` commands 0 to every motor.
+`saturated` is True when the command did not fit (the motors are not its exact inverse).
+The fit is judged on the four motor thrusts themselves, not on the roll/pitch part alone
+(a yaw demand can bring a motor back inside the range), and on the floats the motors get
+(a yaw part below half an ulp of f_max at full collective fits). Motors off (disarmed) is
+not a mixer state: `Plant.step_motors_off` commands 0 to every motor.
 
 Motors: first-order lag on thrust, exact discretization m <- m + (c - m)(1 - e^(-dt/τ_m)); the
 force applied during the step is the exact mean of m(t) over the step (ZOH-consistent):
@@ -163,20 +167,23 @@ class XMixer:
         Y = ty * self._x4
         Z = tz * self._z4
         c = 0.25 * f
-        sat = False
+        m1 = c - X + Y + Z                            # the exact inverse, as `unmix`
+        m2 = c + X - Y + Z
+        m3 = c + X + Y - Z
+        m4 = c - X - Y - Z
+        if (fmin <= m1 <= fmax and fmin <= m2 <= fmax and fmin <= m3 <= fmax
+                and fmin <= m4 <= fmax):
+            return m1, m2, m3, m4, False
         spread = abs(X) + abs(Y)
         if 2.0 * spread > fmax - fmin:                # 1. roll/pitch alone exceed the range
             k = 0.5 * (fmax - fmin) / spread
             X *= k
             Y *= k
             spread = 0.5 * (fmax - fmin)
-            sat = True
         if c < fmin + spread:                         # 2. shift the collective
             c = fmin + spread
-            sat = True
         elif c > fmax - spread:
             c = fmax - spread
-            sat = True
         m1 = c - X + Y
         m2 = c + X - Y
         m3 = c + X + Y
@@ -185,13 +192,11 @@ class XMixer:
             zmax = min(fmax - m1, fmax - m2, m3 - fmin, m4 - fmin)
             if Z > zmax:
                 Z = max(zmax, 0.0)
-                sat = True
         elif Z < 0.0:
             zmax = min(m1 - fmin, m2 - fmin, fmax - m3, fmax - m4)
             if -Z > zmax:
                 Z = -max(zmax, 0.0)
-                sat = True
-        return m1 + Z, m2 + Z, m3 - Z, m4 - Z, sat
+        return m1 + Z, m2 + Z, m3 - Z, m4 - Z, True
 
 
 class Motors:

@@ -8,7 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from sim_bridge.plant import Plant, PlantParams
@@ -106,10 +106,13 @@ def test_that_the_mixer_signs_follow_the_px4_quad_x_layout():
 @settings(max_examples=200, deadline=None)
 @given(f=st.floats(-2.0, 10.0), tx=st.floats(-0.5, 0.5), ty=st.floats(-0.5, 0.5),
        tz=st.floats(-0.1, 0.1), idle=st.sampled_from([0.0, 0.05, 0.3]))
+@example(f=6.0, tx=0.0, ty=0.0, tz=4.4e-118, idle=0.0)   # full collective, a sub-ulp yaw demand
+@example(f=2.0, tx=0.125, ty=0.0625, tz=-0.015625, idle=0.0)   # the yaw brings the motors inside
 def test_that_mixing_stays_in_range_and_keeps_roll_pitch_first(f, tx, ty, tz, idle):
-    """Outputs in [f_idle, f_max]; the roll/pitch torque is delivered exactly whenever it
-    fits in the motor range on its own (|τ_x| + |τ_y| <= (f_max - f_idle) 2a), only its
-    magnitude otherwise."""
+    """Outputs in [f_idle, f_max]; a command that fits (its exact inverse is inside the range
+    on every motor) is passed through unchanged and not flagged, one that does not is
+    flagged; the roll/pitch torque is delivered exactly whenever it fits in the motor range
+    on its own (|τ_x| + |τ_y| <= (f_max - f_idle) 2a), only its magnitude otherwise."""
     p = PlantParams(idle_throttle=idle)
     mixer = XMixer(p)
     fmax = p.max_thrust / 4.0
@@ -125,8 +128,10 @@ def test_that_mixing_stays_in_range_and_keeps_roll_pitch_first(f, tx, ty, tz, id
         assert sat and gx * ty == pytest.approx(gy * tx, abs=1e-12)    # direction kept
     assert abs(gz) <= abs(tz) + 1e-15 and gz * tz >= -1e-15      # yaw only reduced
     unclipped = mixer.unmix(f, tx, ty, tz)
-    if min(unclipped) >= fmin and max(unclipped) <= fmax:
-        assert not sat and np.allclose(m, unclipped, atol=1e-15)
+    fits = min(unclipped) >= fmin and max(unclipped) <= fmax
+    assert sat is not fits
+    if fits:
+        assert tuple(m) == unclipped
 
 
 def test_that_motors_follow_the_exact_first_order_response():
