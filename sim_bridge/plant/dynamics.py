@@ -66,50 +66,22 @@ STATE_LEN = 19
 I_TENSION = 19
 
 
-def make_derivative(params: PlantParams, external: list | None = None) -> Deriv:
-    """Return ``deriv(s, f, mx, my, mz, taut) -> 20-tuple`` for these parameters.
-
-    f: total rotor thrust actually applied [N] along -z_FRD; (mx, my, mz): rotor torque about
-    the CoM [N m], FRD; taut: True if the cable constraint is active. ``external``: a list
-    [F_x, F_y, F_z] [N, NED], the external force on the quad's CoM, read at each call (the
-    caller changes it in place; None: a private zero force). Constants are bound once here
-    as closure floats; terms that are zero for these parameters are skipped.
-    """
-    ext = [0.0, 0.0, 0.0] if external is None else external
-    if not (isinstance(ext, list) and len(ext) == 3):
-        raise ValueError(f"make_derivative: external expected a list of 3 floats [N, NED], "
-                         f"got {external!r}")
+def make_free_accelerations(params: PlantParams, external: list) -> Callable[..., tuple]:
+    """``free(f, r13, r23, r33, R, v_Q, v_L) -> (a_Q⁰, a_L⁰)`` [m/s², NED, 6 floats]: the
+    accelerations without the cable, from thrust and gravity (1), the external force F_e
+    (``external``, read at each call), the disturbance R Δ (R: the 9 rows, needed only if
+    Δ ≠ 0) and quadratic drag D = -c |v - w| (v - w) relative to the wind w."""
     g = float(params.g)
     inv_mq = 1.0 / params.m_Q
-    inv_ml = 1.0 / params.m_L
-    w_lin = inv_mq + inv_ml
-    (j11, j12, j13), (j21, j22, j23), (j31, j32, j33) = params.J.tolist()
-    (i11, i12, i13), (i21, i22, i23), (i31, i32, i33) = np.linalg.inv(params.J).tolist()
-    rx, ry, rz = params.attachment_offset_frd.tolist()
-    has_r = bool(rx or ry or rz)
     dxm, dym, dzm = (params.disturbance_frd * inv_mq).tolist()
     has_d = bool(dxm or dym or dzm)
     wnx, wny, wnz = params.wind_ned.tolist()
     cq = params.drag_quad * inv_mq
-    cl = params.drag_load * inv_ml
-    full_r = has_r or has_d
+    cl = params.drag_load * (1.0 / params.m_L)
     sqrt = math.sqrt
+    ext = external
 
-    def deriv(s, f, mx, my, mz, taut):
-        (pqx, pqy, pqz, vqx, vqy, vqz, qw, qx, qy, qz, wx, wy, wz,
-         plx, ply, plz, vlx, vly, vlz) = s
-        c = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
-        cx = c * qx
-        cy = c * qy
-        xx = cx * qx
-        yy = cy * qy
-        xz = cx * qz
-        yz = cy * qz
-        wxq = cx * qw
-        wyq = cy * qw
-        r13 = xz + wyq
-        r23 = yz - wxq
-        r33 = 1.0 - xx - yy
+    def free(f, r13, r23, r33, R, vqx, vqy, vqz, vlx, vly, vlz):
         fq = f * inv_mq
         aqx = -fq * r13                       # (1): F = -f R e3
         aqy = -fq * r23
@@ -122,20 +94,11 @@ def make_derivative(params: PlantParams, external: list | None = None) -> Deriv:
         alx = 0.0
         aly = 0.0
         alz = g
-        if full_r:
-            zz = c * qz * qz
-            xy = cx * qy
-            wzq = c * qz * qw
-            r11 = 1.0 - yy - zz
-            r12 = xy - wzq
-            r21 = xy + wzq
-            r22 = 1.0 - xx - zz
-            r31 = xz - wyq
-            r32 = yz + wxq
-            if has_d:                         # R Δ / m_Q
-                aqx += r11 * dxm + r12 * dym + r13 * dzm
-                aqy += r21 * dxm + r22 * dym + r23 * dzm
-                aqz += r31 * dxm + r32 * dym + r33 * dzm
+        if has_d:                             # R Δ / m_Q
+            r11, r12, _, r21, r22, _, r31, r32, _ = R
+            aqx += r11 * dxm + r12 * dym + r13 * dzm
+            aqy += r21 * dxm + r22 * dym + r23 * dzm
+            aqz += r31 * dxm + r32 * dym + r33 * dzm
         if cq:                                # quadratic drag, relative to the wind
             ux = vqx - wnx
             uy = vqy - wny
@@ -152,6 +115,123 @@ def make_derivative(params: PlantParams, external: list | None = None) -> Deriv:
             alx -= k * ux
             aly -= k * uy
             alz -= k * uz
+        return aqx, aqy, aqz, alx, aly, alz
+
+    return free
+
+
+def make_cable_tension(params: PlantParams) -> Callable[..., tuple]:
+    """``cable(s, R, a_L⁰ - a_Q⁰, α⁰) -> (T, n, β)`` for a taut cable: the tension T [N] that
+    keeps C̈ = 0 (module docstring, "Tension"; unclamped, for the slack switch), the cable
+    direction n (NED) and β = J⁻¹(r × n_b) [1/(kg m)] (0 if r = 0; R: the 9 rows, needed only
+    if r ≠ 0). The caller applies it where T > 0 (a cable cannot push)."""
+    inv_mq = 1.0 / params.m_Q
+    inv_ml = 1.0 / params.m_L
+    w_lin = inv_mq + inv_ml
+    (i11, i12, i13), (i21, i22, i23), (i31, i32, i33) = np.linalg.inv(params.J).tolist()
+    rx, ry, rz = params.attachment_offset_frd.tolist()
+    has_r = bool(rx or ry or rz)
+    sqrt = math.sqrt
+
+    def cable(s, R, relx, rely, relz, ax, ay, az):
+        (pqx, pqy, pqz, vqx, vqy, vqz, _, _, _, _, wx, wy, wz,
+         plx, ply, plz, vlx, vly, vlz) = s
+        ddx = plx - pqx
+        ddy = ply - pqy
+        ddz = plz - pqz
+        dvx = vlx - vqx
+        dvy = vly - vqy
+        dvz = vlz - vqz
+        if has_r:
+            r11, r12, r13, r21, r22, r23, r31, r32, r33 = R
+            ddx -= r11 * rx + r12 * ry + r13 * rz          # d = p_L - p_Q - R r
+            ddy -= r21 * rx + r22 * ry + r23 * rz
+            ddz -= r31 * rx + r32 * ry + r33 * rz
+            ux = wy * rz - wz * ry                         # ω × r
+            uy = wz * rx - wx * rz
+            uz = wx * ry - wy * rx
+            dvx -= r11 * ux + r12 * uy + r13 * uz          # ḋ = v_L - v_Q - R(ω × r)
+            dvy -= r21 * ux + r22 * uy + r23 * uz
+            dvz -= r31 * ux + r32 * uy + r33 * uz
+        inv = 1.0 / sqrt(ddx * ddx + ddy * ddy + ddz * ddz)
+        nx = ddx * inv
+        ny = ddy * inv
+        nz = ddz * inv
+        w = w_lin
+        if has_r:
+            bx = (ay * rz - az * ry) + (wy * uz - wz * uy)  # α⁰ × r + ω × (ω × r)
+            by = (az * rx - ax * rz) + (wz * ux - wx * uz)
+            bz = (ax * ry - ay * rx) + (wx * uy - wy * ux)
+            relx -= r11 * bx + r12 * by + r13 * bz
+            rely -= r21 * bx + r22 * by + r23 * bz
+            relz -= r31 * bx + r32 * by + r33 * bz
+            nbx = r11 * nx + r21 * ny + r31 * nz           # n_b = Rᵀ n
+            nby = r12 * nx + r22 * ny + r32 * nz
+            nbz = r13 * nx + r23 * ny + r33 * nz
+            ex = ry * nbz - rz * nby                       # r × n_b
+            ey = rz * nbx - rx * nbz
+            ez = rx * nby - ry * nbx
+            betx = i11 * ex + i12 * ey + i13 * ez          # β = J⁻¹(r × n_b)
+            bety = i21 * ex + i22 * ey + i23 * ez
+            betz = i31 * ex + i32 * ey + i33 * ez
+            w += ex * betx + ey * bety + ez * betz
+        T = (nx * relx + ny * rely + nz * relz
+             + (dvx * dvx + dvy * dvy + dvz * dvz) * inv) / w
+        if has_r:
+            return T, nx, ny, nz, betx, bety, betz
+        return T, nx, ny, nz, 0.0, 0.0, 0.0
+
+    return cable
+
+
+def make_derivative(params: PlantParams, external: list | None = None) -> Deriv:
+    """Return ``deriv(s, f, mx, my, mz, taut) -> 20-tuple`` for these parameters.
+
+    f: total rotor thrust actually applied [N] along -z_FRD; (mx, my, mz): rotor torque about
+    the CoM [N m], FRD; taut: True if the cable constraint is active. ``external``: a list
+    [F_x, F_y, F_z] [N, NED], the external force on the quad's CoM, read at each call (the
+    caller changes it in place; None: a private zero force).
+
+    ``deriv`` is the rigid body's own part, the attitude R(q) (the whole R only where r or Δ
+    needs it, else its thrust axis R e3), J ω̇ = M - ω × Jω (7) and the kinematics ṗ = v,
+    q̇ = ½ q ⊗ (0, ω) (6), around the forces without the cable (`make_free_accelerations`)
+    and, while taut, the cable's pull T n (`make_cable_tension`); slack: free bodies, T = 0.
+    """
+    ext = [0.0, 0.0, 0.0] if external is None else external
+    if not (isinstance(ext, list) and len(ext) == 3):
+        raise ValueError(f"make_derivative: external expected a list of 3 floats [N, NED], "
+                         f"got {external!r}")
+    free = make_free_accelerations(params, ext)
+    cable = make_cable_tension(params)
+    has_r = bool(params.attachment_offset_frd.any())
+    full_r = has_r or bool(params.disturbance_frd.any())
+    inv_mq = 1.0 / params.m_Q
+    inv_ml = 1.0 / params.m_L
+    (j11, j12, j13), (j21, j22, j23), (j31, j32, j33) = params.J.tolist()
+    (i11, i12, i13), (i21, i22, i23), (i31, i32, i33) = np.linalg.inv(params.J).tolist()
+
+    def deriv(s, f, mx, my, mz, taut):
+        (_, _, _, vqx, vqy, vqz, qw, qx, qy, qz, wx, wy, wz,
+         _, _, _, vlx, vly, vlz) = s
+        c = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)       # R(q/|q|)
+        cx = c * qx
+        cy = c * qy
+        xx = cx * qx
+        yy = cy * qy
+        xz = cx * qz
+        yz = cy * qz
+        wxq = cx * qw
+        wyq = cy * qw
+        r13 = xz + wyq                                          # the thrust axis R e3
+        r23 = yz - wxq
+        r33 = 1.0 - xx - yy
+        R = None
+        if full_r:                                              # the rest of R, for r and Δ
+            zz = c * qz * qz
+            xy = cx * qy
+            wzq = c * qz * qw
+            R = (1.0 - yy - zz, xy - wzq, r13, xy + wzq, 1.0 - xx - zz, r23, xz - wyq, yz + wxq, r33)
+        aqx, aqy, aqz, alx, aly, alz = free(f, r13, r23, r33, R, vqx, vqy, vqz, vlx, vly, vlz)
         hx = j11 * wx + j12 * wy + j13 * wz   # J ω
         hy = j21 * wx + j22 * wy + j23 * wz
         hz = j31 * wx + j32 * wy + j33 * wz
@@ -163,50 +243,8 @@ def make_derivative(params: PlantParams, external: list | None = None) -> Deriv:
         az = i31 * tx + i32 * ty + i33 * tz
         T = 0.0
         if taut:
-            ddx = plx - pqx
-            ddy = ply - pqy
-            ddz = plz - pqz
-            dvx = vlx - vqx
-            dvy = vly - vqy
-            dvz = vlz - vqz
-            if has_r:
-                ddx -= r11 * rx + r12 * ry + r13 * rz          # d = p_L - p_Q - R r
-                ddy -= r21 * rx + r22 * ry + r23 * rz
-                ddz -= r31 * rx + r32 * ry + r33 * rz
-                ux = wy * rz - wz * ry                         # ω × r
-                uy = wz * rx - wx * rz
-                uz = wx * ry - wy * rx
-                dvx -= r11 * ux + r12 * uy + r13 * uz          # ḋ = v_L - v_Q - R(ω × r)
-                dvy -= r21 * ux + r22 * uy + r23 * uz
-                dvz -= r31 * ux + r32 * uy + r33 * uz
-            inv = 1.0 / sqrt(ddx * ddx + ddy * ddy + ddz * ddz)
-            nx = ddx * inv
-            ny = ddy * inv
-            nz = ddz * inv
-            relx = alx - aqx
-            rely = aly - aqy
-            relz = alz - aqz
-            w = w_lin
-            if has_r:
-                bx = (ay * rz - az * ry) + (wy * uz - wz * uy)  # α⁰ × r + ω × (ω × r)
-                by = (az * rx - ax * rz) + (wz * ux - wx * uz)
-                bz = (ax * ry - ay * rx) + (wx * uy - wy * ux)
-                relx -= r11 * bx + r12 * by + r13 * bz
-                rely -= r21 * bx + r22 * by + r23 * bz
-                relz -= r31 * bx + r32 * by + r33 * bz
-                nbx = r11 * nx + r21 * ny + r31 * nz           # n_b = Rᵀ n
-                nby = r12 * nx + r22 * ny + r32 * nz
-                nbz = r13 * nx + r23 * ny + r33 * nz
-                ex = ry * nbz - rz * nby                       # r × n_b
-                ey = rz * nbx - rx * nbz
-                ez = rx * nby - ry * nbx
-                betx = i11 * ex + i12 * ey + i13 * ez          # β = J⁻¹(r × n_b)
-                bety = i21 * ex + i22 * ey + i23 * ez
-                betz = i31 * ex + i32 * ey + i33 * ez
-                w += ex * betx + ey * bety + ez * betz
-            T = (nx * relx + ny * rely + nz * relz
-                 + (dvx * dvx + dvy * dvy + dvz * dvz) * inv) / w
-            if T > 0.0:
+            T, nx, ny, nz, bx, by, bz = cable(s, R, alx - aqx, aly - aqy, alz - aqz, ax, ay, az)
+            if T > 0.0:                       # the cable pulls: -T n on the load, +T n at A
                 tl = T * inv_ml
                 tq = T * inv_mq
                 alx -= tl * nx
@@ -216,9 +254,9 @@ def make_derivative(params: PlantParams, external: list | None = None) -> Deriv:
                 aqy += tq * ny
                 aqz += tq * nz
                 if has_r:
-                    ax += T * betx
-                    ay += T * bety
-                    az += T * betz
+                    ax += T * bx
+                    ay += T * by
+                    az += T * bz
         return (vqx, vqy, vqz, aqx, aqy, aqz,
                 -0.5 * (qx * wx + qy * wy + qz * wz), 0.5 * (qw * wx + qy * wz - qz * wy),
                 0.5 * (qw * wy - qx * wz + qz * wx), 0.5 * (qw * wz + qx * wy - qy * wx),
