@@ -12,6 +12,8 @@ One stepped clock at the plant rate (≥ 1 kHz). Per plant step, in order:
   5. the plant steps with the held setpoint (rates + thrust through the emulated rate loop,
      or thrust + torque for the torque law).
 The controller never sees the plant's internals in paper-lab: only stamped, noisy, late mocap.
+The parts: `MocapPath` (1, 2), `ControlStep` (3), `LinkScheduler` (4, `Setpoint`s), `Recorder`
+(the log's columns, truth at each control step); `_run_sim` steps them on the plant's clock.
 
 The flight is all track (no take-off or landing phase): it stops at the first breach of the
 exit rules of companion.runtime.exits (`flight_judge`), judged on the plant's truth at each
@@ -131,8 +133,211 @@ def truth_control_state(ps: PlantState) -> ControlState:
                         ps.omega_frd, ps.p_Q_ned, ps.v_Q_ned)
 
 
+@dataclass(frozen=True, slots=True)
+class Setpoint:
+    """One setpoint as the link carries it.
+
+    Attributes:
+        seq: send order (1, 2, ...); the autopilot applies a newer one only.
+        w: body-rate command ``omega_cmd_frd`` [rad/s] (rate law) or torque ``torque_frd``
+            [N m] (torque law), FRD, 3 floats.
+        u: throttle [0, 1] through the vehicle's thrust curve (rate law) or thrust [N] (torque
+            law).
+    """
+
+    seq: int
+    w: tuple[float, float, float]
+    u: float
+
+
+class LinkScheduler:
+    """The link's clock: the latest setpoint goes out at ``link_rate`` (latest wins, never a
+    queue; ``link_rate`` <= 0: each as it is computed), each packet lost or delayed by the
+    ``DelayLine``; the autopilot holds the newest that has arrived."""
+
+    def __init__(self, link: DelayLine, *, plant_rate: float, link_rate: float, hold: Setpoint) -> None:
+        self.link = link
+        self._plant_rate, self._link_rate = plant_rate, link_rate
+        self._dt = 1.0 / plant_rate
+        self._k = 0
+        self._next_i = 0
+        self._latest: Setpoint | None = None
+        self.applied = hold
+
+    def _tx_step(self, k: int) -> int:
+        """Plant step of the k-th transmission (k / link_rate, on the plant's clock)."""
+        return math.ceil(k * self._plant_rate / self._link_rate - 1e-9)
+
+    def next_tx(self, t: float) -> float:
+        """When the link next transmits [s] (a setpoint computed at t goes out then)."""
+        if self._link_rate <= 0:
+            return t
+        i = int(round(t * self._plant_rate))
+        k = math.ceil(i * self._link_rate / self._plant_rate - 1e-9)
+        while self._tx_step(k) < i:
+            k += 1
+        return self._tx_step(k) * self._dt
+
+    def submit(self, t: float, sp: Setpoint) -> None:
+        """A new setpoint at t [s]: sent now without a link rate, else at the next slot."""
+        self._latest = sp
+        if self._link_rate <= 0:
+            self.link.send(t, sp)
+
+    def step(self, i: int, t: float) -> Setpoint:
+        """Plant step i at t [s]: transmit if a slot is due, deliver what arrives; the setpoint
+        the autopilot holds."""
+        if self._link_rate > 0 and i >= self._next_i:
+            self._k += 1
+            self._next_i = self._tx_step(self._k)
+            if self._latest is not None:
+                self.link.send(t, self._latest)
+        if self.link.pending(t):
+            for sp in self.link.deliver(t):
+                if sp.seq > self.applied.seq:
+                    self.applied = sp
+        return self.applied
+
+
+class MocapPath:
+    """Mocap capture when due (true pose + noise), delivered after its latency (may drop),
+    into the estimator (``StateEstimator``) or, with prediction on, the ``ModelObserver``'s
+    correction; out-of-order or bad frames are counted and skipped."""
+
+    def __init__(self, cfg: Config, rng: np.random.Generator, observer) -> None:
+        imp, c = cfg.impairments, cfg.estimation
+        self.observer = observer
+        self.est = None if observer is not None else StateEstimator(
+            cable_length=cfg.cable.length, vel_filter=c.vel_filter, lowpass_cutoff_hz=c.lowpass_cutoff_hz,
+            accel_sigma=c.accel_sigma, pos_sigma=max(imp.mocap_pos_noise, 1e-4),
+        )
+        self.sampler = MocapSampler(rate=imp.mocap_rate, pos_noise=imp.mocap_pos_noise,
+                                    att_noise_deg=imp.mocap_att_noise_deg, latency=imp.mocap_latency,
+                                    jitter=imp.mocap_latency_jitter, drop=imp.mocap_drop, rng=rng)
+        self.est_state = None
+        self.new_frame = False
+        self.frames = 0
+        self.bad = 0
+        self._last_stamp = -math.inf
+
+    @property
+    def have_state(self) -> bool:
+        return self.est_state is not None or (self.observer is not None and self.observer.initialised)
+
+    def step(self, t: float, plant: Plant) -> None:
+        """Capture at t [s] if due; take in every frame delivered by t."""
+        mocap, observer = self.sampler, self.observer
+        if mocap.due(t):
+            mocap.capture(t, *plant.pose())
+        for smp in (mocap.deliver(t) if mocap.pending(t) else ()):
+            try:
+                frame = MocapFrame(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned)
+                if observer is None:
+                    self.est_state = self.est.update(frame)
+                elif frame.t_capture <= self._last_stamp:
+                    raise BadSampleError(f"stamp {frame.t_capture:.4f} s not after {self._last_stamp:.4f} s")
+            except BadSampleError:
+                self.bad += 1
+                continue
+            self._last_stamp = smp.t_capture
+            self.new_frame = True
+            self.frames += 1
+            if observer is not None:
+                observer.correct(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned)
+
+
+class ControlStep:
+    """One control step: the state the controller sees (the observer's prediction to when
+    the setpoint takes effect, the estimate, or the plant's truth), the reference, the law,
+    and the setpoint for the link (the commands also go to the observer)."""
+
+    def __init__(self, cfg: Config, controller: str, traj, mocap: MocapPath | None, observer,
+                 link: LinkScheduler) -> None:
+        self.ctrl = make_controller(cfg, controller)
+        self.traj, self.mocap, self.observer, self.link = traj, mocap, observer, link
+        self.torque = cfg.sim.control_law == "torque"
+        self.throttle = thrust_to_throttle(cfg)
+        self.dt = 1.0 / cfg.sim.control_rate
+        self.link_latency = cfg.impairments.link_latency
+        self.horizon_extra = cfg.prediction.horizon_extra
+        self.load_ff = (LoadForceFeedforward(vehicle_model(cfg), cfg.prediction.force_max)
+                        if drag_fit_on(cfg, controller) else None)
+        self._ext = self._drag = None
+        self.seq = 0
+        self.steps = 0
+        self.floor_steps = 0
+
+    def __call__(self, t: float, ps: PlantState, plant: Plant):
+        """The controller's output at t [s] (the plant's truth ``ps``); submits its setpoint."""
+        observer, dt = self.observer, self.dt
+        t_ref = t
+        if observer is not None:
+            if self.mocap is None:
+                observer.reset(t, ps.p_L_ned, ps.v_L_ned, ps.q, np.cross(ps.q, ps.q_dot), plant.quat_ned_frd,
+                               ps.omega_frd, plant.thrust_applied_n)
+            t_cmd = self.link.next_tx(t) + self.link_latency
+            t_ref = t_cmd + self.horizon_extra
+            pred = observer.predict(t_ref)
+            cs = predicted_control_state(pred)
+            if self.load_ff is not None:
+                self._ext, self._drag = self.load_ff.step(dt, pred)
+        elif self.mocap is not None:
+            cs = estimate_control_state(self.mocap.est_state)
+        else:
+            cs = truth_control_state(ps)
+        ref = self.traj.sample(t_ref)
+        ext = self._ext
+        out = self.ctrl.update(cs, ref, dt, ext, self._drag) if ext is not None else self.ctrl.update(cs, ref, dt)
+        self.steps += 1
+        self.floor_steps += out.force_floor_active
+        self.seq += 1
+        if self.torque:
+            w, u = out.torque_frd.tolist(), out.thrust_n
+        else:
+            w, u = out.omega_cmd_frd.tolist(), self.throttle(out.thrust_n)
+        self.link.submit(t, Setpoint(self.seq, (w[0], w[1], w[2]), u))
+        if observer is not None:
+            observer.command(t_cmd, out.thrust_n, out.omega_cmd_frd.tolist(), out.delta_hat_frd.tolist())
+        return out
+
+
 _LOG_VEC = ("p_L", "p_L_ref", "a_L_ref", "p_Q", "q", "q_d", "delta_est_frd", "omega_frd", "omega_cmd_frd",
             "omega_d_frd", "torque_frd")
+
+
+class Recorder:
+    """The flight log: one row per control step, the plant's truth beside the controller's
+    output and the reference at that time (arrays by column, ``log()``)."""
+
+    def __init__(self, delta_true_frd: np.ndarray) -> None:
+        self.cols: dict[str, list] = {k: [] for k in _LOG_VEC}
+        self.cols.update(t=[], psi_att=[], thrust_n=[], R_ned_frd=[], saturated=[], delta_true_frd=[])
+        self._delta_true = delta_true_frd
+
+    def record(self, t: float, ps: PlantState, ref, out, saturated: bool) -> None:
+        c = self.cols
+        c["t"].append(t)
+        c["p_L"].append(ps.p_L_ned)
+        c["p_L_ref"].append(ref.p_ned_derivs[0])
+        c["a_L_ref"].append(ref.p_ned_derivs[2])
+        c["p_Q"].append(ps.p_Q_ned)
+        c["q"].append(ps.q)
+        c["q_d"].append(out.q_d)
+        c["delta_est_frd"].append(out.delta_hat_frd)
+        c["delta_true_frd"].append(self._delta_true)
+        c["omega_frd"].append(ps.omega_frd)
+        c["omega_cmd_frd"].append(out.omega_cmd_frd)
+        c["omega_d_frd"].append(out.omega_d_frd)
+        c["torque_frd"].append(out.torque_frd)
+        c["psi_att"].append(out.psi_att)
+        c["thrust_n"].append(out.thrust_n)
+        c["R_ned_frd"].append(ps.R_ned_frd)
+        c["saturated"].append(bool(saturated))
+
+    def log(self, window_start_s: float) -> dict:
+        log = {k: np.array(v) for k, v in self.cols.items()}
+        log["window_start"] = window_start_s
+        return log
 
 
 def run_sim(
@@ -147,192 +352,83 @@ def run_sim(
 def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResult:
     wall0 = time.perf_counter()
     cpu0 = time.process_time()
-    tc, sc, imp = cfg.trajectory, cfg.sim, cfg.impairments
+    tc, sc, imp, pc = cfg.trajectory, cfg.sim, cfg.impairments, cfg.prediction
     rng = np.random.default_rng(sc.seed)
     traj = make_trajectory(tc.kind, a=tc.a, b=tc.b, radius=tc.radius, omega=tc.omega,
                            altitude=tc.altitude, heading=tc.heading, duration=tc.duration,
                            blend_time=tc.blend_time)
-    duration = tc.duration
     params = plant_params(cfg)
     ref0 = traj.sample(0.0)
-    plant = Plant(params, start_state(cfg, params, ref0.p_ned_derivs[0], float(ref0.yaw_derivs[0])), integrator=sc.integrator)
-    ctrl = make_controller(cfg, controller)
+    plant = Plant(params, start_state(cfg, params, ref0.p_ned_derivs[0], float(ref0.yaw_derivs[0])),
+                  integrator=sc.integrator)
     torque = sc.control_law == "torque"
-    throttle = thrust_to_throttle(cfg)
-    use_mocap = cfg.estimation.source == "mocap"
-    pc = cfg.prediction
-    est = None if pc.enabled or not use_mocap else StateEstimator(
-        cable_length=cfg.cable.length, vel_filter=cfg.estimation.vel_filter,
-        lowpass_cutoff_hz=cfg.estimation.lowpass_cutoff_hz, accel_sigma=cfg.estimation.accel_sigma,
-        pos_sigma=max(imp.mocap_pos_noise, 1e-4),
-    )
-    mocap = MocapSampler(rate=imp.mocap_rate, pos_noise=imp.mocap_pos_noise, att_noise_deg=imp.mocap_att_noise_deg,
-                         latency=imp.mocap_latency, jitter=imp.mocap_latency_jitter, drop=imp.mocap_drop,
-                         rng=rng) if use_mocap else None
-    link = DelayLine(latency=imp.link_latency, jitter=imp.link_latency_jitter, loss=imp.link_loss, rng=rng)
     observer = ModelObserver(ObserverParams(
         m_Q=cfg.vehicle.mass, m_L=cfg.load.mass, cable_length=cfg.cable.length,
         tau_f=cfg.vehicle.motor_time_constant, tau_omega=pc.tau_omega, alpha=pc.alpha, beta=pc.beta, gamma=pc.gamma,
         substep=pc.substep, predict_substep=pc.predict_substep)) if pc.enabled else None
-
-    model = vehicle_model(cfg)
-    load_ff = LoadForceFeedforward(model, pc.force_max) if drag_fit_on(cfg, controller) else None
-    ext = drag = None
-    dt = 1.0 / sc.plant_rate
-
-    def tx_step(k: int) -> int:
-        """Plant step of the k-th link transmission (k / link_rate, on the plant's clock)."""
-        return math.ceil(k * sc.plant_rate / imp.link_rate - 1e-9)
-
-    def next_tx(t: float) -> float:
-        """When the link next transmits (the setpoint computed now goes out then)."""
-        if imp.link_rate <= 0:
-            return t
-        i = int(round(t * sc.plant_rate))
-        k = math.ceil(i * imp.link_rate / sc.plant_rate - 1e-9)
-        while tx_step(k) < i:
-            k += 1
-        return tx_step(k) * dt
-    n_steps = int(round(duration * sc.plant_rate))
-    ctrl_every = max(1, int(round(sc.plant_rate / sc.control_rate)))
-    link_every = imp.link_rate > 0
-    link_k = 0
-    next_tx_i = 0
-    dt_ctrl = 1.0 / sc.control_rate
-    hover_u = throttle(params.m_T * G)
-    applied = (0.0, 0.0, 0.0, hover_u) if not torque else (params.m_T * G, 0.0, 0.0, 0.0)
-    applied_seq = -1
-    latest = None  # (seq, setpoint, t_created)
-    seq = 0
-    est_state = None
-    new_frame = False
-    counters = {"bad_mocap": 0, "frames": 0, "control_steps": 0, "saturated_steps": 0, "floor_steps": 0}
-    cols: dict[str, list] = {k: [] for k in _LOG_VEC}
-    cols.update(t=[], psi_att=[], thrust_n=[], R_ned_frd=[], saturated=[], delta_true_frd=[])
-    exit_reason = "completed"
-    judge = flight_judge(cfg, plant)
+    mocap = MocapPath(cfg, rng, observer) if cfg.estimation.source == "mocap" else None
+    hold = (Setpoint(-1, (0.0, 0.0, 0.0), params.m_T * G) if torque
+            else Setpoint(-1, (0.0, 0.0, 0.0), thrust_to_throttle(cfg)(params.m_T * G)))
+    link = LinkScheduler(DelayLine(latency=imp.link_latency, jitter=imp.link_latency_jitter, loss=imp.link_loss,
+                                   rng=rng), plant_rate=sc.plant_rate, link_rate=imp.link_rate, hold=hold)
+    control = ControlStep(cfg, controller, traj, mocap, observer, link)
     delta_true = np.array(imp.disturbance_body, float)
+    rec = Recorder(delta_true)
+    judge = flight_judge(cfg, plant)
+    step = plant.step_torque if torque else None
+    dt = 1.0 / sc.plant_rate
+    n_steps = int(round(tc.duration * sc.plant_rate))
+    ctrl_every = max(1, int(round(sc.plant_rate / sc.control_rate)))
+    triggered = mocap is not None and sc.mocap_triggered
+    exit_reason = "completed"
     next_progress = 0.0
-    last_stamp = -math.inf
     saturated_steps = 0
-    applied_w, applied_u = (applied[1:], applied[0]) if torque else (applied[:3], applied[3])
     for i in range(n_steps):
         t = i * dt
-        ps = None
         if mocap is not None:
-            if mocap.due(t):
-                mocap.capture(t, *plant.pose())
-            for smp in (mocap.deliver(t) if mocap.pending(t) else ()):
-                try:
-                    frame = MocapFrame(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned)
-                    if observer is None:
-                        est_state = est.update(frame)
-                    elif frame.t_capture <= last_stamp:
-                        raise BadSampleError(f"stamp {frame.t_capture:.4f} s not after {last_stamp:.4f} s")
-                except BadSampleError:
-                    counters["bad_mocap"] += 1
-                    continue
-                last_stamp = smp.t_capture
-                new_frame = True
-                counters["frames"] += 1
-                if observer is not None:
-                    observer.correct(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned)
-        have_state = not use_mocap or est_state is not None or (observer is not None and observer.initialised)
-        run_ctrl = new_frame if (use_mocap and sc.mocap_triggered) else (i % ctrl_every == 0)
-        if run_ctrl and have_state:
-            new_frame = False
-            t_ref = t
-            if ps is None:
-                ps = plant.state(exact_tension=False)
-            if observer is not None:
-                if not use_mocap:
-                    observer.reset(t, ps.p_L_ned, ps.v_L_ned, ps.q, np.cross(ps.q, ps.q_dot), plant.quat_ned_frd,
-                                   ps.omega_frd, plant.thrust_applied_n)
-                t_cmd = next_tx(t) + imp.link_latency
-                t_ref = t_cmd + pc.horizon_extra
-                pred = observer.predict(t_ref)
-                cs = predicted_control_state(pred)
-                if load_ff is not None:
-                    ext, drag = load_ff.step(dt_ctrl, pred)
-            elif use_mocap:
-                cs = estimate_control_state(est_state)
-            else:
-                cs = truth_control_state(ps)
-            ref = traj.sample(t_ref)
-            out = ctrl.update(cs, ref, dt_ctrl, ext, drag) if ext is not None else ctrl.update(cs, ref, dt_ctrl)
-            counters["control_steps"] += 1
-            counters["floor_steps"] += out.force_floor_active
-            if torque:
-                sp = (out.thrust_n, *out.torque_frd.tolist())
-            else:
-                w = out.omega_cmd_frd.tolist()
-                sp = (w[0], w[1], w[2], throttle(out.thrust_n))
-            seq += 1
-            latest = (seq, sp)
-            if observer is not None:
-                observer.command(t_cmd, out.thrust_n, out.omega_cmd_frd.tolist(), out.delta_hat_frd.tolist())
-            if not link_every:
-                link.send(t, latest)
-            # log (truth, at the control step's time)
+            mocap.step(t, plant)
+        run_ctrl = mocap.new_frame if triggered else (i % ctrl_every == 0)
+        if run_ctrl and (mocap is None or mocap.have_state):
+            if mocap is not None:
+                mocap.new_frame = False
+            ps = plant.state(exact_tension=False)
+            out = control(t, ps, plant)
             refn = traj.sample(t)
-            cols["t"].append(t)
-            cols["p_L"].append(ps.p_L_ned)
-            cols["p_L_ref"].append(refn.p_ned_derivs[0])
-            cols["a_L_ref"].append(refn.p_ned_derivs[2])
-            cols["p_Q"].append(ps.p_Q_ned)
-            cols["q"].append(ps.q)
-            cols["q_d"].append(out.q_d)
-            cols["delta_est_frd"].append(out.delta_hat_frd)
-            cols["delta_true_frd"].append(delta_true)
-            cols["omega_frd"].append(ps.omega_frd)
-            cols["omega_cmd_frd"].append(out.omega_cmd_frd)
-            cols["omega_d_frd"].append(out.omega_d_frd)
-            cols["torque_frd"].append(out.torque_frd)
-            cols["psi_att"].append(out.psi_att)
-            cols["thrust_n"].append(out.thrust_n)
-            cols["R_ned_frd"].append(ps.R_ned_frd)
-            cols["saturated"].append(bool(plant.saturated))
+            rec.record(t, ps, refn, out, plant.saturated)
             verdict = judge(t, ps, refn.p_ned_derivs[0])
             if verdict is not None:
                 exit_reason = verdict
                 break
             if progress is not None and t >= next_progress:
-                progress(t, duration)
+                progress(t, tc.duration)
                 next_progress += 5.0
-        if link_every and i >= next_tx_i:
-            link_k += 1
-            next_tx_i = tx_step(link_k)
-            if latest is not None:
-                link.send(t, latest)
-        if link.pending(t):
-            for pkt in link.deliver(t):
-                if pkt[0] > applied_seq:
-                    applied_seq, applied = pkt[0], pkt[1]
-                    applied_w, applied_u = applied[1:] if torque else applied[:3], applied[0 if torque else 3]
-        if torque:
-            plant.step_torque(dt, applied_u, applied_w)
+        sp = link.step(i, t)
+        if step is not None:
+            step(dt, sp.u, sp.w)
         else:
-            plant.step_rates(dt, applied_w, applied_u)
+            plant.step_rates(dt, sp.w, sp.u)
         if plant.saturated:
             saturated_steps += 1
     wall = time.perf_counter() - wall0
     cpu = time.process_time() - cpu0
-    log = {k: np.array(v) for k, v in cols.items()}
-    log["window_start"] = window_start_for(tc.kind)
+    log = rec.log(window_start_for(tc.kind))
     sim_t = float(log["t"][-1]) if len(log["t"]) else 0.0
     metrics = {
         "trajectory": tc.kind, "controller": controller, "profile": profile, "seed": sc.seed,
         "duration_s": sim_t, "window_start_s": window_start_for(tc.kind),
     }
     metrics.update(compute_metrics(log, window_start_s=window_start_for(tc.kind), cable_length=params.cable_length))  # the true cable: the vehicle's reference
-    counters["saturated_steps"] = saturated_steps
     metrics["thrust_saturation_fraction"] = saturated_steps / max(1, i + 1)
     metrics["disturbance_true_n"] = delta_true.tolist()
-    metrics["disturbance_est_n"] = ctrl.delta_hat_frd.tolist()
+    metrics["disturbance_est_n"] = control.ctrl.delta_hat_frd.tolist()
     metrics["exit"] = exit_reason
     metrics["wall_s"] = wall
     metrics["realtime_factor"] = sim_t / wall if wall > 0 else math.inf
     metrics["cpu_s"] = cpu  # process CPU time: the wall time less what other processes took
-    metrics["counters"] = {**counters, "mocap_dropped": mocap.dropped if mocap else 0,
-                           "link_sent": link.sent, "link_lost": link.lost}
+    metrics["counters"] = {
+        "bad_mocap": mocap.bad if mocap else 0, "frames": mocap.frames if mocap else 0,
+        "control_steps": control.steps, "saturated_steps": saturated_steps, "floor_steps": control.floor_steps,
+        "mocap_dropped": mocap.sampler.dropped if mocap else 0, "link_sent": link.link.sent,
+        "link_lost": link.link.lost,
+    }
     return SimResult(metrics=metrics, log=log, exit=exit_reason)
