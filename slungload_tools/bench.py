@@ -125,7 +125,7 @@ def _instrumented_sim():
 
     if not hasattr(sim, "make_controller"):
         raise RuntimeError("bench: slungload_tools.sim no longer defines make_controller; "
-                           "expected it (update companion/runtime/bench.py)")
+                           "expected it (update slungload_tools/bench.py)")
     rec = _Recorder()
     orig = {n: getattr(sim, n) for n in _WRAPPED if hasattr(sim, n)}
 
@@ -350,12 +350,32 @@ def _flat(prefix: str, stats: dict) -> dict:
             f"{prefix}_calls": int(stats["n"])}
 
 
-def run_bench(progress: bool = False, *, flight_s: float = 60.0, sim_runs: int = 5,
-              controller_steps: int = 6000, plant_steps: int = 20000) -> dict:
-    """Every measurement above (~30-60 s); progress lines to stderr if asked. Keys:
+FULL_SIZES = {"flight_s": 60.0, "sim_runs": 5, "controller_steps": 6000, "plant_steps": 20000}
+QUICK_SIZES = {"flight_s": 8.0, "sim_runs": 1, "controller_steps": 300, "plant_steps": 500}
+QUICK_ENV = "COMPANION_BENCH_QUICK"  # "1": `companion bench` at QUICK_SIZES (the end-to-end test)
+
+
+def bench_sizes(**given) -> dict:
+    """The run's sizes: FULL_SIZES (what BENCHMARKS.md quotes), or QUICK_SIZES when the
+    environment has ``COMPANION_BENCH_QUICK=1``, with any keyword given (not None) on top."""
+    env = os.environ.get(QUICK_ENV, "")
+    if env not in ("", "0", "1"):
+        raise ValueError(f"bench: {QUICK_ENV} expected '0' or '1', got {env!r}")
+    sizes = dict(QUICK_SIZES if env == "1" else FULL_SIZES)
+    sizes.update({k: v for k, v in given.items() if v is not None})
+    return sizes
+
+
+def run_bench(progress: bool = False, *, flight_s: float | None = None, sim_runs: int | None = None,
+              controller_steps: int | None = None, plant_steps: int | None = None) -> dict:
+    """Every measurement above; progress lines to stderr if asked. Keys:
     ``<what>_us_{p50,p90,p99,max}`` [us], ``<what>_calls``, ``sim_realtime_factor`` (median;
-    ``_min``, ``_max``, ``_runs``) and ``machine_info()``. The keywords shrink the run (tests);
-    the defaults are what BENCHMARKS.md quotes."""
+    ``_min``, ``_max``, ``_runs``), ``bench_sizes`` and ``machine_info()``. Sizes: `bench_sizes`
+    (the keywords shrink the run for tests)."""
+    sizes = bench_sizes(flight_s=flight_s, sim_runs=sim_runs, controller_steps=controller_steps,
+                        plant_steps=plant_steps)
+    flight_s, sim_runs = float(sizes["flight_s"]), int(sizes["sim_runs"])
+    controller_steps, plant_steps = int(sizes["controller_steps"]), int(sizes["plant_steps"])
 
     def say(msg: str) -> None:
         if progress:
@@ -364,6 +384,7 @@ def run_bench(progress: bool = False, *, flight_s: float = 60.0, sim_runs: int =
 
     wall0 = time.perf_counter()
     out = machine_info()
+    out["bench_sizes"] = sizes
     say(f"{out['cpu_model']}, {out['nproc']} cores, load {out['loadavg']}, commit {out['git_commit']}")
     say(f"recording a {flight_s:g} s paper-lab Lissajous flight (controller / estimator / predictor inputs)")
     rec = record_flight(flight_s)
