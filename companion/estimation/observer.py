@@ -12,8 +12,9 @@ Model (taut cable, attachment at the CoM; DESIGN.md §4 eqs (2)–(6)):
   q̇ = ω_L × q,  Ṙ = R[ω]^,  ḟ = (f_cmd − f)/τ_f,  ω̇ = (ω_cmd − ω)/τ_ω,
 with the commands (f_cmd, ω_cmd) each taking effect when it reaches the vehicle, Δ̄ the
 controller's disturbance estimate, and τ_f, τ_ω first-order stand-ins for the motors and the
-autopilot's rate loop. Semi-implicit Euler at ``substep`` [s] between frames and at
-``predict_substep`` over the prediction horizon, pure Python floats. Measured (paper-lab,
+autopilot's rate loop (`ModelObserver._propagate`: the step grid, the input model, the taut-cable
+model and the integration scheme, each with its derivation). Semi-implicit Euler at ``substep``
+[s] between frames and at ``predict_substep`` over the prediction horizon, pure Python floats. Measured (paper-lab,
 in-process, two seeds): the prediction at 10 ms steps flies as well as at 5 ms (circle
 0.52–0.55 cm, Lissajous 0.42–0.43 cm) for half the cost, while 10 ms steps *between frames*
 (the filter's own model) cost 0.2 cm on the circle.
@@ -62,7 +63,17 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-G = 9.81
+from slungload_core.maths import (
+    G,
+    quat_angle,
+    quat_conj,
+    quat_exp,
+    quat_log,
+    quat_mul,
+    quat_to_R,
+    quat_to_R9,
+    quat_unit,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,9 +120,9 @@ class PredictedState:
     accel_bias_ned: tuple = (0.0, 0.0, 0.0)  # b_L [m/s², NED]: the load acceleration the model misses
     cable_bias_ned: tuple = (0.0, 0.0, 0.0)  # b_ω [rad/s², NED]: the cable angular acceleration it misses
 
-    def R_rows(self) -> list:
-        """R_ned_frd as three lists of floats."""
-        return _quat_to_R(self.quat_ned_frd)
+    def R_rows(self) -> tuple:
+        """R_ned_frd as three row tuples of floats."""
+        return quat_to_R(self.quat_ned_frd)
 
 
 class ModelObserver:
@@ -191,7 +202,7 @@ class ModelObserver:
             self.last_reacquire = (t_capture, math.dist(pl, s[1:4]) if self._k_load == 1 else None,
                                    math.acos(max(-1.0, min(1.0, sum(qm[i] * s[7 + i] for i in range(3)))))
                                    if self._k_load == 1 else None,
-                                   _quat_angle(s[13:17], qw) if self._k_pose == 1 else None)
+                                   quat_angle(s[13:17], qw) if self._k_pose == 1 else None)
         a, b, bias = self._gains(self._k_load)
         if a == self.p.alpha:
             self._k_load = 0
@@ -236,7 +247,7 @@ class ModelObserver:
         self._k_pose = self._count(self._k_pose, T)
         if self._k_pose == 1:
             self.reacquired += 1
-            self.last_reacquire = (t_capture, None, None, _quat_angle(s[13:17], qw))
+            self.last_reacquire = (t_capture, None, None, quat_angle(s[13:17], qw))
         a, b, bias = self._gains(self._k_pose)
         kb = b / T
         kg = self.p.gamma / (T * T) if bias else 0.0
@@ -280,18 +291,9 @@ class ModelObserver:
         if a == self.p.alpha:
             self._k_pose = 0
         kb /= T
-        w0, x0, y0, z0 = s[13:17]
-        if w0 * qw[0] + x0 * qw[1] + y0 * qw[2] + z0 * qw[3] < 0.0:
-            qw = [-v for v in qw]
-        ew = w0 * qw[0] + x0 * qw[1] + y0 * qw[2] + z0 * qw[3]
-        ex = w0 * qw[1] - x0 * qw[0] - y0 * qw[3] + z0 * qw[2]
-        ey = w0 * qw[2] + x0 * qw[3] - y0 * qw[0] - z0 * qw[1]
-        ez = w0 * qw[3] - x0 * qw[2] + y0 * qw[1] - z0 * qw[0]
-        sv = math.sqrt(ex * ex + ey * ey + ez * ez)
-        ang = 2.0 * math.atan2(sv, ew)
-        k = ang / sv if sv > 1e-12 else 2.0
-        r = (k * ex, k * ey, k * ez)
-        s[13:17] = _quat_step(s[13:17], (a * r[0], a * r[1], a * r[2]))
+        quat = s[13:17]
+        r = quat_log(quat_mul(quat_conj(quat), qw))  # FRD, either sign of qw
+        s[13:17] = quat_unit(quat_mul(quat, quat_exp(a * r[0], a * r[1], a * r[2])))
         for i in range(3):
             s[17 + i] += kb * r[i]
 
@@ -299,90 +301,59 @@ class ModelObserver:
         """The observer state propagated to ``t`` with the commands known so far."""
         if self._s is None:
             raise RuntimeError("ModelObserver.predict before any frame or reset")
-        s = self._propagate(list(self._s), t, self.p.predict_substep) if t > self._s[0] else list(self._s)
+        s = self._propagate(self._s, t, self.p.predict_substep) if t > self._s[0] else self._s
         ell = self.p.cable_length
         x, v, q, wL = s[1:4], s[4:7], s[7:10], s[10:13]
         qdot = (wL[1] * q[2] - wL[2] * q[1], wL[2] * q[0] - wL[0] * q[2], wL[0] * q[1] - wL[1] * q[0])
         return PredictedState(
             t=t, p_L_ned=tuple(x), v_L_ned=tuple(v), q=tuple(q), omega_L_ned=tuple(wL),
             quat_ned_frd=tuple(s[13:17]), omega_frd=tuple(s[17:20]),
-            p_Q_ned=tuple(x[i] - ell * q[i] for i in range(3)),
-            v_Q_ned=tuple(v[i] - ell * qdot[i] for i in range(3)),
+            p_Q_ned=(x[0] - ell * q[0], x[1] - ell * q[1], x[2] - ell * q[2]),
+            v_Q_ned=(v[0] - ell * qdot[0], v[1] - ell * qdot[1], v[2] - ell * qdot[2]),
             accel_bias_ned=tuple(s[21:24]), cable_bias_ned=tuple(s[24:27]),
         )
 
     def _propagate(self, s: list, t_end: float, substep: float) -> list:
-        """Semi-implicit Euler of the model from s[0] to t_end.
+        """The model integrated from the state ``s`` (at ``s[0]``) to ``t_end`` [s], with the
+        commands queued so far: on the steps of `_steps`, each one the input model (`_lag_gain`:
+        thrust and body rate approach the command in force), the taut-cable model
+        (`_taut_cable_rates`), then semi-implicit Euler — the velocities first, the positions
+        with the new velocities — with the cable re-projected onto S² (q unit, ω_L ⊥ q) and the
+        attitude stepped on SO(3) by the first-order quaternion update, renormalised.
 
-        The span is cut into n = ⌈(t_end − t)/substep⌉ equal steps, and a step that a command
-        switch falls inside is split there, so each command acts from its own time, not from
-        the next step boundary. The first-order lags use their exact discretisation for a
-        command held over the step, f ← f + (f_cmd − f)(1 − e^(−h/τ)), so their response does
-        not depend on where the steps fall either."""
+        Semi-implicit (symplectic) Euler keeps the pendulum's energy bounded where explicit
+        Euler would pump it at these steps (ω h up to ~0.05 per step for the cable modes)."""
         p = self.p
-        m_Q, m_T, ell = p.m_Q, p.m_Q + p.m_L, p.cable_length
-        mql = m_Q * ell
-        t = t0 = s[0]
-        n = max(1, int(math.ceil((t_end - t) / substep - 1e-9)))
-        h0 = (t_end - t) / n
+        m_T, mql = p.m_Q + p.m_L, p.m_Q * p.cable_length
         tau_f, tau_w = p.tau_f, p.tau_omega
-        dx, dy, dz = self._delta
+        delta = self._delta
         x0, x1, x2, v0, v1, v2, q0, q1, q2, l0, l1, l2 = s[1:13]
-        qw, qx, qy, qz, w0, w1, w2, f = s[13:21]
+        quat = s[13:17]
+        w0, w1, w2, f = s[17:21]
         b0, b1, b2, c0, c1, c2 = s[21:27]
-        cmds = self._cmds
-        ci = 0
-        nc = len(cmds)
-        cur = None
-        while ci < nc and cmds[ci][0] <= t + 1e-12:
-            cur = cmds[ci]
-            ci += 1
         lag_h = -1.0
         af = aw = 1.0
-        k = 0
-        while k < n:
-            t_next = t_end if k == n - 1 else t0 + (k + 1) * h0
-            if ci < nc and cmds[ci][0] < t_next - 1e-9:  # a command switches inside this step
-                t_next = cmds[ci][0]
-            else:
-                k += 1
-            h = t_next - t
+        for h, cur in _steps(s[0], t_end, substep, self._cmds):
             if h != lag_h:
                 lag_h = h
-                af = 1.0 - math.exp(-h / tau_f) if tau_f > 0 else 1.0
-                aw = 1.0 - math.exp(-h / tau_w) if tau_w > 0 else 1.0
+                af, aw = _lag_gain(h, tau_f), _lag_gain(h, tau_w)
             if cur is not None:
                 f += (cur[1] - f) * af
                 w0 += (cur[2] - w0) * aw
                 w1 += (cur[3] - w1) * aw
                 w2 += (cur[4] - w2) * aw
-            # rotation matrix columns from the quaternion
-            r02 = 2.0 * (qx * qz + qw * qy)
-            r12 = 2.0 * (qy * qz - qw * qx)
-            r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
-            r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-            r10 = 2.0 * (qx * qy + qw * qz)
-            r20 = 2.0 * (qx * qz - qw * qy)
-            r01 = 2.0 * (qx * qy - qw * qz)
-            r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-            r21 = 2.0 * (qy * qz + qw * qx)
-            Fx = -f * r02 + r00 * dx + r01 * dy + r02 * dz
-            Fy = -f * r12 + r10 * dx + r11 * dy + r12 * dz
-            Fz = -f * r22 + r20 * dx + r21 * dy + r22 * dz
-            sc = ((q0 * Fx + q1 * Fy + q2 * Fz) - mql * (l0 * l0 + l1 * l1 + l2 * l2)) / m_T
-            v0 += h * (sc * q0 + b0)
-            v1 += h * (sc * q1 + b1)
-            v2 += h * (G + sc * q2 + b2)
+            a0, a1, a2, e0, e1, e2 = _taut_cable_rates(quat, f, delta, q0, q1, q2, l0, l1, l2, m_T, mql)
+            v0 += h * (a0 + b0)
+            v1 += h * (a1 + b1)
+            v2 += h * (a2 + b2)
             x0 += h * v0
             x1 += h * v1
             x2 += h * v2
-            l0 += h * (c0 - (q1 * Fz - q2 * Fy) / mql)
-            l1 += h * (c1 - (q2 * Fx - q0 * Fz) / mql)
-            l2 += h * (c2 - (q0 * Fy - q1 * Fx) / mql)
-            d0, d1, d2 = l1 * q2 - l2 * q1, l2 * q0 - l0 * q2, l0 * q1 - l1 * q0
-            q0 += h * d0
-            q1 += h * d1
-            q2 += h * d2
+            l0 += h * (c0 + e0)
+            l1 += h * (c1 + e1)
+            l2 += h * (c2 + e2)
+            # q̇ = ω_L × q, then back onto S²: q unit, ω_L ⊥ q
+            q0, q1, q2 = q0 + h * (l1 * q2 - l2 * q1), q1 + h * (l2 * q0 - l0 * q2), q2 + h * (l0 * q1 - l1 * q0)
             nq = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
             q0 *= nq
             q1 *= nq
@@ -391,45 +362,71 @@ class ModelObserver:
             l0 -= c * q0
             l1 -= c * q1
             l2 -= c * q2
-            # quaternion: q ← q ⊗ (1, ½ h ω), renormalised
-            hx, hy, hz = 0.5 * h * w0, 0.5 * h * w1, 0.5 * h * w2
-            qw, qx, qy, qz = (qw - qx * hx - qy * hy - qz * hz, qx + qw * hx + qy * hz - qz * hy,
-                              qy + qw * hy + qz * hx - qx * hz, qz + qw * hz + qx * hy - qy * hx)
+            # Ṙ = R [ω]^  (6): q ← q ⊗ (1, ½ h ω), renormalised (first order in h ω, on SO(3))
+            qw, qx, qy, qz = quat_mul(quat, (1.0, 0.5 * h * w0, 0.5 * h * w1, 0.5 * h * w2))
             nn = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-            qw, qx, qy, qz = qw * nn, qx * nn, qy * nn, qz * nn
-            t = t_next
-            while ci < nc and cmds[ci][0] <= t + 1e-12:
-                cur = cmds[ci]
-                ci += 1
-        return [t_end, x0, x1, x2, v0, v1, v2, q0, q1, q2, l0, l1, l2, qw, qx, qy, qz, w0, w1, w2, f,
+            quat = (qw * nn, qx * nn, qy * nn, qz * nn)
+        return [t_end, x0, x1, x2, v0, v1, v2, q0, q1, q2, l0, l1, l2, *quat, w0, w1, w2, f,
                 b0, b1, b2, c0, c1, c2]
 
 
-def _quat_angle(a, b) -> float:
-    """[rad] rotation angle between unit quaternions a and b (either sign)."""
-    d = abs(sum(float(x) * float(y) for x, y in zip(a, b)))
-    return 2.0 * math.acos(min(1.0, d))
+def _steps(t: float, t_end: float, substep: float, cmds) -> list:
+    """The integration steps from ``t`` to ``t_end`` [s] as ``(h, command)`` pairs.
+
+    The span is cut into n = ⌈(t_end − t)/substep⌉ equal steps, and a step that a command
+    switch falls inside is split there, so each command acts from its own time, not from the
+    next step boundary; ``command`` is the one in force over the step (the last of ``cmds``,
+    (t_effective, f_cmd, ω_cmd) in increasing t, effective by its start; None before the
+    first)."""
+    t0 = t
+    n = max(1, int(math.ceil((t_end - t) / substep - 1e-9)))
+    h0 = (t_end - t) / n
+    ci, nc, cur = 0, len(cmds), None
+    while ci < nc and cmds[ci][0] <= t + 1e-12:
+        cur = cmds[ci]
+        ci += 1
+    out = []
+    k = 0
+    while k < n:
+        t_next = t_end if k == n - 1 else t0 + (k + 1) * h0
+        if ci < nc and cmds[ci][0] < t_next - 1e-9:  # a command switches inside this step
+            t_next = cmds[ci][0]
+        else:
+            k += 1
+        out.append((t_next - t, cur))
+        t = t_next
+        while ci < nc and cmds[ci][0] <= t + 1e-12:
+            cur = cmds[ci]
+            ci += 1
+    return out
 
 
-def _quat_step(qv, r):
-    """q ⊗ exp(r/2) for a small rotation vector r (FRD)."""
-    w, x, y, z = qv
-    ang = math.sqrt(r[0] ** 2 + r[1] ** 2 + r[2] ** 2)
-    if ang < 1e-12:
-        return [w, x, y, z]
-    s = math.sin(0.5 * ang) / ang
-    c = math.cos(0.5 * ang)
-    a, b, d = r[0] * s, r[1] * s, r[2] * s
-    out = [w * c - x * a - y * b - z * d, x * c + w * a + y * d - z * b,
-           y * c + w * b + z * a - x * d, z * c + w * d + x * b - y * a]
-    n = math.sqrt(sum(v * v for v in out))
-    return [v / n for v in out]
+def _lag_gain(h: float, tau: float) -> float:
+    """Input model: the first-order lag u̇ = (u_cmd − u)/τ with the command held over a step
+    h [s] is exactly u ← u + (u_cmd − u)(1 − e^(−h/τ)); this returns 1 − e^(−h/τ) (1 for
+    τ = 0, no lag). Exact, so the response does not depend on where the steps fall."""
+    return 1.0 - math.exp(-h / tau) if tau > 0 else 1.0
 
 
-def _quat_to_R(qv):
-    w, x, y, z = qv
-    return [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ]
+def _taut_cable_rates(quat, f: float, delta, q0: float, q1: float, q2: float,
+                      l0: float, l1: float, l2: float, m_T: float, mql: float) -> tuple:
+    """(v̇_L − b_L, ω̇_L − b_ω) [m/s², rad/s², NED] of the taut-cable model (DESIGN.md §4).
+
+    Force on the vehicle, thrust along −body z plus the disturbance estimate in the body
+    frame: F = −f R e3 + R Δ̄ = R (Δ̄ − f e3)  (1). With the cable taut the load moves on the
+    sphere x_L = x_Q + ℓ q; (3) and (5) with Π∥_q F = q (q·F) and q × Π⊥_q F = q × F give
+      v̇_L = g e3 + ((q·F) − m_Q ℓ ‖ω_L‖²) q / m_T,    ω̇_L = −q × F / (m_Q ℓ)
+    (the centripetal term is the tension the swing adds along the cable).
+
+    Deviation from the plant: no slack phase. The observer keeps the cable taut whatever the
+    tension (q·F − m_Qℓ‖ω_L‖² ≥ 0 for a hanging load); in a slack phase the model is wrong and
+    the mocap corrections carry the estimate. Attachment at the CoM, no drag."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_R9(quat)
+    dx, dy, dz = delta
+    Fx = -f * r02 + r00 * dx + r01 * dy + r02 * dz
+    Fy = -f * r12 + r10 * dx + r11 * dy + r12 * dz
+    Fz = -f * r22 + r20 * dx + r21 * dy + r22 * dz
+    sc = ((q0 * Fx + q1 * Fy + q2 * Fz) - mql * (l0 * l0 + l1 * l1 + l2 * l2)) / m_T
+    return (sc * q0, sc * q1, G + sc * q2,
+            -(q1 * Fz - q2 * Fy) / mql, -(q2 * Fx - q0 * Fz) / mql, -(q0 * Fy - q1 * Fx) / mql)
+
