@@ -60,7 +60,7 @@ class DragIdentifier:
     """EKF of θ = (c, w) from the load's external force across the cable (module docstring).
 
     Pure Python floats (this runs at every control step, where numpy's per-call overhead on
-    4 × 4 matrices cost 40 µs): the measurement is expressed in two unit vectors b1, b2 ⊥ q,
+    4 × 4 matrices outweighs the arithmetic): the measurement is expressed in two unit vectors b1, b2 ⊥ q,
     where it lives (its part along q carries no information), and processed one component at
     a time — exact for the linearised update, the two components' noises being independent."""
 

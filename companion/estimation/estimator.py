@@ -21,13 +21,12 @@ Filters (``vel_filter``; ``rate_filter`` defaults to the same family):
   (``ang_accel_sigma``, ``att_sigma_rad``) for attitude and body rate; outputs are the
   filters' posteriors.
 
-Measured comparison (``python -m companion.estimation.benchmark``, 2026-12-14, Intel Xeon,
-Python 3.11.7, numpy 2.4.6). Stream: 60 s of the seed's Lissajous load ``(sin 0.5t, sin t,
-0.25 cos 0.5t) + (0, 0, -1.5)`` m with the cable swinging like a pendulum (``l = 1 m``, up to
-17 deg; vehicle up to 1.9 m/s, 3.4 m/s^2, 9.6 m/s^3) and a ZYX-Euler vehicle attitude
-(rates up to 1.45 rad/s, angular accelerations up to 9.2 rad/s^2); 100 Hz, sigma_pos 0.5 mm
-per axis on both bodies, sigma_att 0.2 deg per axis, 0.5 % frame drops, random quaternion
-sign, seed 1. RMS of the 3-vector error norm over t >= 2 s. "lag" is the time shift that
+Measured comparison (``python -m companion.estimation.benchmark``). Stream: 60 s of the
+seed's Lissajous load ``(sin 0.5t, sin t, 0.25 cos 0.5t) + (0, 0, -1.5)`` m with the cable
+swinging like a pendulum (``l = 1 m``, up to 17 deg; vehicle up to 1.9 m/s, 3.4 m/s^2,
+9.6 m/s^3) and a ZYX-Euler vehicle attitude (rates up to 1.45 rad/s, angular accelerations
+up to 9.2 rad/s^2); 100 Hz, sigma_pos 0.5 mm per axis on both bodies, sigma_att 0.2 deg per
+axis, 0.5 % frame drops, random quaternion sign, seed 1. RMS of the 3-vector error norm over t >= 2 s. "lag" is the time shift that
 best aligns the estimate with the truth (0.5 ms grid). Kalman rows are
 ``accel_sigma / ang_accel_sigma``.
 
@@ -53,9 +52,8 @@ larger jerks of closed-loop flight (the lead's call). The body-rate Kalman filte
 (constant angular acceleration) gives 3x less rate noise than the 20 Hz low-pass at about
 half the lag, and its posterior attitude is 30 % closer to the truth than the raw mocap.
 
-Speed (median / p99 of 20 000 ``update`` calls, including building the ``EstimatedState``):
-kalman 18.6 / 25 us, lowpass 16.5 / 28 us (target <= 60 us). One 6-axis Kalman state step
-costs 1.0 us on Python floats and 4.2 us as numpy (3, 6) array ops, hence floats.
+The filters run on Python floats: per call, numpy's overhead on (3, 6) arrays costs more than
+the arithmetic (``benchmark`` times both; its figures belong in BENCHMARKS.md).
 """
 
 from __future__ import annotations

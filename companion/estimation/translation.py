@@ -4,8 +4,8 @@ Both filters take the stamp difference ``dt`` [s] between the current and the pr
 *accepted* frame (capture stamps, so a dropped frame simply gives a longer dt) and the six
 measured positions ``z`` [m] (NED; load x, y, z then quad x, y, z), and return three
 6-lists: position, velocity [m/s] and acceleration [m/s^2]. Plain Python floats throughout:
-measured 1.2 us per 6-axis Kalman step against 5.2 us for the same step as one set of numpy
-array ops on a (3, 6) state (see ``benchmark.time_kalman_variants``).
+a 6-axis Kalman step on floats is several times cheaper than the same step as numpy array
+ops on a (3, 6) state (``benchmark.time_kalman_variants`` times both).
 
 ``BackwardDifferenceLowpass`` is the seed paper's method; ``ConstantAccelerationKalman`` is the
 better-measured default (numbers in ``estimator``'s docstring).

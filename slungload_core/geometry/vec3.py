@@ -1,7 +1,7 @@
 """Plain-float 3-vector and 3x3-matrix helpers for hot loops (plant steps, control steps).
 
-numpy costs ~1 us per call on a 3-vector (np.cross ~10 us); these work on tuples of floats
-(any length-3 sequence in, tuple out) at ~0.1-0.3 us.  Matrices are row-major tuples of three
+numpy's per-call overhead on a 3-vector is several times the arithmetic; these work on tuples
+of floats (any length-3 sequence in, tuple out).  Matrices are row-major tuples of three
 row tuples.  No validation: callers convert at module boundaries (``arr.tolist()``) where
 the numpy helpers of so3/s2 check shapes.
 
