@@ -121,3 +121,18 @@ def test_that_a_command_acts_from_its_own_time_whatever_the_integration_step(ste
     ref.command(0.013, 2.0, (0.0, 0.0, 0.5), (0.0, 0.0, 0.0))
     r = ref._propagate(list(ref._s), 0.060, 1e-5)
     assert abs(s[6] - r[6]) < 3.0 * step
+
+
+def test_that_the_taut_cable_model_holds_a_hanging_load_at_hover_thrust():
+    """Equilibrium of (3), (5): q = e3, ω_L = 0, level, f = m_T g, Δ̄ = 0 → v̇_L = 0, ω̇_L = 0;
+    a body-x disturbance tilts the cable (ω̇_L about body y) and accelerates the load along x."""
+    from companion.estimation.observer import _taut_cable_rates
+    from slungload_core.maths import G as g
+    m_T, mql = M_Q + M_L, M_Q * ELL
+    rates = _taut_cable_rates((1.0, 0.0, 0.0, 0.0), m_T * g, (0.0, 0.0, 0.0), 0.0, 0.0, 1.0,
+                              0.0, 0.0, 0.0, m_T, mql)
+    np.testing.assert_allclose(rates, (0.0,) * 6, atol=1e-15)
+    a0, _, _, _, e1, _ = _taut_cable_rates((1.0, 0.0, 0.0, 0.0), m_T * g, (0.1, 0.0, 0.0),
+                                           0.0, 0.0, 1.0, 0.0, 0.0, 0.0, m_T, mql)
+    assert a0 == 0.0                             # Π∥_q of a force ⊥ q: the load feels it later
+    assert e1 == pytest.approx(-0.1 / mql)       # ω̇_L = −q × F/(m_Q ℓ), F = (0.1, 0, −m_T g)
