@@ -22,8 +22,8 @@ Recording swaps ``make_controller``, ``StateEstimator`` and the predictor class 
 
 from __future__ import annotations
 
-import gc
 import dataclasses
+import gc
 import math
 import os
 import platform

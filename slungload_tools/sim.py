@@ -30,25 +30,30 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slungload_core.config import Config
-from companion.estimation.drag import LoadForceFeedforward
 from companion.control.types import ControlState
-from companion.runtime.controller_setup import (G, drag_fit_on, estimate_control_state, make_controller,
-                                                predicted_control_state, slungload_gains, thrust_to_throttle,
-                                                vehicle_model)
+from companion.estimation.drag import LoadForceFeedforward
 from companion.estimation.estimator import StateEstimator
-from companion.estimation.types import BadSampleError, MocapFrame
-from companion.runtime.gcmode import loop_gc
-from companion.runtime.exits import LoadErrorWatch, crashed, fence_breach, tilt_deg
-from companion.runtime.metrics import compute_metrics, window_start_for
 from companion.estimation.observer import ModelObserver, ObserverParams
+from companion.estimation.types import BadSampleError, MocapFrame
+from companion.runtime.controller_setup import (
+    G,
+    drag_fit_on,
+    estimate_control_state,
+    make_controller,
+    predicted_control_state,
+    thrust_to_throttle,
+    vehicle_model,
+)
+from companion.runtime.exits import LoadErrorWatch, crashed, fence_breach, tilt_deg
+from companion.runtime.gcmode import loop_gc
+from companion.runtime.metrics import compute_metrics, window_start_for
 from companion.trajectory import make_trajectory
 from sim_bridge.from_config import plant_params
 from sim_bridge.impairments import DelayLine, MocapSampler
 from sim_bridge.plant.params import PlantParams
 from sim_bridge.plant.plant import Plant
 from sim_bridge.plant.state import PlantState
-
+from slungload_core.config import Config
 
 
 @dataclass(frozen=True, slots=True)

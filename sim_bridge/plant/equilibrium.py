@@ -23,9 +23,9 @@ import math
 
 import numpy as np
 
-from sim_bridge.plant.rate_loop import XMixer
 from sim_bridge.plant.dynamics import I_TENSION, make_derivative
 from sim_bridge.plant.params import PlantParams
+from sim_bridge.plant.rate_loop import XMixer
 from sim_bridge.plant.state import PlantState
 
 

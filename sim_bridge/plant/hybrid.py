@@ -53,12 +53,19 @@ from __future__ import annotations
 
 import math
 
-from sim_bridge.plant.contact import (I_HOLD, I_NORMAL_LOAD, I_NORMAL_QUAD, LOAD_AIR,
-                                      LOAD_SLIDE, LOAD_STUCK, make_contact_derivative,
-                                      make_kinetic_energy, make_line_impulse)
+from sim_bridge.plant.contact import (
+    I_HOLD,
+    I_NORMAL_LOAD,
+    I_NORMAL_QUAD,
+    LOAD_AIR,
+    LOAD_SLIDE,
+    LOAD_STUCK,
+    make_contact_derivative,
+    make_kinetic_energy,
+    make_line_impulse,
+)
 from sim_bridge.plant.dynamics import I_TENSION, make_geometry, normalize_quat
-from sim_bridge.plant.events import (CableEvent, GroundEvent, hermite, illinois,
-                                     locate_zero_tension)
+from sim_bridge.plant.events import CableEvent, GroundEvent, hermite, illinois, locate_zero_tension
 from sim_bridge.plant.impacts import BAND, Impacts
 from sim_bridge.plant.params import PlantParams
 

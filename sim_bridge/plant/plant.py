@@ -33,7 +33,6 @@ import math
 
 import numpy as np
 
-from sim_bridge.plant.rate_loop import Motors, RateLoop, XMixer
 from sim_bridge.plant.dynamics import I_TENSION, make_constraint, make_derivative, normalize_quat
 from sim_bridge.plant.equilibrium import hover_state as _hover_state
 from sim_bridge.plant.equilibrium import landed_state as _landed_state
@@ -41,6 +40,7 @@ from sim_bridge.plant.events import CableEvent, GroundEvent
 from sim_bridge.plant.hybrid import BAND, Hybrid
 from sim_bridge.plant.integrators import INTEGRATORS
 from sim_bridge.plant.params import PlantParams
+from sim_bridge.plant.rate_loop import Motors, RateLoop, XMixer
 from sim_bridge.plant.state import PlantState, quat_from_rotation, rotation_from_quat
 
 DT_MAX = 0.05          # [s] largest accepted step; the plant is meant for <= 1 ms

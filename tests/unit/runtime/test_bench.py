@@ -14,8 +14,8 @@ import pytest
 
 from companion.control.types import ControlState
 from companion.estimation.types import MocapFrame
-from slungload_tools import bench, sim
 from companion.trajectory.reference import RefJet
+from slungload_tools import bench, sim
 
 GENEROUS_US = 50_000.0  # 50 ms per call: far above any sane step on any machine
 STAT_KEYS = {"p50", "p90", "p99", "max", "n"}

@@ -10,12 +10,12 @@ import time
 
 import pytest
 
-from slungload_core.config import load_config, profile_path
 from sim_bridge.bridge import Bridge
 from sim_bridge.faults import parse_fault
 from sim_bridge.from_config import bridge_options, plant_params
 from sim_bridge.plant.rate_loop import XMixer
 from sim_bridge.zenoh_session import fault_key, open_session
+from slungload_core.config import load_config, profile_path
 
 ARM, FORCE = 400, 21196
 
@@ -82,7 +82,7 @@ def test_that_a_gust_pushes_the_hovering_vehicle_along_the_force_and_hold_brings
         # first puts can precede the subscriber's route)
         tool = open_session(listen=(), connect=("tcp/127.0.0.1:7471",))
         pub = tool.declare_publisher(fault_key("mocap"))
-        listener = b._fault_listener                                  # noqa: SLF001
+        listener = b._fault_listener
         deadline = time.monotonic() + 5.0
         while listener.accepted == 0:
             assert time.monotonic() < deadline, "no fault message arrived"

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-from slungload_core.config import ConfigError, load_config
 from sim_bridge.bridge import vehicle_address
 from sim_bridge.from_config import bridge_options
+from slungload_core.config import ConfigError, load_config
 
 
 def test_that_the_file_sets_the_options_and_given_flags_override_them():

@@ -10,10 +10,10 @@ import signal
 import numpy as np
 import pytest
 
-from slungload_core.config import load_config
 from companion.runtime.controller_setup import vehicle_model
 from sim_bridge import cli
 from sim_bridge.from_config import plant_params
+from slungload_core.config import load_config
 
 # Every plant quantity overridden, each to a value its default does not have.
 PLANT_FILE = """

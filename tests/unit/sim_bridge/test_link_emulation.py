@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
-from slungload_core.config import load_config, profile_path
 from sim_bridge.autopilot import EmulatedAutopilot
 from sim_bridge.impairments import DelayLine, LinkProfile
 from sim_bridge.mavlink_endpoint import VehicleEndpoint
 from sim_bridge.plant import PlantParams
+from slungload_core.config import load_config, profile_path
 
 DT = 1e-3
 N = 2000              # setpoints
@@ -137,7 +137,7 @@ def test_that_the_seed_fixes_which_packets_are_lost_and_their_delays():
     def run(seed):
         line = DelayLine(latency=0.01, jitter=0.003, loss=0.2, rng=np.random.default_rng(seed))
         kept = [k for k in range(500) if line.send(k * 0.02, k)]
-        return kept, [round(a[0], 12) for a in sorted(line._heap)]   # noqa: SLF001
+        return kept, [round(a[0], 12) for a in sorted(line._heap)]
     assert run(5) == run(5) and run(5) != run(6)
 
 

@@ -35,7 +35,7 @@ def test_that_the_force_is_one_shared_input_of_the_derivative():
     p = PlantParams()
     ext = [0.0, 0.0, 0.0]
     d = make_derivative(p, ext)
-    s = Plant(p, Plant.hover_state(p, np.array([0.0, 0.0, -1.0])))._s  # noqa: SLF001
+    s = Plant(p, Plant.hover_state(p, np.array([0.0, 0.0, -1.0])))._s
     a0 = d(s, p.m_T * p.g, 0.0, 0.0, 0.0, True)
     ext[:] = [0.26, -0.13, 0.52]                          # changed in place, read per call
     a1 = d(s, p.m_T * p.g, 0.0, 0.0, 0.0, True)

@@ -31,7 +31,7 @@ def test_that_zero_throttle_through_the_mixer_is_not_motors_off():
     the motors at idle, and with a held rate integrator the airmode collective lifts them
     further: only step_motors_off stops them."""
     p, plant = _landed()
-    plant._rate.reset((0.0, 0.0, 0.0), (30.0, 0.0, 0.0))     # noqa: SLF001 - held integrator
+    plant._rate.reset((0.0, 0.0, 0.0), (30.0, 0.0, 0.0))
     for _ in range(300):
         plant.step_rates(DT, (0.0, 0.0, 0.0), 0.0)
     assert plant.thrust_applied_n > 4 * XMixer(p).idle_thrust_n

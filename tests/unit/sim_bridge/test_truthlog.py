@@ -7,7 +7,7 @@ import pytest
 
 from sim_bridge.plant.params import PlantParams
 from sim_bridge.plant.plant import Plant
-from sim_bridge.truthlog import read_truth, TruthLog
+from sim_bridge.truthlog import TruthLog, read_truth
 
 
 def test_that_the_truth_log_round_trips_and_is_readable_before_close(tmp_path):
