@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-from companion.cli_common import exit_code, flight_config as _flight_config, say as _say
+from companion.cli_common import exit_code
+from companion.cli_common import flight_config as _flight_config
+from companion.cli_common import say as _say
 
 
 def _log_path(args) -> Path:

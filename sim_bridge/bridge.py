@@ -21,13 +21,14 @@ Ground truth goes to a CSV per vehicle (sim_bridge.truthlog) for ``companion sit
 from __future__ import annotations
 
 import gc
-import struct
 import json
 import logging
 import math
+import struct
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -36,6 +37,11 @@ from sim_bridge.impairments import LinkProfile, MocapSampler
 from sim_bridge.plant.params import PlantParams
 from sim_bridge.plant.plant import Plant
 from sim_bridge.truthlog import TruthLog
+
+if TYPE_CHECKING:  # imported where the bridge is built (they bring in zenoh and pymavlink)
+    from sim_bridge.autopilot import EmulatedAutopilot
+    from sim_bridge.mavlink_endpoint import VehicleEndpoint
+    from sim_bridge.mocap_pub import MocapPublisher
 
 log = logging.getLogger("sim_bridge")
 SPIN_S = 0.0002
@@ -87,10 +93,10 @@ def vehicle_address(spec: str, index: int) -> str:
 class _Vehicle:
     index: int
     plant: Plant
-    autopilot: object
-    endpoint: object
+    autopilot: EmulatedAutopilot
+    endpoint: VehicleEndpoint
     mocap: MocapSampler
-    publisher: object
+    publisher: MocapPublisher
     faults: FaultSchedule
     truth: TruthLog | None
     last_mode: str = ""
@@ -281,7 +287,7 @@ class Bridge:
         while time.monotonic() < deadline and not self._stop:
             for v in self.vehicles:
                 v.endpoint.poll(self.t)
-            if all(v.endpoint.counters.get("sp_heard", 0) >= w for v, w in zip(self.vehicles, want)):
+            if all(v.endpoint.counters.get("sp_heard", 0) >= w for v, w in zip(self.vehicles, want, strict=True)):
                 return
             time.sleep(0.0002)
         for v in self.vehicles:
@@ -317,17 +323,17 @@ class Bridge:
             for obj in (v.endpoint, v.publisher):
                 try:
                     obj.close()
-                except Exception:  # noqa: BLE001 - closing must not mask the loop's error
+                except Exception:  # closing must not mask the loop's error (logged: not a blind except)
                     log.exception("closing %r", obj)
             if v.truth is not None:
                 v.truth.close()
         try:
             self._clock_pub.undeclare()
-        except Exception:  # noqa: BLE001
+        except Exception:
             log.exception("closing the clock publisher")
         if self._fault_listener is not None and hasattr(self._fault_listener, "close"):
             self._fault_listener.close()
         try:
             self.session.close()
-        except Exception:  # noqa: BLE001
+        except Exception:
             log.exception("closing the zenoh session")

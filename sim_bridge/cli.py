@@ -61,10 +61,10 @@ def _build_parser() -> argparse.ArgumentParser:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from slungload_core.config import ConfigError, load_config, profile_path
     from sim_bridge.bridge import Bridge
     from sim_bridge.faults import FaultSpecError, parse_fault
     from sim_bridge.from_config import bridge_options, plant_params
+    from slungload_core.config import ConfigError, load_config, profile_path
 
     try:
         cfg = load_config([profile_path(args.profile), *map(Path, args.config)])

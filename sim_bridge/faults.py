@@ -117,7 +117,8 @@ class FaultSchedule:
             elif f.kind == "thrust_loss":
                 s.thrust_scale *= 1.0 - f.value[0]
             elif f.kind == "gust":
-                s.gust_ned = tuple(a + b for a, b in zip(s.gust_ned, f.value))
+                (gx, gy, gz), (fx, fy, fz) = s.gust_ned, f.value  # gust: a 3-vector (Fault checks it)
+                s.gust_ned = (gx + fx, gy + fy, gz + fz)
         return s
 
 

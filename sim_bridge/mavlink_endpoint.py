@@ -180,7 +180,7 @@ class VehicleEndpoint:
             return
         try:
             self._mav.send(msg)
-        except Exception as e:                   # a builder bug must not stop the loop
+        except Exception as e:  # noqa: BLE001 - a builder bug must not stop the loop
             self._bad("tx_encode_error", f"{msg.get_type()}: {e!r}")
 
     def close(self) -> None:
@@ -211,7 +211,7 @@ class VehicleEndpoint:
             for handler, msg in radio.deliver(t):
                 try:
                     handler(t, msg)
-                except Exception as e:           # a handler bug must not stop the loop
+                except Exception as e:  # noqa: BLE001 - a handler bug must not stop the loop
                     self._bad("rx_internal_error", repr(e))
 
     def _receive(self, t: float) -> None:
@@ -234,7 +234,7 @@ class VehicleEndpoint:
                 log.info("vehicle %d: new peer %s:%d", self.ap.sysid, addr[0], addr[1])
             try:
                 self._datagram(t, data)
-            except Exception as e:               # a handler bug must not stop the loop
+            except Exception as e:  # noqa: BLE001 - a handler bug must not stop the loop
                 self._bad("rx_internal_error", repr(e))
 
     def _datagram(self, t: float, data: bytes) -> None:

@@ -20,14 +20,17 @@ Cost: see `MocapPublisher.publish`.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import zenoh
 
+from sim_bridge.zenoh_session import (
+    FaultListener,  # noqa: F401 - re-exported (zenoh_session's docstring)
+    check_namespace,
+)
 from slungload_core import frames
 from slungload_core.cdr import pose_stamped_layout, stamp_from_seconds
-from sim_bridge.zenoh_session import FaultListener  # noqa: F401  (re-export for the bridge)
-from sim_bridge.zenoh_session import check_namespace
 
 NAMESPACE = "mocap"
 FRAME_ID = "world"
@@ -130,7 +133,7 @@ class MocapPublisher:
             raise ValueError(f"stamp_offset expected finite seconds, got {stamp_offset!r}")
         self.namespace, self.index = namespace, index
         self.frame_id, self.stamp_offset = frame_id, float(stamp_offset)
-        opts = dict(congestion_control=zenoh.CongestionControl.DROP,
+        opts: dict[str, Any] = dict(congestion_control=zenoh.CongestionControl.DROP,
                     priority=zenoh.Priority.REAL_TIME, express=True)
         self._pub_quad = session.declare_publisher(self.quad_key, **opts)
         self._pub_load = session.declare_publisher(self.load_key, **opts)

@@ -152,7 +152,7 @@ class FaultListener:
         self.accepted = 0
         self._rejected = {r: 0 for r in FAULT_REJECT_REASONS}
         self.last_error: str | None = None
-        self._sub = session.declare_subscriber(self.key, self._on_sample)
+        self._sub: zenoh.Subscriber[None] | None = session.declare_subscriber(self.key, self._on_sample)
 
     @property
     def rejected(self) -> dict[str, int]:

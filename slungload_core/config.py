@@ -30,23 +30,49 @@ Units are SI unless the key carries a suffix (``_deg``, ``_hz``).  Vectors are r
 """
 
 import dataclasses
-import difflib
-from importlib import resources
-import math
-import numbers
-import re
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, ClassVar
+from typing import Any
 
-import numpy as np
-
-from slungload_core.config_spec import (_POS, _NONNEG, _FRAC, _G, _SPEC, _OVERRIDES, ConfigError, Spec, _spec, _num, _vec, _enum, _str, _table, _Invalid, _is_real, _got, _check_number, _coerce, _key, _fmt, _to_plain, _entry_key, _Section, _section, _suggest)  # noqa: F401
-from slungload_core.config_plant import PLANT_SECTIONS, PlantConfig, check_plant_key, check_plant_table, plant_config  # noqa: F401
-from slungload_core.config_sections import (VehicleConfig, LoadConfig, CableConfig, GainsConfig, QuadOnlyConfig, TrajectoryConfig, ImpairmentsConfig, AutopilotConfig, SimConfig, EstimationConfig, PredictionConfig, WorldConfig, _LOOPBACK, _HOSTPORT, BridgeConfig, _URL, LinkSection, MocapSection, MissionSection, SafetySection)  # noqa: F401
+from slungload_core.config_plant import PLANT_SECTIONS, PlantConfig, check_plant_key, check_plant_table, plant_config
+from slungload_core.config_sections import (
+    AutopilotConfig,
+    BridgeConfig,
+    CableConfig,
+    EstimationConfig,
+    GainsConfig,
+    ImpairmentsConfig,
+    LinkSection,
+    LoadConfig,
+    MissionSection,
+    MocapSection,
+    PredictionConfig,
+    QuadOnlyConfig,
+    SafetySection,
+    SimConfig,
+    TrajectoryConfig,
+    VehicleConfig,
+    WorldConfig,
+)
+from slungload_core.config_spec import (
+    _G,
+    _OVERRIDES,
+    _SPEC,
+    ConfigError,
+    _coerce,
+    _entry_key,
+    _fmt,
+    _got,
+    _Invalid,
+    _key,
+    _Section,
+    _suggest,
+    _to_plain,
+)
 
 
 def _config_dir() -> Path:
@@ -281,7 +307,7 @@ def _overlay(merged: _Merged, data: Mapping[str, object], source: str, layer: in
 
 
 def _build(merged: _Merged) -> Config:
-    sections: dict[str, _Section] = {}
+    sections: dict[str, Any] = {}  # section name -> its dataclass (a different type per name)
     default = str(DEFAULT_CONFIG_PATH)
     for section, cls in SECTIONS.items():
         table = merged.get(section, {})

@@ -17,9 +17,10 @@ import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
+from typing import Any
 
 from slungload_core.config_sections import CableConfig, LoadConfig, VehicleConfig
-from slungload_core.config_spec import ConfigError, _SPEC, _Invalid, _Section, _coerce, _fmt, _got, _key, _suggest
+from slungload_core.config_spec import _SPEC, ConfigError, _coerce, _fmt, _got, _Invalid, _key, _Section, _suggest
 
 PLANT_SECTIONS: tuple[str, ...] = ("vehicle", "load", "cable")
 _CLASSES: dict[str, type[_Section]] = {"vehicle": VehicleConfig, "load": LoadConfig, "cable": CableConfig}
@@ -88,7 +89,7 @@ def plant_config(model: Mapping[str, _Section], overrides: Mapping[str, Mapping[
         raise ConfigError(f"plant_overrides: expected a mapping {{section: {{key: value}}}}, got {_got(overrides)}")
     for name, table in overrides.items():
         check_plant_table(None, name, table)
-    sections: dict[str, _Section] = {}
+    sections: dict[str, Any] = {}  # vehicle / load / cable -> its dataclass
     kept: dict[str, Mapping[str, object]] = {}
     for name in PLANT_SECTIONS:
         fields = {_key(f): f for f in dataclasses.fields(_CLASSES[name])}
@@ -103,4 +104,4 @@ def plant_config(model: Mapping[str, _Section], overrides: Mapping[str, Mapping[
                 raise ConfigError(_fmt(source, f"plant.{name}", key, spec.expected(), str(exc))) from None
         sections[name] = dataclasses.replace(model[name], **{fields[k].name: v for k, v in values.items()})
         kept[name] = MappingProxyType(values)
-    return PlantConfig(**sections, overrides=MappingProxyType(kept))  # type: ignore[arg-type]
+    return PlantConfig(**sections, overrides=MappingProxyType(kept))

@@ -1,21 +1,12 @@
 """The config sections: one frozen dataclass per TOML section, the schema of each key in its
 field metadata (slungload_core.config_spec); defaults live only in configs/default.toml."""
 
-import dataclasses
-import difflib
-import math
-import numbers
-import re
-import tomllib
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
-from types import MappingProxyType
-from typing import Any, ClassVar
+from collections.abc import Mapping
 
 import numpy as np
 
-from slungload_core.config_spec import (_POS, _NONNEG, _FRAC, _G, _SPEC, _OVERRIDES, ConfigError, Spec, _spec, _num, _vec, _enum, _str, _table, _Invalid, _is_real, _got, _check_number, _coerce, _key, _fmt, _to_plain, _entry_key, _Section, _section)  # noqa: F401
+from slungload_core.config_spec import _FRAC, _NONNEG, _POS, _enum, _num, _Section, _section, _spec, _str, _table, _vec
+
 
 # --------------------------------------------------------------------------- sections
 @_section("vehicle")

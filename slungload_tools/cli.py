@@ -10,7 +10,8 @@ import json
 import sys
 from pathlib import Path
 
-from companion.cli_common import config_paths, exit_code, say as _say
+from companion.cli_common import config_paths, exit_code
+from companion.cli_common import say as _say
 from sim_bridge.config_check import check_bridge
 from slungload_core.config import load_config
 

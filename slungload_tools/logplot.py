@@ -38,9 +38,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from slungload_tools import plots
 from companion.runtime.flightlog_read import FlightLogData, load_log
 from companion.runtime.metrics import window_start_for
+from slungload_tools import plots
 from slungload_tools.plots import TimeStyle, finish_time_axes, new_time_figure
 
 FIGURE_NAMES = ("path3d", "load_error", "disturbance", "attitude_psi", "attitude", "cable",
@@ -322,7 +322,7 @@ def _timeline_figure(topics: dict, t0: float, spans: tuple, title: str, style: T
                    rotation=90 if end - start < 2.0 else 0)
     ev = topics.get("/event", {})
     for k, (te, kind, text) in enumerate(zip(ev.get("t", []), ev.get("kind", []),
-                                              ev.get("text", []))):
+                                              ev.get("text", []), strict=False)):
         x = float(te) - t0
         ax_ph.axvline(x, color="C3", lw=0.8, label="event" if k == 0 else None)
         ax_ph.text(x, 0.1 + 0.12 * (k % 5), f" {kind}: {str(text)[:40]}", fontsize="x-small",

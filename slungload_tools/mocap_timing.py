@@ -36,13 +36,13 @@ def main(dur: float = 60.0) -> dict:
             arr.append(s.t_arrival); stamps.append(s.stamp_s)
     src.close()
     os.killpg(p.pid, signal.SIGINT); p.wait(timeout=10)
-    arr = np.array(arr); stamps = np.array(stamps)
-    per = np.diff(arr)
+    t_arr, t_stamp = np.array(arr), np.array(stamps)
+    per = np.diff(t_arr)
     jit = np.abs(per - 0.01)
-    drift = ((stamps[-1]-stamps[0]) - (arr[-1]-arr[0])) / (arr[-1]-arr[0])
-    out = {"frames": len(arr), "rate_hz": (len(arr)-1)/(arr[-1]-arr[0]), "period_p50_ms": float(np.median(per)*1e3),
+    drift = ((t_stamp[-1]-t_stamp[0]) - (t_arr[-1]-t_arr[0])) / (t_arr[-1]-t_arr[0])
+    out = {"frames": len(t_arr), "rate_hz": (len(t_arr)-1)/(t_arr[-1]-t_arr[0]), "period_p50_ms": float(np.median(per)*1e3),
       "jitter_p50_ms": float(np.median(jit)*1e3), "jitter_p99_ms": float(np.percentile(jit,99)*1e3), "jitter_max_ms": float(jit.max()*1e3),
-      "drift_pct": float(drift*100), "stamp_gaps": int(np.sum(np.diff(stamps) > 0.015))}
+      "drift_pct": float(drift*100), "stamp_gaps": int(np.sum(np.diff(t_stamp) > 0.015))}
     return out
 
 

@@ -33,8 +33,9 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -124,10 +125,10 @@ def bridge_args(o: SitlOptions, truth_dir: Path) -> list[str]:
         path = truth_dir.parent / "bridge-params.toml"
         path.parent.mkdir(parents=True, exist_ok=True)
         items = []
-        for p in o.bridge_params:
-            name, sep, value = p.partition("=")
+        for kv in o.bridge_params:
+            name, sep, value = kv.partition("=")
             if not sep or not name.strip():
-                raise ValueError(f"autopilot parameter: expected NAME=VALUE, got {p!r}")
+                raise ValueError(f"autopilot parameter: expected NAME=VALUE, got {kv!r}")
             float(value)  # a number, or ValueError naming it below
             items.append(f"{name.strip()} = {value.strip()}")
         path.write_text(f"[bridge]\npersonality = \"{o.autopilot}\"\nparams = {{ " + ", ".join(items) + " }\n",
@@ -174,7 +175,7 @@ def truth_metrics(truth: dict, ref_traj, *, t_map_offset: float, track_t0: float
     log = {"t": t_rel, "p_L": p_L, "p_L_ref": p_ref, "a_L_ref": a_ref, "p_Q": p_Q, "q": q, "q_d": qd,
            "psi_att": psi, "R_ned_frd": R, "saturated": np.zeros(len(t_rel), bool)}
     w0 = window_start_for(kind)
-    m = compute_metrics(log, window_start_s=w0, cable_length=cable_length)
+    m: dict[str, Any] = compute_metrics(log, window_start_s=w0, cable_length=cable_length)
     if not excluded:
         return m
     keep = np.ones(len(t_rel), bool)
@@ -323,7 +324,7 @@ def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
     if t1 is None:  # the track was cut short (a crash verdict, a long outage): score it up to there
         t1 = track_cut(res.events, res.track_t0)
     m["track_start_s"] = res.track_t0
-    excluded = []
+    excluded: list[list[float]] = []
     if res.outages:
         m["outages"], excluded = outage_windows(res.outages, res.track_t0)
         m["rmse_excluded"] = excluded

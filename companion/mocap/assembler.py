@@ -28,6 +28,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+import numpy as np
+
 from companion.estimation.types import MocapFrame
 from companion.mocap.validate import ValidSample
 
@@ -113,7 +115,7 @@ class FrameAssembler:
         if not t > self._t_out:
             self.late += 1
             return
-        frame = MocapFrame(t, quad.p_ned, quad.quat_ned_frd, load.p_ned)
+        frame = MocapFrame(t, np.asarray(quad.p_ned), np.asarray(quad.quat_ned_frd), np.asarray(load.p_ned))
         self._t_out = t
         self.frames += 1
         self._on_frame(frame, t_arrival)
@@ -121,10 +123,11 @@ class FrameAssembler:
     def _give_up(self, s: ValidSample) -> None:
         self.incomplete += 1
         cb = self._on_vehicle_only
-        if cb is None or s.kind != "quad":
+        q = s.quat_ned_frd
+        if cb is None or s.kind != "quad" or q is None:  # a quad sample always has its attitude
             return
         t = self._to_local(s.stamp_s)
         if t > self._t_out and t > self._t_vehicle_out:
             self._t_vehicle_out = t
             self.vehicle_only += 1
-            cb(t, s.p_ned, s.quat_ned_frd)
+            cb(t, s.p_ned, q)

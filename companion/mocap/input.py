@@ -29,17 +29,22 @@ import math
 import threading
 import time
 from dataclasses import dataclass, fields
-from typing import Callable, Mapping
+from typing import Any, Callable, Mapping
 
 import zenoh
 
 from companion.estimation.types import MocapFrame
 from companion.mocap.assembler import FrameAssembler, FrameCallback, VehicleOnlyCallback, VehiclePose
-from slungload_core.cdr import MALFORMED_REASONS
 from companion.mocap.clocksync import ClockSync
 from companion.mocap.validate import KINDS, SampleValidator
-from companion.mocap.zenoh_source import (DEFAULT_CONNECT, PoseSample, ZenohMocapSource,
-                                          _check_endpoint, open_mocap_session)
+from companion.mocap.zenoh_source import (
+    DEFAULT_CONNECT,
+    PoseSample,
+    ZenohMocapSource,
+    _check_endpoint,
+    open_mocap_session,
+)
+from slungload_core.cdr import MALFORMED_REASONS
 
 log = logging.getLogger(__name__)
 FRAMES = ("enu", "ned")
@@ -52,11 +57,12 @@ def _bad(name: str, expected: str, got: object) -> ValueError:
 
 
 def _check_chunk(name: str, value: object, *, multi: bool = False) -> None:
-    ok = isinstance(value, str) and value and not set("*$?#") & set(value)
+    s = value if isinstance(value, str) else ""  # not a string: not ok, as an empty one
+    ok = bool(s) and not set("*$?#") & set(s)
     if ok and not multi:
-        ok = "/" not in value
+        ok = "/" not in s
     if ok and multi:
-        ok = not (value.startswith("/") or value.endswith("/") or "//" in value)
+        ok = not (s.startswith("/") or s.endswith("/") or "//" in s)
     if not ok:
         what = "a zenoh key prefix like 'mocap'" if multi else "a body name (no '/' or wildcards)"
         raise _bad(name, what, value)
@@ -156,7 +162,7 @@ class MocapInputConfig:
             if k not in known:
                 raise ValueError(f"[{section}] {k}: unknown key (expected one of "
                                  f"{', '.join(sorted(known))})")
-        kw = dict(data)
+        kw: dict[str, Any] = dict(data)  # checked by __post_init__
         if isinstance(kw.get("connect"), list):
             kw["connect"] = tuple(kw["connect"])
         try:
@@ -320,8 +326,8 @@ class MocapInput:
                 if self._vslot is not None and self._vslot[0].t_capture <= out[0].t_capture:
                     self._vslot = None
                 return out
-            out, self._vslot = self._vslot, None
-            return out
+            pose, self._vslot = self._vslot, None
+            return pose
 
     def last_frame(self) -> tuple[MocapFrame, float] | None:
         """The newest frame delivered (taken or not) with its arrival time, or None."""

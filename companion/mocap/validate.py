@@ -48,8 +48,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from slungload_core import frames
 from companion.mocap.clocksync import ClockSync
+from slungload_core import frames
 
 if TYPE_CHECKING:                                      # pragma: no cover
     from companion.mocap.input import MocapInputConfig
@@ -157,20 +157,24 @@ class SampleValidator:
         """The converted sample, or None (rejection counted)."""
         kind = self._kinds.get(s.body)
         if kind is None:
-            return self._reject("unknown_body")
+            self._reject("unknown_body")
+            return None
         self.received[kind] += 1
         stamp = s.stamp_s
         x, y, z = s.p_enu                   # the wire position (ENU unless cfg.frame == "ned")
         if not (_isfinite(stamp) and _isfinite(x) and _isfinite(y) and _isfinite(z)):
-            return self._reject("non_finite")
+            self._reject("non_finite")
+            return None
         q = None
         if kind == "quad":
             a, b, c, d = s.q_enu_flu_xyzw
             if not (_isfinite(a) and _isfinite(b) and _isfinite(c) and _isfinite(d)):
-                return self._reject("non_finite")
+                self._reject("non_finite")
+                return None
             n = _sqrt(a * a + b * b + c * c + d * d)
             if not abs(n - 1.0) <= self._qtol:
-                return self._reject("bad_quaternion")
+                self._reject("bad_quaternion")
+                return None
             r0, r1, r2, r3 = self._Q
             k = 1.0 / n
             q = ((r0[0] * a + r0[1] * b + r0[2] * c + r0[3] * d) * k,
@@ -191,11 +195,12 @@ class SampleValidator:
                 tr.back_n = 1
             tr.back_stamp = stamp
             if tr.back_n < self._reset_n:
-                return self._reject("non_monotonic_stamp")
+                self._reject("non_monotonic_stamp")
+                return None
             clock_reset = True
         elif tr.back_n:
             tr.back_n = 0
-        if not clock_reset and tr.p is not None:
+        if not clock_reset and tr.p is not None and last is not None:
             lim = self._vmax * (stamp - last) + self._margin
             lx, ly, lz = tr.p
             if (p[0] - lx) ** 2 + (p[1] - ly) ** 2 + (p[2] - lz) ** 2 > lim * lim:
@@ -209,16 +214,19 @@ class SampleValidator:
                 tr.cand_n = tr.cand_n + 1 if near else 1
                 tr.cand_p, tr.cand_stamp = p, stamp
                 if tr.cand_n < self._relocate_n:
-                    return self._reject("jump")
+                    self._reject("jump")
+                    return None
                 relocated = True
 
         cs = self.clock_sync
         if clock_reset:
             cs.reset()
         if not cs.observe(stamp, s.t_arrival):
-            return self._reject("future_stamp")
+            self._reject("future_stamp")
+            return None
         if cs.age(stamp, s.t_arrival) > self._max_age:
-            return self._reject("stale")
+            self._reject("stale")
+            return None
 
         tr.stamp, tr.p = stamp, p
         tr.cand_p, tr.cand_n, tr.back_n = None, 0, 0
@@ -232,4 +240,3 @@ class SampleValidator:
 
     def _reject(self, reason: str) -> None:
         self.rejected[reason] += 1
-        return None

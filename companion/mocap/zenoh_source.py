@@ -129,7 +129,7 @@ class ZenohMocapSource:
         self._malformed = {r: 0 for r in MALFORMED_REASONS}
         self.last_error: str | None = None
         self._own_session: zenoh.Session | None = None
-        self._sub = session.declare_subscriber(self.key_expr, self._on_sample)
+        self._sub: zenoh.Subscriber[None] | None = session.declare_subscriber(self.key_expr, self._on_sample)
 
     @classmethod
     def open(cls, *, connect=DEFAULT_CONNECT, allow_remote: bool = False,

@@ -14,12 +14,16 @@ import sys
 import threading
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from slungload_core.config import Config
-from companion.runtime.clock import ScaledClock
+from companion.runtime.clock import ScaledClock, SimClock
 from companion.runtime.flight import Flight, FlightResult, VehicleLost
 from companion.runtime.mission import MissionConfig, SafetyConfig
 from companion.trajectory import make_trajectory
+from slungload_core.config import Config
+
+if TYPE_CHECKING:  # fly imports the link itself, when it flies
+    from companion.link import LinkStats
 
 log = logging.getLogger("companion.app")
 
@@ -31,11 +35,12 @@ def trajectory_of(cfg: Config):
 
 
 def mission_config(cfg: Config) -> MissionConfig:
-    return MissionConfig(**cfg.mission.to_dict())
+    d: dict[str, Any] = cfg.mission.to_dict()
+    return MissionConfig(**d)
 
 
 def safety_config(cfg: Config) -> SafetyConfig:
-    d = cfg.safety.to_dict()
+    d: dict[str, Any] = cfg.safety.to_dict()
     d["fence_min_ned"] = tuple(float(v) for v in d["fence_min_ned"])
     d["fence_max_ned"] = tuple(float(v) for v in d["fence_max_ned"])
     return SafetyConfig(**d)
@@ -81,12 +86,12 @@ class AppResult:
     result: FlightResult | None
     exit: str
     code: int
-    link_stats: object = None
+    link_stats: LinkStats | None = None
     mocap_stats: dict | None = None
     log_path: Path | None = None
 
 
-def fly(cfg: Config, *, clock: ScaledClock, log_path: Path | None, backend: str | None = None,
+def fly(cfg: Config, *, clock: ScaledClock | SimClock, log_path: Path | None, backend: str | None = None,
         url: str | None = None, connect: tuple[str, ...] | None = None, connect_timeout_s: float = 15.0,
         on_progress=None, abort=None, profile: str | None = None) -> AppResult:
     """The whole mission on ``cfg``: connect, preflight, fly, land, disarm; never raises for a

@@ -50,12 +50,8 @@ from pathlib import Path
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
-from companion.runtime.flightlog_read import (
-    LIBRARY, FlightLogData, NotAnMcapError, append_records, load_log, read_log,
-)
-from companion.runtime.flightlog_topics import (
-    TOPICS, check_record, encode_record, time_ns, topic_schema,
-)
+from companion.runtime.flightlog_read import LIBRARY, FlightLogData, NotAnMcapError, append_records, load_log, read_log
+from companion.runtime.flightlog_topics import TOPICS, check_record, encode_record, time_ns, topic_schema
 
 __all__ = [
     "TOPICS", "FlightLog", "FlightLogData", "FlightLogStats", "NotAnMcapError", "append_records",
@@ -241,7 +237,7 @@ class FlightLog:
                 if n == 0:
                     self._wake.wait(_POLL_S)
                     self._wake.clear()
-        except Exception:  # a logging failure must not take the flight down; say so loudly
+        except Exception:  # noqa: BLE001 - a logging failure must not take the flight down; say so loudly
             _log.exception("flight log %s: writer failed; later records are lost", self.path)
             self._failed = self._closing = True
         finally:
@@ -297,7 +293,7 @@ class FlightLog:
             self._drain()
             self._serve_requests()
             self._mcap.finish()
-        except Exception:
+        except Exception:  # noqa: BLE001 - the file is still closed and the waiters released
             _log.exception("flight log %s: could not finalise the MCAP summary", self.path)
         finally:
             self._fh.close()

@@ -16,6 +16,7 @@ import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from mcap.records import Channel, Header, Message, Metadata, Schema
@@ -40,7 +41,7 @@ class FlightLogData:
     (0 for a channel without messages); ``metadata``: name → str → str; ``truncated``: why the
     file ended early ("" for a complete file)."""
 
-    topics: dict[str, dict[str, object]]
+    topics: dict[str, dict[str, Any]]  # columns: arrays, or lists of strings (read_log)
     counts: dict[str, int]
     metadata: dict[str, dict[str, str]]
     truncated: str
@@ -135,7 +136,7 @@ def load_log(path: str | os.PathLike) -> FlightLogData:
     return FlightLogData(topics, {k: len(v) for k, v in rows.items()}, metadata, truncated)
 
 
-def read_log(path: str | os.PathLike) -> dict[str, dict[str, object]]:
+def read_log(path: str | os.PathLike) -> dict[str, dict[str, Any]]:
     """``{topic: {field: values}}``: numbers (N,) float, ints (N,) int64, bools (N,) bool,
     vectors (N, 3) / quaternions (N, 4) float, strings lists; null → NaN. Topics without
     messages are left out. See ``load_log`` for counts, metadata and truncation."""

@@ -232,6 +232,6 @@ def encode_record(record: Mapping[str, object]) -> bytes:
 
 def time_ns(t: object) -> int:
     """MCAP log time [ns] of ``t`` [s]; 0 for a time that is not a finite number >= 0."""
-    if isinstance(t, numbers.Real) and math.isfinite(t) and t >= 0.0:
+    if isinstance(t, numbers.Real) and math.isfinite(t) and float(t) >= 0.0:
         return int(round(float(t) * NS_PER_S))
     return 0

@@ -5,6 +5,7 @@ reservoir of the most recent samples)."""
 from __future__ import annotations
 
 from collections import deque
+from typing import Any
 
 
 def percentile(xs, p: float) -> float:
@@ -49,8 +50,8 @@ class TimingStats:
             self.period.append(self.last_period)
         self._t_prev = t
 
-    def summary(self) -> dict:
-        out = {"steps": self.steps, "sent": self.sent, "overruns": self.overruns}
+    def summary(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"steps": self.steps, "sent": self.sent, "overruns": self.overruns}
         for name, xs in (("compute_s", self.compute), ("arrival_to_send_s", self.a2s), ("setpoint_age_s", self.age),
                          ("period_s", self.period)):
             out[name] = {"p50": percentile(xs, 50), "p99": percentile(xs, 99), "max": max(xs) if xs else float("nan"),

@@ -45,7 +45,7 @@ per 1 kHz step on average. A PX4 body-rate setpoint reaches the demand when it a
 """
 
 from sim_bridge.autopilot.core import TICK_S, EmulatedAutopilot, param_table
-from sim_bridge.autopilot.types import MOTORS_OFF, AutopilotEvent, ActuatorDemand, ModeSpec
+from sim_bridge.autopilot.types import MOTORS_OFF, ActuatorDemand, AutopilotEvent, ModeSpec
 
 __all__ = ["TICK_S", "ActuatorDemand", "AutopilotEvent", "EmulatedAutopilot", "MOTORS_OFF", "ModeSpec",
            "param_table"]

@@ -33,11 +33,20 @@ import math
 
 from pymavlink.dialects.v20 import common as mav
 
+from sim_bridge.autopilot import control
 from sim_bridge.autopilot.params import INT8, INT16, INT32, REAL32, ParamDef
 from sim_bridge.autopilot.px4 import cmd_set_home
-from sim_bridge.autopilot.types import (ALT_HOLD, EXTERNAL, HOLD, LAND, MANUAL_ZERO, TAKEOFF,
-                                        ZERO_RATES, ActuatorDemand, ModeSpec)
-from sim_bridge.autopilot import control
+from sim_bridge.autopilot.types import (
+    ALT_HOLD,
+    EXTERNAL,
+    HOLD,
+    LAND,
+    MANUAL_ZERO,
+    TAKEOFF,
+    ZERO_RATES,
+    ActuatorDemand,
+    ModeSpec,
+)
 
 F = mav
 _GUIDED_FLAG = F.MAV_MODE_FLAG_GUIDED_ENABLED

@@ -25,8 +25,19 @@ from sim_bridge.autopilot.battery import Battery
 from sim_bridge.autopilot.control import FlightController
 from sim_bridge.autopilot.params import ParamStore
 from sim_bridge.autopilot.setpoints import SetpointInput
-from sim_bridge.autopilot.types import (ALT_HOLD, EXTERNAL, HOLD, LAND, MANUAL_ZERO, MOTORS_OFF,
-                                        TAKEOFF, ZERO_RATES, AutopilotEvent, ActuatorDemand, ModeSpec)
+from sim_bridge.autopilot.types import (
+    ALT_HOLD,
+    EXTERNAL,
+    HOLD,
+    LAND,
+    MANUAL_ZERO,
+    MOTORS_OFF,
+    TAKEOFF,
+    ZERO_RATES,
+    ActuatorDemand,
+    AutopilotEvent,
+    ModeSpec,
+)
 from sim_bridge.plant.params import PlantParams
 
 TICK_S = 0.01                 # [s] control tick (100 Hz): plant.state() is read at this rate
@@ -74,7 +85,7 @@ class EmulatedAutopilot(SetpointInput):
                                    plant_params.thrust_curve == "quadratic")
         self._params_version = -1
         self.origin_lla = (float(home_lat_deg), float(home_lon_deg), float(home_alt_m))
-        self.battery = Battery(self.params.get(self.pers.p_cells),
+        self.battery = Battery(int(self.params.get(self.pers.p_cells)),
                                float(self.params.get(self.pers.p_capacity)), battery_soc)
         self.counters: dict[str, int] = {}
         self.events: list[AutopilotEvent] = []

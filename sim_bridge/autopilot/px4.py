@@ -34,8 +34,17 @@ import math
 from pymavlink.dialects.v20 import common as mav
 
 from sim_bridge.autopilot.params import INT32, REAL32, ParamDef
-from sim_bridge.autopilot.types import (ALT_HOLD, EXTERNAL, HOLD, LAND, MOTORS_OFF, TAKEOFF,
-                                        ZERO_RATES, ActuatorDemand, ModeSpec)
+from sim_bridge.autopilot.types import (
+    ALT_HOLD,
+    EXTERNAL,
+    HOLD,
+    LAND,
+    MOTORS_OFF,
+    TAKEOFF,
+    ZERO_RATES,
+    ActuatorDemand,
+    ModeSpec,
+)
 
 F = mav
 _AUTO = F.MAV_MODE_FLAG_AUTO_ENABLED | F.MAV_MODE_FLAG_GUIDED_ENABLED | F.MAV_MODE_FLAG_STABILIZE_ENABLED
@@ -195,7 +204,7 @@ class PX4:
         except (ValueError, OverflowError):
             return F.MAV_RESULT_DENIED
         name = self._decode(base & 0xFF, main & 0xFF, sub & 0xFF)
-        if name == -1:
+        if isinstance(name, int):  # -1, the only int _decode returns
             # Deviation: PX4 acks an unknown main mode ACCEPTED and does nothing; truthful here.
             return F.MAV_RESULT_DENIED
         return self._request(ap, t, name)

@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
+from typing import Any
 
 MAX_RATE = 20.0          # [rad/s] larger body-rate setpoints are rejected
 STREAM_GAP = 0.55        # [s] a longer gap restarts the stream (>= 2 Hz, 10 % jitter)
@@ -60,6 +62,12 @@ def _finite(*xs: float) -> bool:
 
 class SetpointInput:
     """Mixin: the setpoint half of `EmulatedAutopilot` (needs count(), pers, armed, mode)."""
+
+    # what EmulatedAutopilot (core.py) provides
+    sysid: int
+    counters: dict[str, int]
+    pers: Any  # its personality: px4.PX4 or ardupilot.ArduPilotCopter
+    count: Callable[[str], None]
 
     def _init_setpoints(self) -> None:
         self.sp_kind = ""                          # "att", "pos" or "" (none held)
