@@ -48,10 +48,10 @@ def bridge_options(cfg, **cli):
             have (sim_bridge.config_check), or a radio jitter larger than its latency (a
             negative delay), naming the keys.
     """
-    from slungload_core.config import ConfigError
     from sim_bridge.bridge import BridgeOptions
     from sim_bridge.config_check import check_bridge
     from sim_bridge.impairments import LinkProfile
+    from slungload_core.config import ConfigError
 
     check_bridge(cfg)
     b, imp = cfg.bridge, cfg.impairments

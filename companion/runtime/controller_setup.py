@@ -8,10 +8,10 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from slungload_core.config import Config
 from companion.control.quad_only import QuadOnlyController
 from companion.control.slungload import SlungLoadController
 from companion.control.types import ControlState, SlungLoadGains, VehicleModel
+from slungload_core.config import Config
 from slungload_core.maths import G
 
 
