@@ -1,30 +1,101 @@
 """What the flight director (companion.runtime.mission) takes and returns: its parameters
 (`MissionConfig`, `SafetyConfig`, from the [mission] and [safety] config sections), what the
-vehicle reports (`VehicleView`) and what flies each step (`Demand`); the phase groups, and the
-small types and helpers the director's modules share (`Plan`, `as_xyz`, `heading_of`)."""
+vehicle reports (`VehicleView`), what flies each step (`Demand`); the names of phases, modes,
+actions and exits (`StrEnum`s whose values are the strings of the logs and the JSON output), the
+phase groups, and the small types and helpers the director's modules share (`Plan`, `as_xyz`,
+`heading_of`)."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 
 from companion.trajectory.reference import Trajectory
 
-SLUNG_PHASES = ("handover", "goto_start", "track", "goto_land", "lower")
-VEHICLE_PHASES = ("takeoff", "liftoff", "release", "sidestep", "descend", "slack_hold", "brake", "lower_vehicle")
-# a short outage in a carried phase, flown through on the model (companion.runtime.mission_outage)
-OUTAGE_PHASES = ("coast", "coast_load", "reacquire")
-AIRBORNE_PHASES = SLUNG_PHASES + VEHICLE_PHASES + ("mocap_lost", "recover") + OUTAGE_PHASES
 
-# Where the director judges the exit rules (companion.runtime.metrics; on fresh mocap only):
+class Phase(StrEnum):
+    """The mission's phases (what each flies: companion.runtime.mission)."""
+
+    PREFLIGHT = "preflight"
+    ARMING = "arming"
+    TAKEOFF = "takeoff"
+    LIFTOFF = "liftoff"
+    HANDOVER = "handover"
+    GOTO_START = "goto_start"
+    TRACK = "track"
+    GOTO_LAND = "goto_land"
+    LOWER = "lower"
+    RELEASE = "release"
+    SIDESTEP = "sidestep"
+    DESCEND = "descend"
+    DESCEND_DIRECT = "descend_direct"
+    TOUCHDOWN = "touchdown"
+    SLACK_HOLD = "slack_hold"
+    BRAKE = "brake"
+    LOWER_VEHICLE = "lower_vehicle"
+    COAST = "coast"
+    COAST_LOAD = "coast_load"
+    REACQUIRE = "reacquire"
+    MOCAP_LOST = "mocap_lost"
+    RECOVER = "recover"
+    VEHICLE_FAILSAFE = "vehicle_failsafe"
+    AUTOLAND = "autoland"
+    DONE = "done"
+
+
+class Mode(StrEnum):
+    """What flies a step (`Demand.mode`); VEHICLE and SLUNGLOAD also name the controller a
+    `Demand.seed` asks the runtime to (re)initialise."""
+
+    IDLE = "idle"  # zero rates and thrust
+    VEHICLE = "vehicle"  # the vehicle-only (quad-only) controller on the vehicle reference
+    SLUNGLOAD = "slungload"  # the slung-load controller on the load reference
+    BLEND = "blend"  # both, blended by `Demand.blend` (0 = vehicle, 1 = slung-load)
+    LEVEL = "level"  # level attitude at hover thrust
+    NONE = "none"  # send nothing
+
+
+class Action(StrEnum):
+    """One-shot requests to the runtime (`Demand.action`)."""
+
+    OFFBOARD = "offboard"
+    ARM = "arm"
+    DISARM = "disarm"
+    AUTOLAND = "autoland"  # the autopilot's LAND
+
+
+class Exit(StrEnum):
+    """The mission's ``exit`` (DESIGN.md §9): ``completed``, or ``<kind>: <why>`` with one of the
+    other kinds (and ``<phase>: vehicle landed and disarmed`` after autoland / vehicle_failsafe)."""
+
+    COMPLETED = "completed"
+    CRASHED = "crashed"
+    DIVERGED = "diverged"
+    LANDED_EARLY = "landed early"
+    REFUSED = "refused"
+    AUTOLAND_FAILED = "autoland failed"
+    ABORTED = "aborted before take-off"
+    PREFLIGHT_FAILED = "preflight failed"
+
+
+SLUNG_PHASES = (Phase.HANDOVER, Phase.GOTO_START, Phase.TRACK, Phase.GOTO_LAND, Phase.LOWER)
+VEHICLE_PHASES = (Phase.TAKEOFF, Phase.LIFTOFF, Phase.RELEASE, Phase.SIDESTEP, Phase.DESCEND, Phase.SLACK_HOLD, Phase.BRAKE, Phase.LOWER_VEHICLE)
+# a short outage in a carried phase, flown through on the model (companion.runtime.mission_outage)
+OUTAGE_PHASES = (Phase.COAST, Phase.COAST_LOAD, Phase.REACQUIRE)
+AIRBORNE_PHASES = SLUNG_PHASES + VEHICLE_PHASES + (Phase.MOCAP_LOST, Phase.RECOVER) + OUTAGE_PHASES
+# the feedforward mass ramps to m_Q whatever the cable says: the load has been put down
+PUT_DOWN_PHASES = (Phase.RELEASE, Phase.SIDESTEP, Phase.DESCEND, Phase.DESCEND_DIRECT, Phase.TOUCHDOWN)
+
+# Where the director judges the exit rules (companion.runtime.exits; on fresh mocap only):
 # geofence and tilt in every phase it flies before the landing's release (the release, side-step
 # and descent put the vehicle down next to the resting load)...
-GUARDED_PHASES = ("takeoff", "liftoff") + SLUNG_PHASES + ("slack_hold", "brake", "lower_vehicle")
+GUARDED_PHASES = (Phase.TAKEOFF, Phase.LIFTOFF) + SLUNG_PHASES + (Phase.SLACK_HOLD, Phase.BRAKE, Phase.LOWER_VEHICLE)
 # ... ground contact of either body once the load has been carried to the trajectory, until the
 # landing lowers it (in slack_hold / brake / handover only if the flight got there from these;
 # the outage phases are entered from these only, and judged on fresh mocap, i.e. never by the
 # director itself, but they count in SITL's truth windows) ...
-CARRY_PHASES = ("goto_start", "track", "goto_land") + OUTAGE_PHASES
+CARRY_PHASES = (Phase.GOTO_START, Phase.TRACK, Phase.GOTO_LAND) + OUTAGE_PHASES
 # ... and the load-error bound where the load follows a planned reference.
 LOAD_REF_PHASES = CARRY_PHASES
 
@@ -88,20 +159,19 @@ class VehicleView:
 
 @dataclass(frozen=True, slots=True)
 class Demand:
-    """What flies this step. ``mode``: "idle" (zero rates and thrust), "vehicle", "slungload",
-    "blend" (``blend`` 0 = vehicle, 1 = slung-load), "level" (level attitude, hover thrust) or
-    "none" (send nothing). ``action``: one-shot request for the runtime ("offboard", "arm",
-    "disarm", "autoland") or None. ``seed``: on hand-over/release, the controller the runtime
-    must (re)initialise ("slungload" / "vehicle"), once."""
+    """What flies this step (`Mode`; ``blend`` 0 = vehicle, 1 = slung-load), with the feedforward
+    mass ``mass_ff`` [kg]. ``action``: a one-shot request for the runtime, or None. ``seed``: on
+    hand-over/release, the controller the runtime must (re)initialise (`Mode.SLUNGLOAD` /
+    `Mode.VEHICLE`), once."""
 
-    phase: str
-    mode: str
+    phase: Phase
+    mode: Mode
     ref_load: Trajectory | None = None  # sample at the time the setpoint takes effect
     ref_vehicle: Trajectory | None = None
     blend: float = 0.0
     mass_ff: float = 0.0
-    action: str | None = None
-    seed: str | None = None
+    action: Action | None = None
+    seed: Mode | None = None
 
 
 @dataclass(slots=True)

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 from companion.control.types import VehicleModel
 from companion.estimation.types import EstimatedState
+from companion.runtime.flightlog_topics import encode_record
 from companion.runtime.mission import FlightDirector, MissionConfig, SafetyConfig, VehicleView
+from companion.runtime.mission_types import Action, Exit, Mode, Phase
 from companion.trajectory import make_trajectory
 
 MODEL = VehicleModel(m_Q=0.21, m_L=0.05, cable_length=0.5, inertia_diag=(2e-4, 2e-4, 3e-4))
@@ -232,3 +236,25 @@ def test_slack_that_persists_lands_vehicle_only():
     r.until("slack_hold", slack)
     r.until("descend", slack)
     assert any(k == "land_request" and "slack" in x for _, k, x in r.d.events)
+
+
+def test_that_phases_modes_actions_and_exits_are_their_strings_in_json_and_comparisons():
+    """The enums' values are the strings of the logs, the events and the JSON output."""
+    assert {p.value for p in Phase} == {
+        "preflight", "arming", "takeoff", "liftoff", "handover", "goto_start", "track", "goto_land", "lower", "release",
+        "sidestep", "descend", "descend_direct", "touchdown", "slack_hold", "brake", "lower_vehicle", "coast",
+        "coast_load", "reacquire", "mocap_lost", "recover", "vehicle_failsafe", "autoland", "done"}
+    assert [m.value for m in Mode] == ["idle", "vehicle", "slungload", "blend", "level", "none"]
+    assert [a.value for a in Action] == ["offboard", "arm", "disarm", "autoland"]
+    assert json.dumps(Phase.TRACK) == '"track"' and json.dumps(Exit.COMPLETED) == '"completed"'
+    r = Run()
+    r.to_track()
+    dem = r.step(hanging(r.t))
+    assert json.dumps({"phase": dem.phase, "controller": dem.mode}) == '{"phase": "track", "controller": "slungload"}'
+    assert encode_record({"phase": dem.phase, "action": Action.ARM}) == b'{"phase":"track","action":"arm"}'
+    assert dem.phase == "track" and f"{dem.phase}" == str(dem.phase) == "track" and {"track": 1}[dem.phase] == 1
+    assert ("handover -> goto_start" in [x for _, k, x in r.d.events if k == "phase"]) and r.actions == ["offboard", "arm"]
+    r.until("lower", lambda t: hanging(t))
+    r.until("release", lambda t: state(t, (0, 0, -0.45), (0, 0, 0.0)))
+    r.until("done", lambda t: state(t, (0.3, 0, -0.05), (0, 0, 0.0)))
+    assert json.dumps({"exit": r.d.exit}) == '{"exit": "completed"}' and r.d.exit == "completed"
