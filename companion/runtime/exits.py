@@ -2,7 +2,7 @@
 ``diverged: <what> at t=<s> s`` instead of ``completed``. Shared by ``companion sim`` (the plant's
 truth, slungload_tools.sim.flight_judge), ``companion sitl`` (the bridge's truth log too,
 `truth_ground_contact`) and the real loop (mocap estimates; the flight director's
-`ExitJudging`). The CLI exits 0 only for ``completed``.
+`ExitRules`). The CLI exits 0 only for ``completed``.
 
   * ``crashed: <load|vehicle> touched the ground at t=...`` — outside the take-off and landing
     phases. In-process (no take-off or landing there: the whole flight): the plant's contact
@@ -24,7 +24,7 @@ truth, slungload_tools.sim.flight_judge), ``companion sitl`` (the bridge's truth
     time); ``diverged: load error <e> m > 5 m at t=...`` at once beyond ``LOAD_ERR_MAX_M``;
     ``diverged: non-finite state at t=...``.
 
-The bounds against measured flights (in-process, 2026-12-17): the nominal flights of every
+The bounds against measured flights (in-process): the nominal flights of every
 profile and trajectory, the quad-only baseline included, stay within 0.25 m of the reference
 once started; the default config's start 0.2 m off the reference swings the load out to 2.2 m,
 above 0.5 m for at most 2.5 s. A load 0.5 m off its reference for 5 s has failed to fly the
@@ -43,7 +43,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from companion.runtime.mission_types import CARRY_PHASES, GUARDED_PHASES, LOAD_REF_PHASES, SLUNG_PHASES, Demand, VehicleView
+from companion.runtime.mission_types import CARRY_PHASES, GUARDED_PHASES, LOAD_REF_PHASES, Exit, Phase, SafetyConfig
+from companion.trajectory.reference import Trajectory
 
 GROUND_TOL_M = 0.02  # [m] real loop: a body this close to its resting height is on the ground
 LOAD_ERR_BOUND_M = 0.5  # [m] load error bound ...
@@ -53,12 +54,12 @@ LOAD_ERR_MAX_M = 5.0  # [m] load error beyond this → diverged at once
 
 def crashed(what: str, t: float) -> str:
     """The ``exit`` string of a crash: ``crashed: <what> at t=<t> s``."""
-    return f"crashed: {what} at t={t:.2f} s"
+    return f"{Exit.CRASHED}: {what} at t={t:.2f} s"
 
 
 def diverged(what: str, t: float) -> str:
     """The ``exit`` string of a divergence: ``diverged: <what> at t=<t> s``."""
-    return f"diverged: {what} at t={t:.2f} s"
+    return f"{Exit.DIVERGED}: {what} at t={t:.2f} s"
 
 
 def tilt_deg(R_ned_frd) -> float:
@@ -134,53 +135,37 @@ def truth_ground_contact(t: np.ndarray, p_L_d: np.ndarray, p_Q_d: np.ndarray, *,
     return None if first is None else crashed(f"{first[1]} touched the ground", first[0])
 
 
-class ExitJudging:
-    """The exit rules in the flight director (a mixin of companion.runtime.mission.FlightDirector,
-    using its ``safety``, ``phase``, ``ground_L_z`` / ``ground_Q_z``, ``_load_plan``,
-    ``request_land``, ``_autoland``, ``event``); state ``verdict`` (the first ``crashed`` /
-    ``diverged`` exit string, or None), ``_carried``, ``_err_watch``."""
+class ExitRules:
+    """The exit rules on the real loop's estimates (the flight director's; module docstring). It
+    keeps whether the load is being carried (told of each phase change by `entered`) and the
+    load-error excursion; `breach` reads one fresh estimate and returns the verdict. What to do
+    about it (land, and how) is the director's."""
 
-    def _carry_update(self, phase: str) -> None:
+    __slots__ = ("safety", "carried", "_err_watch")
+
+    def __init__(self, safety: SafetyConfig) -> None:
+        self.safety = safety
+        self.carried = False  # the load has been carried to the trajectory and not yet lowered
+        self._err_watch = LoadErrorWatch()
+
+    def entered(self, phase: Phase) -> None:
         """On entering ``phase``: is the load being carried (judged for ground contact)?"""
         if phase in CARRY_PHASES:
-            self._carried = True
-        elif phase not in ("slack_hold", "brake", "handover", "mocap_lost", "recover"):
-            self._carried = False
+            self.carried = True
+        elif phase not in _STAY_CARRIED:
+            self.carried = False
 
-    def _judge(self, t: float, est, vehicle: VehicleView):
-        """Check the rules on a fresh estimate; on the first breach record the verdict and land:
-        the autopilot's LAND for a severe one; from a slung-load phase the vehicle-only brake and
-        landing (`LandingPhases._start_brake`, the path that lands after a mocap outage);
-        otherwise `request_land`. A later severe breach → autoland. Returns the Demand to fly
-        now when the landing starts with one (autoland, or the brake's controller seed), else
-        None."""
-        found, severe = self._breach(t, est)
-        if found is None or not vehicle.link_alive:  # link lost: the vehicle flies its own failsafe
-            if found is not None and self.verdict is None:
-                self.verdict = found
-                self.event(t, found.partition(":")[0], found)
-            return None
-        first = self.verdict is None
-        if first:
-            self.verdict = found
-            self.event(t, found.partition(":")[0], found)
-        if severe and self.phase != "autoland":
-            self._autoland(t, found)
-        elif first and self.phase in SLUNG_PHASES:
-            self.event(t, "land_request", found)
-            return self._start_brake(t, est, why=found)
-        elif first:
-            self.request_land(t, found)
-        if self.phase == "autoland":
-            return Demand("autoland", "none", action=self._action("autoland"))
-        return None
-
-    def _breach(self, t: float, est) -> tuple[str | None, bool]:
-        """(verdict or None, severe) of the current phase's rules on ``est``."""
-        s, ph = self.safety, self.phase
+    def breach(self, t: float, est, phase: Phase, load_ref: Trajectory | None, ground_L_z: float,
+               ground_Q_z: float) -> tuple[str | None, bool]:
+        """(verdict or None, severe) of the rules of ``phase`` on the estimate ``est`` at ``t`` [s]:
+        ``load_ref`` the load's reference (sampled at the frame's capture time), ``ground_L_z`` /
+        ``ground_Q_z`` [m, NED z] the resting heights of the load and the vehicle's CoM. Severe:
+        beyond the fence by more than ``safety.fence_margin_m``, or tilted beyond 1.5
+        ``max_tilt_deg``."""
+        s = self.safety
         found: str | None = None
         severe = False
-        if ph in GUARDED_PHASES:
+        if phase in GUARDED_PHASES:
             out = fence_breach({"load": est.p_L_ned, "vehicle": est.p_Q_ned}, s.fence_min_ned, s.fence_max_ned)
             tilt = tilt_deg(est.R_ned_frd)
             if out is not None:
@@ -188,17 +173,21 @@ class ExitJudging:
             elif tilt > s.max_tilt_deg:
                 found = crashed(f"tilt {tilt:.0f} deg > safety.max_tilt_deg {s.max_tilt_deg:g} deg", t)
                 severe = tilt > 1.5 * s.max_tilt_deg
-        if found is None and self._carried and ph in CARRY_PHASES + ("slack_hold", "brake", "handover"):
-            for name, z, z_rest in (("load", est.p_L_ned[2], self.ground_L_z),
-                                    ("vehicle", est.p_Q_ned[2], self.ground_Q_z)):
+        if found is None and self.carried and phase in _GROUND_JUDGED:
+            for name, z, z_rest in (("load", est.p_L_ned[2], ground_L_z), ("vehicle", est.p_Q_ned[2], ground_Q_z)):
                 if z > z_rest - GROUND_TOL_M:
                     found = crashed(f"{name} touched the ground", t)
                     break
-        if ph in LOAD_REF_PHASES and self._load_plan.traj is not None:
-            ref = self._load_plan.traj.sample(float(est.t)).p_ned_derivs[0].tolist()
+        if phase in LOAD_REF_PHASES and load_ref is not None:
+            ref = load_ref.sample(float(est.t)).p_ned_derivs[0].tolist()
             p = est.p_L_ned.tolist()
             div = self._err_watch.update(t, math.dist(p, ref))
             found = found or div
         else:
             self._err_watch.reset()
         return found, severe
+
+
+# entered from a carried phase, these keep judging ground contact (their own failsafes)
+_STAY_CARRIED = (Phase.SLACK_HOLD, Phase.BRAKE, Phase.HANDOVER, Phase.MOCAP_LOST, Phase.RECOVER)
+_GROUND_JUDGED = CARRY_PHASES + (Phase.SLACK_HOLD, Phase.BRAKE, Phase.HANDOVER)

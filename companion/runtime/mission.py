@@ -1,11 +1,11 @@
 """The flight sequence: preflight → arm → take off → hand over → track → land → disarm.
 
-Pure logic (no I/O, no clock): `FlightDirector.step(t, est, vehicle)` is called once per control
-step with the companion time ``t`` [s], the latest state estimate (None while mocap is lost)
-and what the vehicle reports, and returns a `Demand`: which controller flies, on which
-reference, and which one-shot action (arm, offboard, disarm, autoland) the runtime should start.
+Pure logic (no I/O, no clock): `FlightDirector.step` is called once per control step with the
+companion time ``t`` [s], the latest state estimate (None while mocap is lost) and what the
+vehicle reports, and returns a `Demand`: which controller flies, on which reference, and which
+one-shot `Action` (arm, offboard, disarm, autoland) the runtime should start.
 
-Phases (``Demand.phase``) and what flies:
+Phases (`Phase`, ``Demand.phase``) and what flies:
 
   preflight     idle setpoints; wait for fresh mocap, a live link, the load on the ground (cable
                 slack) or hanging taut; record the ground heights and the start pose.
@@ -25,7 +25,7 @@ Phases (``Demand.phase``) and what flies:
   goto_land     slung-load; the load moves above its take-off spot.
   lower         slung-load; the load is lowered until it rests (cable slack or on the ground).
   release       vehicle-only, blended back from slung-load, mass ramps back to m_Q; descends
-                until the side-step cannot pull the cable taut (`_release_height`).
+                until the side-step cannot pull the cable taut (`Landing.release_height`).
   sidestep      vehicle-only; moves ``land_offset_m`` aside so it does not land on the load.
   descend       vehicle-only; descends to the ground it took off from; touchdown detected on
                 mocap (height and speed) → idle thrust → ``disarm``.
@@ -35,23 +35,22 @@ Phases (``Demand.phase``) and what flies:
                 model); frames back → the interrupted phase on a C^6 re-join of its reference.
   done          exit ``completed``.
 
-Short outages (issue #9 item 4, companion.runtime.mission_outage): in goto_start, track and
-goto_land a blackout up to ``safety.blackout_coast_s``, or the load marker alone missing up to
+Short outages (companion.runtime.mission_outage): in goto_start, track and goto_land a blackout
+up to ``safety.blackout_coast_s``, or the load marker alone missing up to
 ``safety.occlusion_coast_s``, is flown through (``coast`` / ``coast_load``) and the reference
 re-joined from the load's actual state; ``outages`` records each. Longer ones, and any outage
 in another phase, take the failsafe below.
 
-Failsafes (DESIGN/issue #4): mocap older than ``mocap_timeout_s`` → ``mocap_lost``: level
-attitude at hover thrust; back within ``land_after_s`` → ``recover`` (still level for
-``recover_settle_s`` while the estimator re-converges), then the interrupted phase resumes on its
-running reference — except a move or track of the load, which ``brake``s to a stop from the
-load's current motion and then lands (the observer keeps its state and learned biases);
-else the ``autoland`` action (the autopilot's LAND) and ``autoland`` until disarmed. A slack cable in a
-slung-load phase → ``slack_hold`` (vehicle-only hold), then land. `request_land` (Ctrl-C,
+Failsafes: mocap older than ``mocap_timeout_s`` → ``mocap_lost``: level attitude at hover
+thrust; back within ``land_after_s`` → ``recover`` (still level for ``recover_settle_s`` while
+the estimator re-converges), then the interrupted phase resumes on its running reference —
+except a move or track of the load, which ``brake``s the vehicle to a stop vehicle-only and then
+lands (``lower_vehicle``, ``sidestep``, ``descend``; the observer keeps its state and learned
+biases); else the ``autoland`` action (the autopilot's LAND) and ``autoland`` until disarmed. A
+slack cable in a slung-load phase → ``slack_hold`` (vehicle-only hold), then land. `request_land` (Ctrl-C,
 geofence, limits) starts the landing from the current state; a second request → autoland.
 The vehicle leaving offboard by itself (its failsafe) → ``vehicle_failsafe``: stop commanding,
 wait for it to disarm. Only `companion kill` disarms in the air (not decided here).
-The landing phases' bodies are in companion.runtime.mission_landing.
 
 Exit rules (companion.runtime.exits): ground contact while the load is carried, the geofence,
 ``safety.max_tilt_deg`` and the load-error bound, judged each step on fresh mocap. The first
@@ -60,6 +59,20 @@ director lands — from a slung-load phase by the vehicle-only ``brake`` path of
 else as `request_land` — and how the landing went (``landed early: crashed: ...``,
 ``autoland: ...``) is ``ended`` and a ``mission_end`` event. With the vehicle link lost the
 verdict is recorded, nothing commanded.
+
+How a step runs: the vehicle's link and mode are watched (link lost / back, ``vehicle_failsafe``);
+a stale estimate in the air starts an outage (`Outages.watch`); the handlers of the phases that
+run before the exit rules (vehicle_failsafe, autoland and the outage phases) fly; then, on fresh
+mocap in the air, the exit rules are judged; then the other phases' handlers fly. Each phase has
+one handler, looked up in a table (`FlightDirector.handlers`); a handler returns the Demand, or
+None when it entered another phase whose handler then runs in the same step (arming → takeoff,
+mocap_lost → recover → the resumed phase, coast → reacquire → the re-joined phase). The
+handover, goto_start, track and goto_land handlers first check for a slack cable. The parts
+the director owns, each with its own state: the landing phases (`Landing`,
+companion.runtime.mission_landing), the outages (`Outages`, companion.runtime.mission_outage),
+the exit rules (`ExitRules`, companion.runtime.exits); they share the phase and its timers
+(`PhaseClock`), the references (`References`), the actions (`Actions`) and the take-off `Site`
+(companion.runtime.mission_types).
 """
 
 from __future__ import annotations
@@ -67,151 +80,148 @@ from __future__ import annotations
 import math
 
 from companion.control.types import VehicleModel
-from companion.runtime.exits import ExitJudging, LoadErrorWatch
-from companion.runtime.mission_landing import LandingPhases
-from companion.runtime.mission_outage import OutagePhases
-from companion.runtime.mission_types import (AIRBORNE_PHASES, OUTAGE_PHASES, SLUNG_PHASES, VEHICLE_PHASES,  # noqa: F401
-                                             Demand, MissionConfig, Plan, SafetyConfig, VehicleView, as_xyz,
-                                             heading_of)
+from companion.runtime.exits import ExitRules
+from companion.runtime.mission_landing import Landing
+from companion.runtime.mission_outage import Outages
+from companion.runtime.mission_types import (  # noqa: F401
+    AIRBORNE_PHASES,
+    OUTAGE_PHASES,
+    SLUNG_PHASES,
+    VEHICLE_PHASES,
+    Action,
+    Actions,
+    Demand,
+    Exit,
+    Handler,
+    MissionConfig,
+    Mode,
+    Phase,
+    PhaseClock,
+    Plan,
+    References,
+    SafetyConfig,
+    Site,
+    StepInput,
+    VehicleView,
+    as_xyz,
+    heading_of,
+)
 from companion.trajectory.reference import Trajectory
-from companion.trajectory.segment import Shifted, make_segment, segment_duration, wrap_toward
+from companion.trajectory.segment import Shifted
 from companion.trajectory.timewarp import smoothstep
 
+# the phases whose handlers run before the exit rules are judged (the others' run after)
+BEFORE_EXIT_RULES = frozenset((Phase.VEHICLE_FAILSAFE, Phase.AUTOLAND, Phase.MOCAP_LOST, Phase.RECOVER) + OUTAGE_PHASES)
+AFTER_EXIT_RULES = frozenset(Phase) - BEFORE_EXIT_RULES
+_DEFAULT_MISSION, _DEFAULT_SAFETY = MissionConfig(), SafetyConfig()  # (frozen)
 
-class FlightDirector(LandingPhases, OutagePhases, ExitJudging):
-    """See the module docstring (the landing phases: companion.runtime.mission_landing; short
-    outages: companion.runtime.mission_outage). ``events`` collects (t, kind, text); ``exit`` is
-    None while flying, else "completed", the first ``crashed: ...`` / ``diverged: ...``
-    ``verdict`` of the exit rules, or the reason the mission stopped; ``ended``: how the
-    mission itself ended (equal to ``exit`` without a verdict); ``outages``: [start, end] [s] of
-    each mocap outage (mission_outage)."""
 
-    def __init__(self, model: VehicleModel, trajectory: Trajectory, cfg: MissionConfig = MissionConfig(),
-                 safety: SafetyConfig = SafetyConfig()) -> None:
+class FlightDirector:
+    """See the module docstring. ``events`` collects (t, kind, text); ``exit`` is None while
+    flying, else "completed", the first ``crashed: ...`` / ``diverged: ...`` ``verdict`` of the
+    exit rules, or the reason the mission stopped; ``ended``: how the mission itself ended (equal
+    to ``exit`` without a verdict); ``outages``: [start, end] [s] of each mocap outage
+    (mission_outage); ``site``: where it took off. ``ground_z_ned`` [m] (the floor, for an
+    airborne start) and ``landing_gear_m`` [m] (the vehicle's CoM above the floor when landed) are
+    the runtime's to set before the first step."""
+
+    def __init__(self, model: VehicleModel, trajectory: Trajectory, cfg: MissionConfig = _DEFAULT_MISSION,
+                 safety: SafetyConfig = _DEFAULT_SAFETY) -> None:
         self.m, self.cfg, self.safety, self.traj = model, cfg, safety, trajectory
-        self.phase = "preflight"
-        self.t_phase = 0.0
-        self.events: list[tuple[float, str, str]] = []
         self.exit: str | None = None
         self.verdict: str | None = None
         self.ended: str | None = None
-        self._carried = False  # the load has been carried to the trajectory and not yet lowered
-        self._err_watch = LoadErrorWatch()
         self.track_t0: float | None = None
         self.track_t1: float | None = None
-        self._load_plan = Plan()
-        self._veh_plan = Plan()
-        self._pending: str | None = None  # action requested, result not yet in
-        self._done_actions: set[str] = set()
-        self._w_taut = 0.0
+        self.ground_z_ned = 0.0
+        self.landing_gear_m = 0.05
+        self.site = Site()
+        self._rules = ExitRules(safety)
+        self._clock = PhaseClock(on_enter=self._rules.entered)
+        self._refs = References(model, cfg.taut_ramp_s, self._clock)
+        self._actions = Actions()
+        self._landing = Landing(model, cfg, self._clock, self._refs, self._actions, self.site, self.finish)
+        self._outages = Outages(model, cfg, safety, self._clock, self._refs, self._actions, self._landing)
         self._t_prev: float | None = None
-        self._since: dict[str, float] = {}
-        self._land_requests = 0
-        self._land_reasons: list[str] = []
-        self._retry_at = 0.0
         self._link_lost = False
-        self._before_lost = ""
-        self._yaw0 = 0.0
-        self._yaw_ref = 0.0  # heading [rad] at the end of the last planned reference
-        self.ground_L_z = self.ground_Q_z = 0.0
-        self.p_L0 = self.p_Q0 = (0.0, 0.0, 0.0)
-        self.hover_start = False
-        self.mocap_lost_t: float | None = None
-        self.outages: list[list] = []  # [t_start, t_end or None] [s]
-        self._deferred_land = False  # a land request during a coast, acted on at the re-join
-        self.ground_z_ned = 0.0  # [m] floor height for an airborne start (else measured)
-        self.landing_gear_m = 0.05  # [m] vehicle CoM above the floor when landed
+        self._after_handover = Phase.GOTO_START
+        self.handlers: dict[Phase, Handler] = {
+            Phase.PREFLIGHT: self._preflight, Phase.ARMING: self._arming, Phase.TAKEOFF: self._takeoff,
+            Phase.LIFTOFF: self._liftoff, Phase.SLACK_HOLD: self._slack_hold,
+            Phase.HANDOVER: self._taut_or_hold(self._handover),
+            Phase.GOTO_START: self._taut_or_hold(self._goto_start), Phase.TRACK: self._taut_or_hold(self._track),
+            Phase.VEHICLE_FAILSAFE: self._vehicle_failsafe, Phase.AUTOLAND: self._autoland_phase,
+            Phase.DONE: lambda s: Demand(Phase.DONE, Mode.NONE),
+            **self._landing.handlers(), **self._outages.handlers()}
+        self.handlers[Phase.GOTO_LAND] = self._taut_or_hold(self.handlers[Phase.GOTO_LAND])
+        missing = set(Phase) - set(self.handlers)
+        if missing:
+            raise AssertionError(f"phases without a handler: {sorted(missing)}")
+
+    # ---- state ------------------------------------------------------------------------------
+    @property
+    def phase(self) -> Phase:
+        return self._clock.phase
+
+    @property
+    def t_phase(self) -> float:
+        """[s] when the current phase was entered."""
+        return self._clock.t_phase
+
+    @property
+    def events(self) -> list[tuple[float, str, str]]:
+        return self._clock.events
+
+    @property
+    def outages(self) -> list[list]:
+        return self._outages.outages
+
+    @property
+    def load_plan(self) -> Plan:
+        """The load's current reference and when it ends (read-only use)."""
+        return self._refs.load_plan
 
     # ---- inputs from the runtime ------------------------------------------------------------
     def event(self, t: float, kind: str, text: str) -> None:
-        self.events.append((t, kind, text))
+        self._clock.event(t, kind, text)
 
-    def action_result(self, t: float, action: str, ok: bool, message: str = "") -> None:
+    def action_result(self, t: float, action: Action, ok: bool, message: str = "") -> None:
         """The runtime reports how a requested action ended."""
-        self._pending = None
+        self._actions.result(t, action, ok)
         self.event(t, f"action_{'ok' if ok else 'failed'}", f"{action}: {message}".rstrip(": "))
         if ok:
-            self._done_actions.add(action)
-        elif action in ("offboard", "arm"):
-            self.finish(t, f"refused: {action}: {message}")
-        elif action == "autoland":
-            self.finish(t, f"autoland failed: {message}")
-        elif action == "disarm":
-            self._retry_at = t + 1.0  # the autopilot's land detector may need a moment
+            return
+        if action in (Action.OFFBOARD, Action.ARM):
+            self.finish(t, f"{Exit.REFUSED}: {action}: {message}")
+        elif action == Action.AUTOLAND:
+            self.finish(t, f"{Exit.AUTOLAND_FAILED}: {message}")
 
     def request_land(self, t: float, reason: str) -> None:
         """Land from wherever we are (Ctrl-C, geofence, limits); a second request → autoland."""
-        self._land_requests += 1
-        self._land_reasons.append(reason)
+        self._landing.note_request(reason)
         self.event(t, "land_request", reason)
-        if self.phase in ("preflight", "arming"):
-            self.finish(t, f"aborted before take-off: {reason}")
-        elif self._land_requests > 1 or self.phase in ("mocap_lost", "recover"):
-            self._autoland(t, reason)
-        elif self.phase in OUTAGE_PHASES:
-            self._deferred_land = True
-        elif self.phase in SLUNG_PHASES:
-            self._enter(t, "goto_land")
-        elif self.phase in ("takeoff", "liftoff", "slack_hold"):
-            self._enter(t, "descend_direct")
+        ph = self.phase
+        if ph in (Phase.PREFLIGHT, Phase.ARMING):
+            self.finish(t, f"{Exit.ABORTED}: {reason}")
+        elif self._landing.requests > 1 or ph in (Phase.MOCAP_LOST, Phase.RECOVER):
+            self._clock.autoland(t, reason)
+        elif ph in OUTAGE_PHASES:
+            self._outages.deferred_land = True
+        elif ph in SLUNG_PHASES:
+            self._clock.enter(t, Phase.GOTO_LAND)
+        elif ph in (Phase.TAKEOFF, Phase.LIFTOFF, Phase.SLACK_HOLD):
+            self._clock.enter(t, Phase.DESCEND_DIRECT)
 
-    # ---- helpers ----------------------------------------------------------------------------
     def finish(self, t: float, reason: str) -> None:
         """End the mission: ``exit`` = the verdict if there is one, else ``reason``."""
         if self.exit is None:
-            self._outage_close(t)
+            self._outages.close(t)
             self.ended = reason
             if self.verdict is not None:
                 self.event(t, "mission_end", reason)
             self.exit = self.verdict if self.verdict is not None else reason
             self.event(t, "exit", self.exit)
-            self.phase = "done"
-
-    def _autoland(self, t: float, reason: str) -> None:
-        if self.phase != "autoland":
-            self.event(t, "autoland", reason)
-            self._enter(t, "autoland")
-
-    def _enter(self, t: float, phase: str) -> None:
-        self.event(t, "phase", f"{self.phase} -> {phase}")
-        self.phase, self.t_phase = phase, t
-        self._since.clear()
-        self._carry_update(phase)
-
-    def _held(self, key: str, cond: bool, t: float, dur: float) -> bool:
-        """True once ``cond`` has held continuously for ``dur`` [s]."""
-        if not cond:
-            self._since.pop(key, None)
-            return False
-        t0 = self._since.setdefault(key, t)
-        return t - t0 >= dur
-
-    def _plan(self, plan: _Plan, t: float, p0, p1, speed: float, yaw1: float | None = None) -> None:
-        """A rest-to-rest segment p0 → p1 from now; the heading continues from the last reference
-        (``_yaw_ref``), turning the short way to ``yaw1`` if given (never a heading step)."""
-        y0 = self._yaw_ref
-        y1 = y0 if yaw1 is None else wrap_toward(y0, yaw1)
-        d = segment_duration(p0, p1, speed)
-        if y1 != y0:
-            d = max(d, abs(y1 - y0) / 0.8)  # turn at <= 0.8 rad/s mean
-        plan.traj, plan.t_end = Shifted(make_segment(p0, p1, d, y0, y1), t), t + d
-        self._yaw_ref = y1
-
-    def _mass(self, est, dt: float) -> float:
-        """Feedforward mass: m_Q + w m_L, w ramping to 1 while the cable is taut — except once
-        the load has been put down (release and after), when it ramps to 0 whatever the cable
-        says (the vehicle holding the cable taut must not lift the load again)."""
-        put_down = self.phase in ("release", "sidestep", "descend", "descend_direct", "touchdown")
-        target = 1.0 if (est is not None and est.taut and not put_down) else 0.0
-        r = dt / self.cfg.taut_ramp_s
-        self._w_taut = min(target, self._w_taut + r) if target > self._w_taut else max(target, self._w_taut - r)
-        return self.m.m_Q + self._w_taut * self.m.m_L
-
-    def _action(self, name: str) -> str | None:
-        if self._pending is None and name not in self._done_actions:
-            self._pending = name
-            return name
-        return None
+            self._clock.phase = Phase.DONE
 
     # ---- the step ---------------------------------------------------------------------------
     def step(self, t: float, est, vehicle: VehicleView, mocap_age_s: float, *, pose_age_s: float | None = None,
@@ -219,181 +229,242 @@ class FlightDirector(LandingPhases, OutagePhases, ExitJudging):
         """One control step at ``t`` [s]: ``est`` the latest estimate (from the last complete
         frame; None before one), ``mocap_age_s`` [s] the age of that frame, ``pose_age_s`` [s]
         the age of the newest vehicle pose (complete frame or vehicle-only; None = the same),
-        ``load_now()`` → (p_L_ned, v_L_ned) of the load at ``t`` (the observer's; None = use
-        ``est``), asked for only at a re-join after an outage."""
+        ``load_now()`` → (p_L_ned, v_L_ned, q_ned, omega_L_ned) of the load at ``t`` (the
+        observer's; None = use ``est``), asked for only at a re-join after an outage."""
         dt = 0.0 if self._t_prev is None else max(0.0, t - self._t_prev)
         self._t_prev = t
-        c, s = self.cfg, self.safety
-        ph = self.phase
         if self.exit is not None:
-            return Demand("done", "none")
-        fresh = est is not None and mocap_age_s <= s.mocap_timeout_s
+            return Demand(Phase.DONE, Mode.NONE)
+        fresh = est is not None and mocap_age_s <= self.safety.mocap_timeout_s
+        pose_age = mocap_age_s if pose_age_s is None else min(pose_age_s, mocap_age_s)
+        s = StepInput(t, est, vehicle, dt, fresh, mocap_age_s, pose_age, load_now)
+        self._watch_vehicle(s)
+        dem = self._outages.watch(s)
+        if dem is None:
+            dem = self._run(s, BEFORE_EXIT_RULES)
+        if dem is None and fresh and self.phase in AIRBORNE_PHASES:
+            dem = self._judge(s)
+        if dem is None:
+            dem = self._run(s, AFTER_EXIT_RULES)
+        if dem is None:
+            raise AssertionError(f"phase {self.phase}: no handler returned a Demand")
+        return dem
 
-        # link lost / back: report it (the vehicle's own failsafe acts; we keep streaming)
-        if ph in AIRBORNE_PHASES and vehicle.link_alive == self._link_lost:
+    def _run(self, s: StepInput, stage: frozenset[Phase]) -> Demand | None:
+        """The current phase's handler, and the next one's while a handler enters another phase
+        of ``stage`` (returns None); None once the phase has left ``stage``."""
+        while self.phase in stage:
+            dem = self.handlers[self.phase](s)
+            if dem is not None:
+                return dem
+        return None
+
+    def _watch_vehicle(self, s: StepInput) -> None:
+        """In the air: report the vehicle link lost / back (the vehicle's own failsafe acts; we keep
+        streaming); the vehicle leaving offboard control by itself → vehicle_failsafe."""
+        ph, t, vehicle = self.phase, s.t, s.vehicle
+        if ph not in AIRBORNE_PHASES:
+            return
+        if vehicle.link_alive == self._link_lost:
             self._link_lost = not vehicle.link_alive
             self.event(t, "link_lost" if self._link_lost else "link_back",
                        "no vehicle heartbeat: its own failsafe is in charge" if self._link_lost else "")
-        # vehicle took over (its own failsafe) while we were flying it
-        if ph in AIRBORNE_PHASES and self._done_actions >= {"offboard", "arm"}:
+        if self._actions.done >= {Action.OFFBOARD, Action.ARM}:
             if vehicle.link_alive and (not vehicle.offboard or not vehicle.armed):
                 what = f"mode {vehicle.mode}" if vehicle.armed else "disarmed"
                 self.event(t, "vehicle_failsafe", f"the vehicle left offboard control ({what})")
-                self._enter(t, "vehicle_failsafe")
-                ph = self.phase
-        if ph == "vehicle_failsafe" or ph == "autoland":
-            if vehicle.link_alive and not vehicle.armed:
-                self.finish(t, f"{ph}: vehicle landed and disarmed")
-                return Demand("done", "none")
-            if ph == "autoland":
-                return Demand(ph, "none", action=self._action("autoland"))
-            return Demand(ph, "none")
+                self._clock.enter(t, Phase.VEHICLE_FAILSAFE)
 
-        # mocap lost while airborne (companion.runtime.mission_outage)
-        dem, ph = self._outage_step(t, ph, est, fresh, mocap_age_s, pose_age_s, load_now, dt)
-        if dem is not None:
-            return dem
+    def _judge(self, s: StepInput) -> Demand | None:
+        """The exit rules on a fresh estimate; on the first breach record the verdict and land:
+        the autopilot's LAND for a severe one; from a slung-load phase the vehicle-only brake and
+        landing (`Landing.start_brake`, the path that lands after a mocap outage); otherwise
+        `request_land`. A later severe breach → autoland. With the vehicle link lost only the
+        verdict is recorded. Returns the Demand to fly now when the landing starts with one
+        (autoland, or the brake's controller seed), else None."""
+        t, est = s.t, s.state
+        found, severe = self._rules.breach(t, est, self.phase, self._refs.load_plan.traj, self.site.ground_L_z,
+                                           self.site.ground_Q_z)
+        if found is None or not s.vehicle.link_alive:  # link lost: the vehicle flies its own failsafe
+            if found is not None and self.verdict is None:
+                self.verdict = found
+                self.event(t, found.partition(":")[0], found)
+            return None
+        first = self.verdict is None
+        if first:
+            self.verdict = found
+            self.event(t, found.partition(":")[0], found)
+        if severe and self.phase != Phase.AUTOLAND:
+            self._clock.autoland(t, found)
+        elif first and self.phase in SLUNG_PHASES:
+            self.event(t, "land_request", found)
+            return self._landing.start_brake(t, est, why=found)
+        elif first:
+            self.request_land(t, found)
+        if self.phase == Phase.AUTOLAND:
+            return Demand(Phase.AUTOLAND, Mode.NONE, action=self._actions.request(Action.AUTOLAND))
+        return None
 
-        if fresh and ph in AIRBORNE_PHASES:
-            dem = self._judge(t, est, vehicle)
-            if dem is not None:
-                return dem
-            ph = self.phase
-
-        if ph == "preflight":
-            if fresh and vehicle.link_alive:
-                d = math.dist(as_xyz(est.p_L_ned), as_xyz(est.p_Q_ned))
-                R = est.R_ned_frd.tolist()
-                self._yaw0 = self._yaw_ref = heading_of(R)
-                self.p_L0, self.p_Q0 = as_xyz(est.p_L_ned), as_xyz(est.p_Q_ned)
-                if est.taut and vehicle.armed:
-                    self.hover_start = True
-                    self.ground_L_z = self.ground_z_ned  # the arena floor (config), not measured
-                    self.ground_Q_z = self.ground_z_ned - self.landing_gear_m
-                    self.event(t, "preflight", "airborne start: cable taut, vehicle armed")
-                elif d < self.m.cable_length - 0.02 and self.p_L0[2] > self.p_Q0[2]:
-                    self.ground_L_z, self.ground_Q_z = self.p_L0[2], self.p_Q0[2]
-                    self.event(t, "preflight", f"on the ground: load {d:.2f} m from the vehicle, cable slack")
-                else:
-                    if self._held("preflight_bad", True, t, 5.0):
-                        self.finish(t, f"preflight failed: load neither resting (cable slack) nor hanging "
-                                        f"taut (distance {d:.3f} m, cable {self.m.cable_length:.3f} m)")
-                    return Demand(ph, "idle")
-                self._enter(t, "arming")
-            return Demand("preflight", "idle")
-
-        if ph == "arming":
-            if t - self.t_phase < c.stream_before_s:
-                return Demand(ph, "idle")
-            if "offboard" not in self._done_actions:
-                return Demand(ph, "idle", action=self._action("offboard"))
-            if "arm" not in self._done_actions and not vehicle.armed:
-                return Demand(ph, "idle", action=self._action("arm"))
-            if self._pending is not None:
-                return Demand(ph, "idle")
-            self._done_actions.add("arm")
-            if self.hover_start:
-                self._enter(t, "liftoff")
-                self._w_taut = 1.0
-                self._plan(self._veh_plan, t, self.p_Q0, self.p_Q0, c.climb_speed)
-            else:
-                self._enter(t, "takeoff")
-                p = as_xyz(est.p_Q_ned)
-                top = (p[0], p[1], self.ground_L_z - self.m.cable_length - c.takeoff_lift_m)
-                self._plan(self._veh_plan, t, p, top, c.climb_speed)
-            ph = self.phase
-
-        if ph in SLUNG_PHASES and ph != "lower" and not est.taut:  # lowering ends in slack
-            if self._held("slack", True, t, c.slack_timeout_s):
-                self.event(t, "slack_cable", f"cable slack in {ph}: vehicle-only hold")
-                self._enter(t, "slack_hold")
-                p = as_xyz(est.p_Q_ned)
-                self._plan(self._veh_plan, t, p, p, c.climb_speed)
-                return self._vehicle(t, est, dt, seed="vehicle")
+    # ---- the phases -------------------------------------------------------------------------
+    def _preflight(self, s: StepInput) -> Demand:
+        """Idle; with fresh mocap and a live link: record the site (on the ground: the load closer
+        than ℓ − 2 cm and below the vehicle; in the air: taut and armed) and arm; neither for 5 s
+        → the mission fails."""
+        if not (s.fresh and s.vehicle.link_alive):
+            return Demand(Phase.PREFLIGHT, Mode.IDLE)
+        t, est, site = s.t, s.state, self.site
+        d = math.dist(as_xyz(est.p_L_ned), as_xyz(est.p_Q_ned))
+        self._refs.yaw_ref = heading_of(est.R_ned_frd.tolist())
+        site.p_L0, site.p_Q0 = as_xyz(est.p_L_ned), as_xyz(est.p_Q_ned)
+        if est.taut and s.vehicle.armed:
+            site.hover_start = True
+            site.ground_L_z = self.ground_z_ned  # the arena floor (config), not measured
+            site.ground_Q_z = self.ground_z_ned - self.landing_gear_m
+            self.event(t, "preflight", "airborne start: cable taut, vehicle armed")
+        elif d < self.m.cable_length - 0.02 and site.p_L0[2] > site.p_Q0[2]:
+            site.ground_L_z, site.ground_Q_z = site.p_L0[2], site.p_Q0[2]
+            self.event(t, "preflight", f"on the ground: load {d:.2f} m from the vehicle, cable slack")
         else:
-            self._since.pop("slack", None)
+            if self._clock.held("preflight_bad", True, t, 5.0):
+                self.finish(t, f"{Exit.PREFLIGHT_FAILED}: load neither resting (cable slack) nor hanging "
+                               f"taut (distance {d:.3f} m, cable {self.m.cable_length:.3f} m)")
+            return Demand(Phase.PREFLIGHT, Mode.IDLE)
+        self._clock.enter(t, Phase.ARMING)
+        return Demand(Phase.PREFLIGHT, Mode.IDLE)
 
-        if ph == "takeoff":
-            off_ground = est.p_L_ned[2] < self.ground_L_z - 0.5 * c.takeoff_lift_m
-            if t >= self._veh_plan.t_end and self._held("lift", off_ground and est.taut, t, c.liftoff_settle_s):
-                return self._start_handover(t, est)
-            if t > self._veh_plan.t_end + c.phase_timeout_s:
-                self.request_land(t, "take-off: the load did not lift off")
-            return self._vehicle(t, est, dt)
-        if ph == "liftoff":
-            if self._held("lift", est.taut, t, c.liftoff_settle_s):
-                return self._start_handover(t, est)
-            return self._vehicle(t, est, dt)
-        if ph == "slack_hold":
-            if t - self.t_phase > 3.0:
-                self.request_land(t, "cable slack for 3 s")
-                return self._vehicle(t, est, dt)
-            if self._held("retaut", est.taut, t, 0.5):
-                self.event(t, "land_request", "cable slack in flight")
-                self._land_requests += 1
-                self._land_reasons.append("cable slack in flight")
-                return self._start_handover(t, est, then="goto_land")
-            return self._vehicle(t, est, dt)
-        if ph == "handover":
-            if t - self.t_phase >= c.handover_s:
-                nxt = getattr(self, "_after_handover", "goto_start")
-                self._enter(t, nxt)
-                p = as_xyz(est.p_L_ned)
-                if nxt == "goto_start":
-                    r0 = self.traj.sample(0.0)
-                    self._plan(self._load_plan, t, p, as_xyz(r0.p_ned_derivs[0]), c.move_speed, yaw1=float(r0.yaw_derivs[0]))
-                else:
-                    self._plan_land(t, p)
-                return self._slung(t)
-            b = smoothstep(min(1.0, (t - self.t_phase) / c.handover_s))
-            return self._blend(t, est, dt, b)
-        if ph == "goto_start":
-            if t >= self._load_plan.t_end:
-                self._enter(t, "track")
-                self.track_t0 = t
-                # the segment ended on the start heading mod 2π; continue on the trajectory's own
-                self._yaw_ref = float(self.traj.sample(0.0).yaw_derivs[0])
-                self._load_plan = Plan(Shifted(self.traj, t), t + self.traj.duration)
-                self.event(t, "track_start", f"{getattr(self.traj, 'kind', '')} for {self.traj.duration:.1f} s")
-            return self._slung(t)
-        if ph == "track":
-            if t >= self._load_plan.t_end:
-                self.track_t1 = t
-                self._yaw_ref = float(self._load_plan.traj.sample(t).yaw_derivs[0])
-                self.event(t, "track_end", "")
-                self._enter(t, "goto_land")
-                self._plan_land(t, as_xyz(self._load_plan.traj.sample(t).p_ned_derivs[0]))
-            return self._slung(t)
-        d = self._landing_step(ph, t, est, vehicle, dt)
-        if d is None:
-            raise AssertionError(f"unhandled phase {ph!r}")
-        return d
+    def _arming(self, s: StepInput) -> Demand | None:
+        """Idle setpoints for ``stream_before_s``, then offboard, then arm; armed → take off (climb
+        to ℓ + ``takeoff_lift_m`` above the load's ground; None: its handler runs next), or for an
+        airborne start liftoff (a hold where the vehicle is, the load's weight in the feedforward)."""
+        t, c, refs, actions = s.t, self.cfg, self._refs, self._actions
+        if t - self._clock.t_phase < c.stream_before_s:
+            return Demand(Phase.ARMING, Mode.IDLE)
+        if Action.OFFBOARD not in actions.done:
+            return Demand(Phase.ARMING, Mode.IDLE, action=actions.request(Action.OFFBOARD))
+        if Action.ARM not in actions.done and not s.vehicle.armed:
+            return Demand(Phase.ARMING, Mode.IDLE, action=actions.request(Action.ARM))
+        if actions.pending is not None:
+            return Demand(Phase.ARMING, Mode.IDLE)
+        actions.done.add(Action.ARM)
+        if self.site.hover_start:
+            self._clock.enter(t, Phase.LIFTOFF)
+            refs.w_taut = 1.0
+            refs.plan(refs.veh_plan, t, self.site.p_Q0, self.site.p_Q0, c.climb_speed)
+        else:
+            self._clock.enter(t, Phase.TAKEOFF)
+            p = as_xyz(s.state.p_Q_ned)
+            top = (p[0], p[1], self.site.ground_L_z - self.m.cable_length - c.takeoff_lift_m)
+            refs.plan(refs.veh_plan, t, p, top, c.climb_speed)
+        return None
 
-    # ---- phase bodies -----------------------------------------------------------------------
-    def _level(self, phase: str) -> Demand:
-        """Level at hover thrust; the heading follows the interrupted reference (so that a
-        tangent-heading trajectory has no yaw error to recover from afterwards)."""
-        ref = self._load_plan.traj if self._before_lost in SLUNG_PHASES else None
-        return Demand(phase, "level", ref_load=ref, mass_ff=self._level_mass())
+    def _takeoff(self, s: StepInput) -> Demand:
+        """Vehicle-only climb; at its top, the load off the ground (by half the lift) and taut for
+        ``liftoff_settle_s`` → hand-over; not within ``phase_timeout_s`` → land."""
+        t, est, c = s.t, s.state, self.cfg
+        veh_end = self._refs.veh_plan.t_end
+        off_ground = est.p_L_ned[2] < self.site.ground_L_z - 0.5 * c.takeoff_lift_m
+        if t >= veh_end and self._clock.held("lift", off_ground and est.taut, t, c.liftoff_settle_s):
+            return self._start_handover(s)
+        if t > veh_end + c.phase_timeout_s:
+            self.request_land(t, "take-off: the load did not lift off")
+        return self._refs.fly_vehicle(est, s.dt)
 
-    def _level_mass(self) -> float:
-        return self.m.m_T if self._before_lost in SLUNG_PHASES else self.m.m_Q + self._w_taut * self.m.m_L
+    def _liftoff(self, s: StepInput) -> Demand:
+        """Vehicle-only hold; taut for ``liftoff_settle_s`` → hand-over."""
+        if self._clock.held("lift", s.state.taut, s.t, self.cfg.liftoff_settle_s):
+            return self._start_handover(s)
+        return self._refs.fly_vehicle(s.state, s.dt)
 
-    def _start_handover(self, t: float, est, then: str = "goto_start") -> Demand:
+    def _slack_hold(self, s: StepInput) -> Demand:
+        """Vehicle-only hold after a slack cable; taut again for 0.5 s → hand over to the landing;
+        slack for 3 s → land vehicle-only."""
+        t, est = s.t, s.state
+        if t - self._clock.t_phase > 3.0:
+            self.request_land(t, "cable slack for 3 s")
+            return self._refs.fly_vehicle(est, s.dt)
+        if self._clock.held("retaut", est.taut, t, 0.5):
+            self.event(t, "land_request", "cable slack in flight")
+            self._landing.note_request("cable slack in flight")
+            return self._start_handover(s, then=Phase.GOTO_LAND)
+        return self._refs.fly_vehicle(est, s.dt)
+
+    def _handover(self, s: StepInput) -> Demand:
+        """Blend vehicle → slung-load over ``handover_s`` (C^6 smoothstep), the load held where it
+        was; then the move to the trajectory's start (or to the landing)."""
+        t, est, c, refs = s.t, s.state, self.cfg, self._refs
+        if t - self._clock.t_phase >= c.handover_s:
+            nxt = self._after_handover
+            self._clock.enter(t, nxt)
+            p = as_xyz(est.p_L_ned)
+            if nxt == Phase.GOTO_START:
+                r0 = self.traj.sample(0.0)
+                refs.plan(refs.load_plan, t, p, as_xyz(r0.p_ned_derivs[0]), c.move_speed, yaw1=float(r0.yaw_derivs[0]))
+            else:
+                self._landing.plan_land(t, p)
+            return refs.fly_slung()
+        b = smoothstep(min(1.0, (t - self._clock.t_phase) / c.handover_s))
+        return refs.fly_blend(est, s.dt, b)
+
+    def _goto_start(self, s: StepInput) -> Demand:
+        """Slung-load move to the trajectory's start; there → track (the trajectory shifted to now)."""
+        t, refs = s.t, self._refs
+        if t >= refs.load_plan.t_end:
+            self._clock.enter(t, Phase.TRACK)
+            self.track_t0 = t
+            # the segment ended on the start heading mod 2π; continue on the trajectory's own
+            refs.yaw_ref = float(self.traj.sample(0.0).yaw_derivs[0])
+            refs.load_plan = Plan(Shifted(self.traj, t), t + self.traj.duration)
+            self.event(t, "track_start", f"{getattr(self.traj, 'kind', '')} for {self.traj.duration:.1f} s")
+        return refs.fly_slung()
+
+    def _track(self, s: StepInput) -> Demand:
+        """Slung-load on the trajectory; at its end → goto_land from where the reference ends."""
+        t, refs = s.t, self._refs
+        if t >= refs.load_plan.t_end:
+            self.track_t1 = t
+            assert refs.load_plan.traj is not None  # the trajectory, planned at the track's start
+            end = refs.load_plan.traj.sample(t)
+            refs.yaw_ref = float(end.yaw_derivs[0])
+            self.event(t, "track_end", "")
+            self._clock.enter(t, Phase.GOTO_LAND)
+            self._landing.plan_land(t, as_xyz(end.p_ned_derivs[0]))
+        return refs.fly_slung()
+
+    def _vehicle_failsafe(self, s: StepInput) -> Demand:
+        """The vehicle's own failsafe flies: command nothing; disarmed → the mission ends."""
+        return self._landed_by_vehicle(s) or Demand(Phase.VEHICLE_FAILSAFE, Mode.NONE)
+
+    def _autoland_phase(self, s: StepInput) -> Demand:
+        """The autopilot's LAND (asked for until it is accepted); disarmed → the mission ends."""
+        return self._landed_by_vehicle(s) or Demand(Phase.AUTOLAND, Mode.NONE,
+                                                    action=self._actions.request(Action.AUTOLAND))
+
+    # ---- helpers ----------------------------------------------------------------------------
+    def _landed_by_vehicle(self, s: StepInput) -> Demand | None:
+        if s.vehicle.link_alive and not s.vehicle.armed:
+            self.finish(s.t, f"{self.phase}: vehicle landed and disarmed")
+            return Demand(Phase.DONE, Mode.NONE)
+        return None
+
+    def _taut_or_hold(self, handler: Handler) -> Handler:
+        """``handler`` behind the slack-cable check of a slung-load phase: slack for
+        ``slack_timeout_s`` → slack_hold (a vehicle-only hold where the vehicle is)."""
+        def guarded(s: StepInput) -> Demand | None:
+            if s.state.taut:
+                self._clock.forget("slack")
+                return handler(s)
+            if not self._clock.held("slack", True, s.t, self.cfg.slack_timeout_s):
+                return handler(s)
+            self.event(s.t, "slack_cable", f"cable slack in {self.phase}: vehicle-only hold")
+            self._clock.enter(s.t, Phase.SLACK_HOLD)
+            p = as_xyz(s.state.p_Q_ned)
+            self._refs.plan(self._refs.veh_plan, s.t, p, p, self.cfg.climb_speed)
+            return self._refs.fly_vehicle(s.state, s.dt, seed=Mode.VEHICLE)
+        return guarded
+
+    def _start_handover(self, s: StepInput, then: Phase = Phase.GOTO_START) -> Demand:
         self._after_handover = then
-        self._enter(t, "handover")
-        p = as_xyz(est.p_L_ned)
-        self._plan(self._load_plan, t, p, p, self.cfg.move_speed)
-        return self._blend(t, est, 0.0, 0.0, seed="slungload")
-
-    def _slung(self, t: float, seed: str | None = None) -> Demand:
-        return Demand(self.phase, "slungload", ref_load=self._load_plan.traj, mass_ff=self.m.m_T,
-                      seed=seed)
-
-    def _vehicle(self, t: float, est, dt: float, seed: str | None = None) -> Demand:
-        return Demand(self.phase, "vehicle", ref_vehicle=self._veh_plan.traj, mass_ff=self._mass(est, dt),
-                      seed=seed)
-
-    def _blend(self, t: float, est, dt: float, b: float, seed: str | None = None) -> Demand:
-        return Demand(self.phase, "blend", ref_load=self._load_plan.traj,
-                      ref_vehicle=self._veh_plan.traj, blend=b, mass_ff=self._mass(est, dt), seed=seed)
+        self._clock.enter(s.t, Phase.HANDOVER)
+        p = as_xyz(s.state.p_L_ned)
+        self._refs.plan(self._refs.load_plan, s.t, p, p, self.cfg.move_speed)
+        return self._refs.fly_blend(s.state, 0.0, 0.0, seed=Mode.SLUNGLOAD)

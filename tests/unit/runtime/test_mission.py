@@ -218,7 +218,7 @@ def test_heading_never_steps_between_phases():
     yaws, last = [], None
     r.to_track()
     while r.d.phase in ("track", "goto_land"):  # the load where its reference is (no exit rule fires)
-        p_L = r.d._load_plan.traj.sample(r.t).p_ned_derivs[0]
+        p_L = r.d.load_plan.traj.sample(r.t).p_ned_derivs[0]
         dem = r.step(state(r.t, p_L - np.array([0.0, 0.0, 0.5]), p_L))
         if dem.ref_load is not None:
             y = float(dem.ref_load.sample(r.t).yaw_derivs[0])
@@ -258,3 +258,7 @@ def test_that_phases_modes_actions_and_exits_are_their_strings_in_json_and_compa
     r.until("release", lambda t: state(t, (0, 0, -0.45), (0, 0, 0.0)))
     r.until("done", lambda t: state(t, (0.3, 0, -0.05), (0, 0, 0.0)))
     assert json.dumps({"exit": r.d.exit}) == '{"exit": "completed"}' and r.d.exit == "completed"
+
+
+def test_that_every_phase_has_one_handler():
+    assert set(Run().d.handlers) == set(Phase)

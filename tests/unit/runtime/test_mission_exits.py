@@ -9,13 +9,14 @@ import math
 import numpy as np
 import pytest
 
-from companion.runtime.exits import LOAD_ERR_BOUND_M, LOAD_ERR_HOLD_S
+from companion.runtime.exits import LOAD_ERR_BOUND_M, LOAD_ERR_HOLD_S, ExitRules
 from companion.runtime.mission import SafetyConfig, VehicleView
+from companion.runtime.mission_types import Phase
 from tests.unit.runtime.test_mission import DT, MODEL, OFF, ON, Run, hanging, state
 
 
 def ref_now(r) -> np.ndarray:
-    return r.d._load_plan.traj.sample(r.t).p_ned_derivs[0]
+    return r.d.load_plan.traj.sample(r.t).p_ned_derivs[0]
 
 
 def at_ref(r, offset=(0.0, 0.0, 0.0), R=None):
@@ -172,3 +173,17 @@ def test_that_a_breach_during_take_off_lands_vehicle_only_from_where_it_is():
     r.step(state(r.t, (0, 3.3, -0.6), (0, 3.3, -0.1)))  # drifted out of the fence while climbing
     assert r.d.verdict.startswith("crashed: load left the geofence") and r.d.phase == "descend"  # via descend_direct
     assert SafetyConfig().fence_margin_m == 0.5 and ON.link_alive  # what the tests above rely on
+
+
+def test_that_the_exit_rules_judge_ground_contact_only_while_the_load_is_carried():
+    """ExitRules on its own: what it reads (estimate, phase, reference, resting heights), what it
+    returns (verdict, severe)."""
+    rules = ExitRules(SafetyConfig())
+    down = state(1.0, (0, 0, -0.51), (0, 0, -0.01))  # the load 1 cm above its resting height
+    assert rules.breach(1.0, down, Phase.HANDOVER, None, 0.0, -0.05) == (None, False)  # from the take-off
+    rules.entered(Phase.GOTO_START)
+    rules.entered(Phase.MOCAP_LOST)  # an outage keeps the load carried
+    assert rules.breach(1.0, down, Phase.TRACK, None, 0.0, -0.05) == ("crashed: load touched the ground at t=1.00 s",
+                                                                      False)
+    rules.entered(Phase.LOWER)
+    assert rules.breach(1.0, down, Phase.LOWER, None, 0.0, -0.05) == (None, False)

@@ -24,7 +24,7 @@ def circle_run(**kw) -> Run:
 
 def on_ref(r: Run, age=0.005, pose_age=None, off=(0.0, 0.0, 0.0), load=None):
     """One step with the load at its reference (+ ``off``), the frame ``age`` old."""
-    p_L = r.d._load_plan.traj.sample(r.t).p_ned_derivs[0] + np.asarray(off)
+    p_L = r.d.load_plan.traj.sample(r.t).p_ned_derivs[0] + np.asarray(off)
     est = state(r.t - age, p_L - np.array([0.0, 0.0, 0.5]), p_L)
     dem = r.d.step(r.t, est, ON, age, pose_age_s=pose_age, load_now=load)
     r.t = round(r.t + DT, 9)
@@ -33,7 +33,7 @@ def on_ref(r: Run, age=0.005, pose_age=None, off=(0.0, 0.0, 0.0), load=None):
 
 def lost(r: Run, t_last: float, pose_age=None):
     """One step without a new frame since ``t_last`` (the last frame's capture time)."""
-    p_L = r.d._load_plan.traj.sample(t_last).p_ned_derivs[0]
+    p_L = r.d.load_plan.traj.sample(t_last).p_ned_derivs[0]
     est = state(t_last, p_L - np.array([0.0, 0.0, 0.5]), p_L)
     age = r.t - t_last
     dem = r.d.step(r.t, est, ON, age, pose_age_s=pose_age if pose_age is not None else age)
@@ -47,7 +47,7 @@ def kinds(r: Run) -> list[str]:
 
 def test_a_short_blackout_in_the_track_coasts_on_the_running_reference_then_rejoins():
     r = circle_run()
-    base = r.d._load_plan.traj
+    base = r.d.load_plan.traj
     t_last = r.t - DT
     phases, refs = [], []
     while r.t - t_last < 0.5:  # a 0.5 s blackout
@@ -84,7 +84,7 @@ def test_a_short_blackout_in_the_track_coasts_on_the_running_reference_then_rejo
     np.testing.assert_allclose(jet[1], v_act, atol=1e-12)
     u = jet[2] - G
     np.testing.assert_allclose(-u / np.linalg.norm(u), q_act, atol=1e-12)  # q^d at the cable
-    assert r.d._load_plan.traj is rj and r.d._load_plan.t_end == pytest.approx(r.d.track_t0 + 20.0)
+    assert r.d.load_plan.traj is rj and r.d.load_plan.t_end == pytest.approx(r.d.track_t0 + 20.0)
     assert [k for k in kinds(r) if k in ("coast", "mocap_back", "rejoin", "mocap_lost")] == ["coast", "mocap_back",
                                                                                             "rejoin"]
     (o,) = r.d.outages
