@@ -113,7 +113,6 @@ from companion.trajectory.timewarp import smoothstep
 # the phases whose handlers run before the exit rules are judged (the others' run after)
 BEFORE_EXIT_RULES = frozenset((Phase.VEHICLE_FAILSAFE, Phase.AUTOLAND, Phase.MOCAP_LOST, Phase.RECOVER) + OUTAGE_PHASES)
 AFTER_EXIT_RULES = frozenset(Phase) - BEFORE_EXIT_RULES
-_DEFAULT_MISSION, _DEFAULT_SAFETY = MissionConfig(), SafetyConfig()  # (frozen)
 
 
 class FlightDirector:
@@ -125,8 +124,8 @@ class FlightDirector:
     airborne start) and ``landing_gear_m`` [m] (the vehicle's CoM above the floor when landed) are
     the runtime's to set before the first step."""
 
-    def __init__(self, model: VehicleModel, trajectory: Trajectory, cfg: MissionConfig = _DEFAULT_MISSION,
-                 safety: SafetyConfig = _DEFAULT_SAFETY) -> None:
+    def __init__(self, model: VehicleModel, trajectory: Trajectory, cfg: MissionConfig = MissionConfig(),
+                 safety: SafetyConfig = SafetyConfig()) -> None:
         self.m, self.cfg, self.safety, self.traj = model, cfg, safety, trajectory
         self.exit: str | None = None
         self.verdict: str | None = None
