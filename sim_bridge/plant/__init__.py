@@ -22,7 +22,7 @@ Public API (all SI; NED world, FRD body, Hamilton (w, x, y, z)):
                                                   # (armed: motors >= idle_throttle)
         .step_motors_off(dt) -> None                      # disarmed: spin down to exactly 0 N
         .set_external_force(f_ned) ; .external_force_ned  # gust [N, NED] on the quad CoM
-        .state(*, exact_tension=True) -> PlantState       # ~11 us, builds numpy arrays
+        .state(*, exact_tension=True) -> PlantState       # builds numpy arrays
         .pose() -> (p_Q, quat, p_L) float tuples;  .quat_ned_frd
         Plant.hover_state(params, p_L_ned, yaw=0.0) -> PlantState   # exact equilibrium
         Plant.landed_state(params, p_Q_ned_xy, yaw=0.0) -> PlantState  # on the ground
@@ -46,21 +46,6 @@ test_plant_external_force.py: momentum changes by ∫F dt to 1e-12 kg m/s).
 
 Hot-path inputs (``torque_frd``, ``omega_cmd_frd``) are any 3-sequence of numbers; pass
 tuples of floats for speed. Non-finite inputs or dt outside (0, 0.05] s raise ValueError.
-
-Measured on the dev container (2-core Intel Xeon VM, Python 3.11.7, shared with other jobs),
-median us per call at 1 kHz, default vehicle hovering with the load (`bench.step_timing`;
-paper-lab adds the 1 cm offset, Δ, drag on both bodies, thrust gain 0.9, battery sag):
-
-    integrator   step_rates ideal / paper-lab   step_torque ideal / paper-lab   (2 runs)
-    rk4          16-17 / 27-29                  13-14 / 23-24
-    rk2           9-10 / 15-16                   7   / 12-13
-    state()      10.6 (includes one derivative evaluation for the tension)
-A 60 s flight at 1 kHz with rk2 and state() at 100 Hz: ~1.0-1.1 s of plant time.
-Issue #3 (unilateral cable, ground), same machine, in-process A/B against #2's plant
-(interleaved batches of 1000 steps, 40 each, minimum / median per call): taut hover
-+0 to +4 % on all eight paths above (e.g. step_rates paper-lab rk2 14.8 -> 15.3 us).
-Slack flight (rk2) ~6-8 us; standing on the ground 13-18 us (contact derivative); the step
-holding a switch ~70-110 us (the step is integrated again up to the event and after it).
 
 Accuracy, swinging load (`bench.swing`, 2 s, 30° swing at 1.5 m/s, quad spinning, 1 cm
 offset), final load position against rk4 at dt = 0.1 ms:

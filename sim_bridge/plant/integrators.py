@@ -6,7 +6,7 @@ tension at the start of the step and ``T_end`` an estimate of it at the end from
 already computed (no extra evaluation): rk4 the last stage k4 (at s + h k3), rk2 the linear
 extrapolation 2 T(k2) - T(k1) through the midpoint. The plant goes slack from their signs
 and locates the zero of T inside the step (`hybrid.py`). Stage states are
-plain lists built by comprehension (~1 us per combination for 19 floats); `deriv` ignores the
+plain lists built by comprehension; `deriv` ignores the
 20th element (tension) of a derivative tuple because `zip` stops at the shorter operand.
 
   * ``rk4``: classic 4-stage Runge-Kutta, 4 derivative evaluations, O(h^4); the reference
