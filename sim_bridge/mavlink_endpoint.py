@@ -37,12 +37,9 @@ and PARAM_SET must carry a valid signature (other messages, e.g. GCS heartbeats,
 unsigned). Signing timestamps need the wall clock (MAVLink: 10 us since 2015-01-01): it
 is read once, at construction, and advanced with the loop time t.
 
-Cost (dev container: 2-core Xeon VM shared with other jobs, Python 3.11; medians):
-poll() with nothing received 0.4 us (PX4) / 0.6 us (ArduPilot); send_telemetry() with
-nothing due 0.15-0.25 us; one SET_ATTITUDE_TARGET datagram (split, decode, checks, demand)
-~20 us; one telemetry message (build, pack, sendto) ~15 us; default streams (~150 msg/s)
-average 3.3 us per 1 kHz step. In a real-time 1 kHz loop with a 45 Hz setpoint stream the
-means per step were poll 9 us, autopilot.step 8 us, send_telemetry 9 us (p99 < 200 us).
+Cost: poll() and send_telemetry() run every 1 kHz step, so with nothing received (one
+poll(0), no recvfrom) or nothing due (one comparison) they return at once; the work is in
+the datagrams and the default streams (~150 msg/s). Figures: BENCHMARKS.md (SITL bridge).
 """
 
 from __future__ import annotations
@@ -109,7 +106,7 @@ class VehicleEndpoint:
             self._sock.close()
             raise OSError(e.errno, f"VehicleEndpoint: cannot bind {self.bind_addr}: {e}") from None
         self._sock.setblocking(False)
-        self._poller = select.poll()          # poll(0) ~0.4 us; a failing recvfrom ~2 us
+        self._poller = select.poll()          # poll(0) is cheaper than a failing recvfrom
         self._poller.register(self._sock, select.POLLIN)
         self._mav = self.d.MAVLink(self, srcSystem=autopilot.sysid, srcComponent=COMP_ID)
         self.telemetry = Telemetry(self.d, autopilot, rates)

@@ -10,9 +10,9 @@ FLU (REP-103). The load is a point: its position with the identity orientation. 
 express, drop on congestion, real-time priority.
 
 Frames: the NED->ENU and NED/FRD->ENU/FLU maps are `slungload_core.frames` (the only place with
-them). Its functions take numpy arrays (~8-15 us per call), so at import the linear maps are
-read off those functions on the basis vectors and applied here with plain floats (~1 us);
-`tests/unit/mocap/test_mocap_pub.py` checks the two agree on random inputs.
+them). Its functions take numpy arrays, whose per-call overhead dominates at this size, so at
+import the linear maps are read off those functions on the basis vectors and applied here with
+plain floats; `tests/unit/mocap/test_mocap_pub.py` checks the two agree on random inputs.
 
 Cost: see `MocapPublisher.publish`.
 """
@@ -86,7 +86,8 @@ class _PoseEncoder:
     """PoseStamped CDR (little endian) for one frame_id: the layout of
     `slungload_core.cdr` (the one place the wire format is written down), with the validation
     hoisted out of the per-frame path (the publisher checks finiteness itself).
-    rosbags itself costs 75-100 us per message at 100 Hz (cold caches); this ~5 us.
+    Not rosbags' own serializer: its dataclass constructions and generated code per message
+    cost many times more at 100 Hz (cold caches).
     """
 
     __slots__ = ("_pack", "_fid", "_n")
@@ -153,19 +154,16 @@ class MocapPublisher:
 
         Non-finite or mis-sized inputs publish nothing and count in ``rejected``.
 
-        Cost, both bodies (dev container: 2-core VM shared with other jobs, Python 3.11,
-        eclipse-zenoh 1.10.2): our part (conversion, checks, 2 encodes) 2-3 us in a tight
-        loop, ~16 us CPU when called at 100 Hz (cold caches). With a subscriber in another
-        process, from a 1 kHz loop stepping two plants: CPU median 74 us (~37 us per body),
-        wall median 124 us, p99 0.4 ms CPU / 0.9 ms wall; the two zenoh puts are ~90 % of it
-        (tests/sitl/test_mocap_pubsub.py prints the same figures for its run).
+        Cost, both bodies: the two zenoh puts are most of it; our part (conversion, checks,
+        two encodes) is plain-float arithmetic. tests/sitl/test_mocap_pubsub.py prints the
+        figures of its run; measured ones are in BENCHMARKS.md (SITL bridge).
 
         Raises:
             RuntimeError: after `close`.
         """
         if self._closed:
             raise RuntimeError(f"MocapPublisher({self.quad_key}, {self.load_key}) is closed")
-        if p_quad_ned.__class__ is _ndarray:                 # numpy scalars: 3x slower math
+        if p_quad_ned.__class__ is _ndarray:                 # numpy scalars: slow scalar math
             p_quad_ned = p_quad_ned.tolist()
         if quat_ned_frd.__class__ is _ndarray:
             quat_ned_frd = quat_ned_frd.tolist()

@@ -7,10 +7,9 @@ This module only (de)serializes; frame conversion to NED/FRD is `slungload_core.
 
 Codec: hand-rolled with `struct` for exactly this message, byte-for-byte equal to the
 `rosbags` typestore (ROS 2 Humble types) both ways (tests/unit/mocap/test_cdr.py). Why not
-rosbags itself: measured on the dev container (2-core VM, Python 3.11, CPU time, median), it
-costs 6 us to serialize in a tight loop but 75-100 us when called at 100 Hz from a loop
-that sleeps in between (cold caches: six dataclass constructions and generated code per
-message), and 50 us to deserialize; this codec costs ~5 us cold, ~1.5 us warm, either way.
+rosbags itself: called at 100 Hz from a loop that sleeps in between (cold caches), its six
+dataclass constructions and generated code per message cost many times what one `struct`
+call does, to serialize and to deserialize alike.
 
 Layout (offsets from the start of the payload, CDR alignment counted after the 4-byte
 encapsulation header):

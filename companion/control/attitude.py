@@ -47,7 +47,7 @@ _EPS2 = 1e-10  # ε², see the module docstring
 
 
 def mat_t_mul(A: Mat, B: Mat) -> Mat:
-    """Aᵀ B for row-major 3×3 nested tuples (written out: the generator form cost 16 µs)."""
+    """Aᵀ B for row-major 3×3 nested tuples (written out: faster than a generator form)."""
     (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = A
     (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = B
     return (

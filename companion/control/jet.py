@@ -14,7 +14,7 @@ dependency graph needs — including state nodes whose derivative depends on the
 with no algebraic loop as long as each derivative depends on strictly lower orders.
 
 Vectors are 3-tuples of floats; scalars are floats. No numpy: these are many tiny operations
-on 3-vectors, where numpy's per-call overhead (~1 µs, ``np.cross`` ~10 µs) would dominate.
+on 3-vectors, where numpy's per-call overhead (worst for ``np.cross``) would dominate.
 """
 
 from __future__ import annotations

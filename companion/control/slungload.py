@@ -90,7 +90,7 @@ class SlungLoadController:
         drag_model: bool = False,
     ) -> None:
         """``compiled``: evaluate the jets through generated straight-line code (the same
-        arithmetic, about 4x faster; companion.control.jetcode) instead of the node graph.
+        arithmetic, faster; companion.control.jetcode) instead of the node graph.
         ``drag_model``: the jets carry the derivatives of a drag model (``update``'s ``drag``)."""
         if law not in ("rate", "torque"):
             raise ValueError(f"law must be 'rate' or 'torque', got {law!r}")

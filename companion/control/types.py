@@ -138,7 +138,7 @@ class ControlState:
                     p_Q_ned: Sequence[float], v_Q_ned: Sequence[float]) -> ControlState:
         """The same state and checks from 3-sequences of floats (``R_rows``: three rows), with
         one finiteness check over all of them instead of one per field: the control step's
-        path from the observer's prediction (a quarter of the constructor's cost)."""
+        path from the observer's prediction."""
         vecs = (p_L_ned, v_L_ned, q, omega_L_ned, omega_frd, p_Q_ned, v_Q_ned, *R_rows)
         # the constructor's arguments (it converts them to arrays), for its errors
         fields: tuple[Any, ...] = (p_L_ned, v_L_ned, q, omega_L_ned, R_rows, omega_frd, p_Q_ned, v_Q_ned)

@@ -13,7 +13,7 @@ at most one frame can go at once and the next one no sooner than half an interva
 (1.5) and sends once, then settles back to the rate: no catch-up burst.
 
 Times are the caller's (the companion clock, possibly scaled in SITL); a clock that steps
-back is treated as no elapsed time. Cost: `take` ~0.3 us.
+back is treated as no elapsed time.
 """
 
 from __future__ import annotations

@@ -5,13 +5,11 @@ threads (no mavsdk_server, no gRPC, no asyncio). So the calls are used directly:
 Action.arm / disarm / kill / hold / land, Offboard.set_attitude_rate / start, Telemetry's
 subscriptions cached in plain attributes (armed, called on every vehicle heartbeat, which
 also gives the heartbeat age; flight mode; landed state; battery; position; STATUSTEXT:
-~15 callbacks a second on MAVSDK's thread), so `status()` is a Python snapshot (~5 us)
+~15 callbacks a second on MAVSDK's thread), so `status()` is a cheap Python snapshot
 that a 100 Hz loop may call every step.
 Deviation from the brief's asyncio-thread design: unnecessary with this API, since
-`set_attitude_rate` is a native call that packs and sends one frame and returns
-(submit() that sends: p50 ~75-80 us, p99 ~180-200 us with the vehicle in another process,
-dev container), and latest-wins holds by construction: MAVSDK keeps one setpoint, not a
-queue.
+`set_attitude_rate` is a native call that packs and sends one frame and returns, and
+latest-wins holds by construction: MAVSDK keeps one setpoint, not a queue.
 
 Setpoints: Offboard.set_attitude_rate(AttitudeRate(roll_deg_s, pitch_deg_s, yaw_deg_s,
 thrust_value)); MAVSDK takes DEGREES per second (converted here from rad/s FRD) and sends

@@ -21,12 +21,9 @@ GUID_OPTIONS has bit 3 (otherwise ArduPilot reads thrust as a climb rate). Mode 
 arm / disarm / kill are confirmed by the heartbeat (one is requested with
 MAV_CMD_REQUEST_MESSAGE right after the ack), not only by the ack.
 
-Cost (dev container: 2-core VM shared with other jobs, Python 3.11, vehicle in another
-process, 100 Hz caller sleeping between steps): submit() that sends p50 ~70-90 us, p99
-~110-150 us, of which ~30 us is the kernel's loopback sendto; one that finds no token ~1-3 us.
-Those figures are from the former hand-written packer; pymavlink's pack and sign (issue #10)
-costs 5-6 us hot (+3-4 us) and 100-130 us p50 on a thread woken from a 9 ms sleep (+~50 us;
-BENCHMARKS.md, `python -m companion.link.send_cost`). See `LinkStats.send_cost_*`.
+Cost: the time submit() spends when it sends is in `LinkStats.send_cost_*`; one that finds
+no token only checks its input and asks the bucket. Pack + sendto alone:
+`python -m companion.link.send_cost` (results in BENCHMARKS.md).
 """
 
 from __future__ import annotations

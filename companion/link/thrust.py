@@ -16,7 +16,7 @@ Saturation: `to_norm` clamps to [0, 1] (negative and oversized demands), `to_new
 u the same way; `saturated(f)` tells the caller that the demand was clipped. Non-finite input
 raises ValueError (a NaN must never reach the wire).
 
-Cost: `to_norm` ~0.2 us: plain floats, no numpy.
+Plain floats, no numpy: `to_norm` runs on every setpoint.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ dialect (a superset of common), optional signing, the receiver thread and our he
 Receiver thread ("link-rx"): reads what the vehicle sends and hands decoded messages to
 `VehicleState`. UDP datagrams holding one frame of an id `VehicleState` does not use
 (ATTITUDE / ATTITUDE_QUATERNION at 50 Hz each, ...) are counted and skipped undecoded:
-decoding them costs ~3 ms of GIL time per second, time a submit() could have to wait for.
+decoding them would hold the GIL, time a submit() could have to wait for.
 It also sends the 1 Hz HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID,
 MAV_STATE_ACTIVE); over udpin only once a peer is known.
 

@@ -36,7 +36,7 @@ Properties (tests/unit/mocap/test_clocksync.py):
   recovery; ``resets`` counts).
 - A gap longer than the window empties it: the next sample starts afresh, even after a step.
 
-Cost: `observe` is O(1) amortized (monotonic deque of increasing minima), ~1 us; memory is
+Cost: `observe` is O(1) amortized (monotonic deque of increasing minima); memory is
 bounded by ``max_samples`` entries.
 """
 

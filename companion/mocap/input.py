@@ -237,11 +237,10 @@ class MocapInput:
         """Process one sample (zenoh's callback; also for replaying recorded samples, whose
         ``t_arrival`` must be on the same clock as ``clock``).
 
-        Cost, ours without the consumer's callback (`stats()["proc_s"]`; 2-core dev VM shared
-        with other jobs, Python 3.11): in a tight loop 8.5 us per sample (check ~3.7 us, the
-        MocapFrame with its numpy arrays 5.5 us per frame); at 100 Hz over zenoh, where caches
-        are cold, p50 25-40 us, p99 0.1-0.4 ms; arrival -> on_frame p50 50-70 us, p99
-        0.1-0.6 ms (tests/sitl/test_mocap_input.py prints its run).
+        Cost: ours, without the consumer's callback, is kept per sample in
+        `stats()["proc_s"]`, and arrival -> on_frame in `stats()["latency_s"]`
+        (tests/sitl/test_mocap_input.py prints its run). At 100 Hz over zenoh, caches are cold
+        between samples, so a sample costs several times what a tight loop measures.
         """
         t0 = time.perf_counter()
         with self._lock:

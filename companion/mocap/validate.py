@@ -8,8 +8,8 @@ Frames (``cfg.frame``): ``"enu"`` (ROS REP-103: world ENU, body FLU, as a ROS 2 
 seen through zenoh-bridge-ros2dds publishes) is converted to NED/FRD; ``"ned"`` (a mocap that
 already publishes NED/FRD) is taken as is. Either way the message's quaternion order
 (x, y, z, w) becomes (w, x, y, z). The maps are `slungload_core.frames` (the only place with them),
-read off on the basis vectors at import and applied here with plain floats: the numpy
-functions cost ~10 us per call, the per-sample budget is a few us
+read off on the basis vectors at import and applied here with plain floats: one call of the
+numpy functions costs more than the whole per-sample budget
 (tests/unit/mocap/test_validate.py checks both agree). The load is a point: its orientation is
 ignored (drivers send anything there).
 

@@ -11,7 +11,7 @@ or is not finite is written as JSON ``null``. ``log_time`` = ``publish_time`` = 
 [s on the companion's monotonic clock] in integer nanoseconds.
 
 Writing. ``FlightLog.write(topic, t, record)`` appends ``(topic, t, record)`` to a bounded deque
-(about 0.2 µs) and returns; a writer thread encodes, chunks (zstd) and writes. A full queue never
+and returns; a writer thread encodes, chunks (zstd) and writes. A full queue never
 blocks the caller: the record is dropped and counted in ``dropped``. The record is taken by
 reference: do not mutate it after ``write`` (pass a fresh dict, tuples for vectors). The writer
 thread finalises the current chunk and flushes (and fsyncs) the file every ``flush_interval_s``,
