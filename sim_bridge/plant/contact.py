@@ -50,6 +50,7 @@ import numpy as np
 
 from sim_bridge.plant.dynamics import Deriv, make_derivative, make_geometry, make_lever
 from sim_bridge.plant.params import PlantParams
+from slungload_core.maths import quat_to_R9, quat_unit
 
 LOAD_AIR, LOAD_SLIDE, LOAD_STUCK = 0, 1, 2     # load contact modes
 I_NORMAL_LOAD = 20       # contact derivative: N_L [N] (load on the ground), else 0
@@ -57,16 +58,6 @@ I_NORMAL_QUAD = 21       # contact derivative: N_Q [N] (quad landed), else 0
 I_HOLD = 22              # contact derivative: h_x, h_y [N] at 22, 23 (load stuck), else 0
 W_MIN = 1e-9             # [1/kg] below this the line is immobile (both bodies held): no force
 _ZEROS13 = (0.0,) * 13
-
-
-def _rotation(qw: float, qx: float, qy: float, qz: float) -> tuple:
-    """R_ned_frd rows from a (not necessarily unit) quaternion, as in `dynamics`."""
-    c = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
-    xx, yy, zz = c * qx * qx, c * qy * qy, c * qz * qz
-    xy, xz, yz = c * qx * qy, c * qx * qz, c * qy * qz
-    wx, wy, wz = c * qw * qx, c * qw * qy, c * qw * qz
-    return (1.0 - yy - zz, xy - wz, xz + wy, xy + wz, 1.0 - xx - zz, yz - wx,
-            xz - wy, yz + wx, 1.0 - xx - yy)
 
 
 def make_contact_derivative(params: PlantParams, *, load_mode: int, quad_landed: bool,
@@ -116,7 +107,8 @@ def make_contact_derivative(params: PlantParams, *, load_mode: int, quad_landed:
             if not quad_landed:
                 ax, ay, az = d[3], d[4], d[5]
             if lever:
-                r11, r12, r13, r21, r22, r23, r31, r32, r33 = _rotation(*s[6:10])
+                # R(q/|q|): a stage quaternion need not be unit
+                r11, r12, r13, r21, r22, r23, r31, r32, r33 = quat_to_R9(quat_unit(s[6:10]))
                 dx -= r11 * rx + r12 * ry + r13 * rz
                 dy -= r21 * rx + r22 * ry + r23 * rz
                 dz -= r31 * rx + r32 * ry + r33 * rz

@@ -60,6 +60,7 @@ from collections.abc import Callable
 import numpy as np
 
 from sim_bridge.plant.params import PlantParams
+from slungload_core.maths import quat_to_R9, quat_unit
 
 Deriv = Callable[[list, float, float, float, float, bool], tuple]
 STATE_LEN = 19
@@ -213,6 +214,9 @@ def make_derivative(params: PlantParams, external: list | None = None) -> Deriv:
     def deriv(s, f, mx, my, mz, taut):
         (_, _, _, vqx, vqy, vqz, qw, qx, qy, qz, wx, wy, wz,
          _, _, _, vlx, vly, vlz) = s
+        # R(q/|q|) = maths.quat_to_R9(quat_unit(q)), and below q̇ = ½ q ⊗ (0, ω) =
+        # ½ maths.quat_mul(q, (0, ω)), written out. Inline: the calls here cost about 8 % (R)
+        # and 4 % (q̇) of the step, which evaluates deriv 2 (rk2) or 4 (rk4) times.
         c = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)       # R(q/|q|)
         cx = c * qx
         cy = c * qy
@@ -257,7 +261,7 @@ def make_derivative(params: PlantParams, external: list | None = None) -> Deriv:
                     ax += T * bx
                     ay += T * by
                     az += T * bz
-        return (vqx, vqy, vqz, aqx, aqy, aqz,
+        return (vqx, vqy, vqz, aqx, aqy, aqz,                   # q̇: (6)
                 -0.5 * (qx * wx + qy * wy + qz * wz), 0.5 * (qw * wx + qy * wz - qz * wy),
                 0.5 * (qw * wy - qx * wz + qz * wx), 0.5 * (qw * wz + qx * wy - qy * wx),
                 ax, ay, az, vlx, vly, vlz, alx, aly, alz, T)
@@ -267,8 +271,9 @@ def make_derivative(params: PlantParams, external: list | None = None) -> Deriv:
 
 def make_geometry(params: PlantParams) -> Callable[[list], tuple]:
     """Return ``geometry(s) -> (dx, dy, dz, vx, vy, vz, R)``: d = p_L - p_A [m] and
-    ḋ = v_L - v_Q - R(ω × r) [m/s] (NED floats), R_ned_frd as 3 row tuples (None if r = 0).
-    Expects a unit quaternion in s (committed states are normalized)."""
+    ḋ = v_L - v_Q - R(ω × r) [m/s] (NED floats), R_ned_frd as a row-major 9-tuple
+    (`slungload_core.maths.quat_to_R9`; None if r = 0). Expects a unit quaternion in s
+    (committed states are normalized)."""
     rx, ry, rz = params.attachment_offset_frd.tolist()
     has_r = bool(rx or ry or rz)
 
@@ -277,15 +282,10 @@ def make_geometry(params: PlantParams) -> Callable[[list], tuple]:
         vx, vy, vz = s[16] - s[3], s[17] - s[4], s[18] - s[5]
         R = None
         if has_r:
-            qw, qx, qy, qz, wx, wy, wz = s[6:13]
-            xx, yy, zz = qx * qx, qy * qy, qz * qz
-            xy, xz, yz = qx * qy, qx * qz, qy * qz
-            wx_, wy_, wz_ = qw * qx, qw * qy, qw * qz
-            R = ((1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz_), 2.0 * (xz + wy_)),
-                 (2.0 * (xy + wz_), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx_)),
-                 (2.0 * (xz - wy_), 2.0 * (yz + wx_), 1.0 - 2.0 * (xx + yy)))
+            R = quat_to_R9(s[6:10])
+            r11, r12, r13, r21, r22, r23, r31, r32, r33 = R
+            wx, wy, wz = s[10], s[11], s[12]
             ux, uy, uz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
-            (r11, r12, r13), (r21, r22, r23), (r31, r32, r33) = R
             dx -= r11 * rx + r12 * ry + r13 * rz
             dy -= r21 * rx + r22 * ry + r23 * rz
             dz -= r31 * rx + r32 * ry + r33 * rz
@@ -302,14 +302,15 @@ def make_lever(params: PlantParams) -> Callable[[tuple, float, float, float], tu
 
     With n the cable direction (NED), n_b = Rᵀ n, β = J⁻¹(r × n_b) is the body angular-velocity
     change per unit impulse along n, and (r × n_b)·β the rotational part of the line's
-    mobility (added to 1/m_Q + 1/m_L). R: rows of R_ned_frd. Used by every impulse along the
-    cable (drift projection, jerk); the tension solve in ``deriv`` inlines the same terms.
+    mobility (added to 1/m_Q + 1/m_L). R: R_ned_frd row-major, 9 floats (as `make_geometry`
+    returns it). Used by every impulse along the cable (drift projection, jerk); the tension
+    solve in ``deriv`` inlines the same terms.
     """
     (i11, i12, i13), (i21, i22, i23), (i31, i32, i33) = np.linalg.inv(params.J).tolist()
     rx, ry, rz = params.attachment_offset_frd.tolist()
 
     def lever(R, nx, ny, nz):
-        (r11, r12, r13), (r21, r22, r23), (r31, r32, r33) = R
+        r11, r12, r13, r21, r22, r23, r31, r32, r33 = R
         nbx = r11 * nx + r21 * ny + r31 * nz
         nby = r12 * nx + r22 * ny + r32 * nz
         nbz = r13 * nx + r23 * ny + r33 * nz
@@ -386,9 +387,4 @@ def make_constraint(params: PlantParams) -> tuple[Callable[[list], float], Calla
 
 def normalize_quat(s: list) -> None:
     """Renormalize the attitude quaternion s[6:10] in place (keeps R orthonormal)."""
-    qw, qx, qy, qz = s[6], s[7], s[8], s[9]
-    k = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    s[6] = qw * k
-    s[7] = qx * k
-    s[8] = qy * k
-    s[9] = qz * k
+    s[6:10] = quat_unit(s[6:10])

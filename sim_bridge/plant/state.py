@@ -1,8 +1,9 @@
 """Plant state snapshot (`PlantState`) and the plant's quaternion <-> rotation conversions.
 
 Quaternions are Hamilton (w, x, y, z) and rotate FRD vectors into NED:
-``v_ned = R_ned_frd @ v_frd``, ``R_ned_frd = R(quat_wxyz)``. These helpers are the plant's
-own (the sim bridge must not import companion code); they are not in the 1 kHz path.
+``v_ned = R_ned_frd @ v_frd``, ``R_ned_frd = R(quat_wxyz)``. The conversions are numpy
+wrappers of `slungload_core.maths` (``quat_to_R9``, ``quat_from_rows``); they are not in
+the 1 kHz path.
 """
 
 from __future__ import annotations
@@ -13,41 +14,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim_bridge.plant.params import _frozen_array
+from slungload_core.maths import quat_from_rows, quat_to_R9, quat_unit
 
 _ORTHO_TOL = 1e-6
 
 
 def rotation_from_quat(quat_wxyz: np.ndarray | tuple[float, ...]) -> np.ndarray:
-    """R_ned_frd (3, 3) from a Hamilton quaternion (w, x, y, z); need not be unit (non-zero)."""
+    """R_ned_frd (3, 3) of the Hamilton quaternion (w, x, y, z), (4,); need not be unit: R(q/|q|)
+    (ZeroDivisionError for a zero quaternion)."""
     w, x, y, z = (float(v) for v in quat_wxyz)
-    c = 2.0 / (w * w + x * x + y * y + z * z)
-    return np.array([
-        [1.0 - c * (y * y + z * z), c * (x * y - w * z), c * (x * z + w * y)],
-        [c * (x * y + w * z), 1.0 - c * (x * x + z * z), c * (y * z - w * x)],
-        [c * (x * z - w * y), c * (y * z + w * x), 1.0 - c * (x * x + y * y)],
-    ])
+    return np.array(quat_to_R9(quat_unit((w, x, y, z)))).reshape(3, 3)
 
 
 def quat_from_rotation(R: np.ndarray) -> np.ndarray:
-    """Unit Hamilton quaternion (w, x, y, z), w >= 0, of a rotation matrix (Shepperd's method)."""
+    """Unit Hamilton quaternion (w, x, y, z), w >= 0, (4,), of a rotation matrix (3, 3)
+    (Shepperd's method, `slungload_core.maths.quat_from_rows`)."""
     R = np.asarray(R, dtype=float)
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    i = int(np.argmax([tr, R[0, 0], R[1, 1], R[2, 2]]))
-    if i == 0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    elif i == 1:
-        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = [(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
-    elif i == 2:
-        s = 2.0 * math.sqrt(1.0 - R[0, 0] + R[1, 1] - R[2, 2])
-        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s]
-    else:
-        s = 2.0 * math.sqrt(1.0 - R[0, 0] - R[1, 1] + R[2, 2])
-        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s]
-    quat = np.array(q)
-    quat /= np.linalg.norm(quat)
-    return -quat if quat[0] < 0.0 else quat
+    if R.shape != (3, 3):
+        raise ValueError(f"quat_from_rotation: expected R of shape (3, 3), got {R.shape}")
+    return np.array(quat_from_rows(*R.ravel().tolist()))
 
 
 @dataclass(frozen=True, slots=True)
