@@ -169,7 +169,7 @@ def drop_state(params: PlantParams, *, drop: float = 0.2) -> PlantState:
 def reduced_mass_along_line(params: PlantParams, n_ned, R_ned_frd) -> float:
     """μ = 1/(1/m_L + 1/m_Q + (r × n_b)·J⁻¹(r × n_b)) [kg], n_b = Rᵀ n (`contact.py`)."""
     e = np.cross(params.attachment_offset_frd, np.asarray(R_ned_frd).T @ np.asarray(n_ned))
-    return 1.0 / (1.0 / params.m_L + 1.0 / params.m_Q + e @ np.linalg.solve(params.J, e))
+    return 1.0 / (1.0 / params.m_L + 1.0 / params.m_Q + float(e @ np.linalg.solve(params.J, e)))
 
 
 def cable_drop(integrator: str = "rk4", dt: float = 1e-3, *, duration: float = 2.0,

@@ -4,7 +4,8 @@
 per switch, appended in time order). `hermite` and `illinois` locate a free -> constrained
 event inside a step: the cubic Hermite interpolant through the step's end values and
 derivatives (error O(H⁴)) and its first crossing found by the Illinois variant of false
-position (superlinear, bracketing, so it cannot leave [0, 1]). `locate_zero_tension` finds
+position (superlinear, bracketing, so it cannot leave [0, 1]); `hermite_crossing` is the
+two for one coordinate reaching a level. `locate_zero_tension` finds
 where a taut cable's tension crosses zero by regula falsi on re-integrated states.
 """
 
@@ -72,6 +73,12 @@ def hermite(y0: float, v0: float, y1: float, v1: float, H: float, th: float) -> 
     t3 = t2 * th
     return ((2.0 * t3 - 3.0 * t2 + 1.0) * y0 + (t3 - 2.0 * t2 + th) * H * v0
             + (3.0 * t2 - 2.0 * t3) * y1 + (t3 - t2) * H * v1)
+
+
+def hermite_crossing(y0: float, v0: float, y1: float, v1: float, H: float, level: float) -> float:
+    """θ in [0, 1] where the `hermite` interpolant of a coordinate over a step of H [s] first
+    reaches ``level`` from below (y0 < level <= y1; 0 if y0 >= level), by `illinois`."""
+    return illinois(lambda th: hermite(y0, v0, y1, v1, H, th) - level, y0 - level, y1 - level)
 
 
 def locate_zero_tension(step, deriv, s: list, rem: float, T0: float, u: tuple):

@@ -65,7 +65,7 @@ from sim_bridge.plant.contact import (
     make_line_impulse,
 )
 from sim_bridge.plant.dynamics import I_TENSION, make_geometry, normalize_quat
-from sim_bridge.plant.events import CableEvent, GroundEvent, hermite, illinois, locate_zero_tension
+from sim_bridge.plant.events import CableEvent, GroundEvent, hermite, hermite_crossing, illinois, locate_zero_tension
 from sim_bridge.plant.impacts import BAND, Impacts
 from sim_bridge.plant.params import PlantParams
 
@@ -84,7 +84,7 @@ class Hybrid(Impacts):
     mode's derivative).
     """
 
-    __slots__ = ("taut", "load_mode", "quad_landed", "fast", "cable_events", "ground_events",
+    __slots__ = ("load_mode", "quad_landed", "fast", "cable_events", "ground_events",
                  "overflows", "z_quad_event", "z_load_event", "deriv", "_step", "_derivs",
                  "_project", "_impulse", "_ke", "_geometry", "_l", "_e", "_mu", "_ground",
                  "_zg", "_zq", "_m_q", "_m_l", "_slip_dir", "_resting")
@@ -100,8 +100,9 @@ class Hybrid(Impacts):
         self._e = float(params.cable_restitution)
         self._mu = float(params.ground_friction)
         self._m_q, self._m_l = float(params.m_Q), float(params.m_L)
-        self._ground = params.ground_z_ned is not None
-        self._zg = float(params.ground_z_ned) if self._ground else math.inf
+        z_ground = params.ground_z_ned
+        self._ground = z_ground is not None
+        self._zg = float(z_ground) if z_ground is not None else math.inf
         self._zq = self._zg - params.landing_gear_height
         self.z_load_event = self._zg + BAND
         self.z_quad_event = self._zq + BAND
@@ -212,6 +213,7 @@ class Hybrid(Impacts):
             if rem <= 0.0:
                 return s, T_start
         self.overflows += 1                # never seen in tests: finish unlocated
+        assert T_start is not None         # set by the first of the MAX_EVENTS >= 1 passes
         s1 = step(self.deriv, s, rem, f, mx, my, mz, self.taut)[0]
         normalize_quat(s1)
         s1 = self._finish(s1)
@@ -292,9 +294,7 @@ class Hybrid(Impacts):
         for body, i, level, held in (("load", 15, self.z_load_event, self.load_on_ground),
                                      ("quad", 2, self.z_quad_event, self.quad_landed)):
             if not held and s1[i] >= level:
-                y0, v0, y1, v1 = s[i], s[i + 3], s1[i], s1[i + 3]
-                th = illinois(lambda x: hermite(y0, v0, y1, v1, H, x) - level,
-                              y0 - level, y1 - level)
+                th = hermite_crossing(s[i], s[i + 3], s1[i], s1[i + 3], H, level)
                 if th < best:
                     best, which = th, body
         if self.load_mode == LOAD_SLIDE:           # the slide stops: v_h·û crosses 0

@@ -19,6 +19,7 @@ velocities onto the active constraints in the mass metric: kinetic energy never 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from sim_bridge.plant.contact import LOAD_AIR, LOAD_SLIDE, LOAD_STUCK
 from sim_bridge.plant.events import CableEvent, GroundEvent
@@ -28,9 +29,31 @@ REST_SPEED = 0.01          # [m/s] slower impacts leave a resting contact (modul
 
 
 class Impacts:
-    """Event application for `hybrid.Hybrid` (uses its modes, models and records)."""
+    """Event application for `hybrid.Hybrid` (uses its modes, models and records).
 
-    __slots__ = ()
+    The attributes and the two mode methods below are declared here for the type checker;
+    `hybrid.Hybrid` owns them (its ``__slots__``, ``__init__``, methods), except the slot
+    ``taut`` (the cable mode), which the impacts switch and so is this class's."""
+
+    __slots__ = ("taut",)
+
+    taut: bool
+    load_mode: int
+    quad_landed: bool
+    cable_events: list[CableEvent]
+    ground_events: list[GroundEvent]
+    _impulse: Callable[[list, float, int, bool], tuple]
+    _ke: Callable[[list], float]
+    _geometry: Callable[[list], tuple]
+    _e: float
+    _mu: float
+    _m_q: float
+    _m_l: float
+    _zg: float
+    _zq: float
+    _resting: set[str]
+    _set_contact: Callable[[int, bool], None]
+    _ground_load: Callable[[list], int]
 
     def _apply(self, which: str, s: list, t: float) -> None:
         """Apply the located event `which` to the state s at time t (in place)."""

@@ -366,7 +366,10 @@ class Plant:
     def _nominal_u(self) -> tuple[float, float, float, float]:
         """Last applied (f, M) divided by the thrust factor: what the motors were asked for."""
         k = self._params.thrust_factor(self._t)
-        return tuple(v / k for v in self._u) if k > 0.0 else (0.0, 0.0, 0.0, 0.0)
+        if k <= 0.0:
+            return (0.0, 0.0, 0.0, 0.0)
+        f, mx, my, mz = self._u
+        return (f / k, mx / k, my / k, mz / k)
 
     def _sync_rate_loop(self) -> None:
         """Preload the rate integrator with the angular acceleration the motors now produce."""

@@ -82,7 +82,8 @@ class RateLoop:
         """Set the previous measured rate [rad/s] and the integrator [rad/s^2] (clamped)."""
         lim = self._ilim
         self._ix, self._iy, self._iz = (min(lim, max(-lim, float(v))) for v in integrator)
-        self._w_prev = tuple(float(v) for v in omega_frd)
+        wx, wy, wz = omega_frd
+        self._w_prev = (float(wx), float(wy), float(wz))
 
     def update(self, dt: float, wcx: float, wcy: float, wcz: float,
                wx: float, wy: float, wz: float, landed: bool = False
