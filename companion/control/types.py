@@ -10,6 +10,8 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from slungload_core.maths import G
+
 
 def _vec(name: str, value: npt.ArrayLike, shape: tuple[int, ...] = (3,)) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
@@ -32,7 +34,7 @@ class VehicleModel:
     m_L: float
     cable_length: float
     inertia_diag: tuple[float, float, float]
-    g: float = 9.81
+    g: float = G
 
     def __post_init__(self) -> None:
         for name in ("m_Q", "m_L", "cable_length", "g"):

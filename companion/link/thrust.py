@@ -24,6 +24,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from slungload_core.maths import G
+
 KINDS = ("linear", "quadratic")
 
 
@@ -57,7 +59,7 @@ class ThrustCurve:
 
     @classmethod
     def from_hover(cls, hover_throttle: float, mass_kg: float, kind: str = "quadratic", *,
-                   g: float = 9.81) -> "ThrustCurve":
+                   g: float = G) -> "ThrustCurve":
         """The curve on which `hover_throttle` (0, 1] holds `mass_kg` (the total flying mass,
         vehicle + load) against gravity g [m/s^2]."""
         u = hover_throttle
@@ -74,7 +76,7 @@ class ThrustCurve:
     @classmethod
     def from_config(cls, cfg) -> "ThrustCurve":
         """From a `slungload_core.config.Config`: ``[vehicle] hover_throttle`` (> 0: calibrated at
-        vehicle + load mass, g = 9.81) else ``[vehicle] max_thrust``; shape
+        vehicle + load mass, g = `slungload_core.maths.G`) else ``[vehicle] max_thrust``; shape
         ``[vehicle] thrust_curve``. Same numbers as the in-process sim's throttle map."""
         v = cfg.vehicle
         if v.hover_throttle > 0:

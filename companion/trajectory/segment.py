@@ -27,6 +27,7 @@ import numpy.typing as npt
 from companion.trajectory.reference import RefJet, Trajectory
 from companion.trajectory.timewarp import TimeWarp
 from companion.trajectory.warped import WarpedTrajectory
+from slungload_core.maths import G
 
 _Z6 = (0.0,) * 6
 
@@ -175,7 +176,7 @@ class Rejoin:
     @classmethod
     def from_load(cls, base: Trajectory, t0: float, p0: npt.ArrayLike, v0: npt.ArrayLike, q: npt.ArrayLike,
                   omega_L: npt.ArrayLike, duration: float, *,
-                  max_duration: float | None = None, g: float = 9.81, jerk: bool = False) -> "Rejoin":
+                  max_duration: float | None = None, g: float = G, jerk: bool = False) -> "Rejoin":
         """From the load's position, velocity and cable (unit direction ``q`` vehicle → load and
         rate ``omega_L`` [rad/s], NED): the acceleration a hanging load has with that cable and
         the base's tension, a = g e3 − n q (n = ‖base'' − g e3‖, the tension per unit load mass,

@@ -3,40 +3,26 @@ inner loop (rate PID, X-quad mixer, first-order motors). DESIGN.md §4 (eqs 1-7)
 cable is a unilateral constraint (slack / taut with a momentum exchange), the quad and the
 load have ground contact, switches are located inside the step (`hybrid.py`, issue #3).
 
-Public API (all SI; NED world, FRD body, Hamilton (w, x, y, z)):
+Conventions: SI units; NED world, FRD body; attitude ``R_ned_frd`` (``v_ned = R_ned_frd @
+v_frd``) or the Hamilton quaternion (w, x, y, z) of it (`slungload_core.maths`); gravity
+``PlantParams.g`` [m/s²], default `slungload_core.maths.G`, along +z NED.
 
-    PlantParams(m_Q, m_L, J, arm_length, max_thrust, thrust_curve, motor_time_constant,
-                yaw_moment_coeff, cable_length, attachment_offset_frd, disturbance_frd,
-                thrust_gain, battery_sag, wind_ned, drag_quad, drag_load,
-                rate_kp, rate_ki, rate_kd, rate_i_limit, g=9.81,
-                cable_restitution=0.0, ground_z_ned=None, landing_gear_height=0.05,
-                ground_friction=0.5, idle_throttle=0.05)             # frozen; params.py
-        .m_T;  .thrust_factor(t);  .thrust_from_throttle(u) -> N;  .throttle_for(N) -> u
-    PlantState(t, p_Q_ned, v_Q_ned, R_ned_frd, omega_frd, p_L_ned, v_L_ned,
-               motor_thrust_n (4,), cable_taut, tension_n,
-               quad_landed=False, load_on_ground=False)                 # frozen; state.py
-        .q (3,) unit quad->load;  .q_dot;  .omega_L = q × q̇;  .quat_wxyz (4,)
-    Plant(params, state, *, integrator="rk4" | "rk2")                   # plant.py
-        .step_torque(dt, thrust_n, torque_frd) -> None     # ideal actuators, 1 kHz
-        .step_rates(dt, omega_cmd_frd, thrust_norm) -> None  # rate loop + mixer + motors
-                                                  # (armed: motors >= idle_throttle)
-        .step_motors_off(dt) -> None                      # disarmed: spin down to exactly 0 N
-        .set_external_force(f_ned) ; .external_force_ned  # gust [N, NED] on the quad CoM
-        .state(*, exact_tension=True) -> PlantState       # builds numpy arrays
-        .pose() -> (p_Q, quat, p_L) float tuples;  .quat_ned_frd
-        Plant.hover_state(params, p_L_ned, yaw=0.0) -> PlantState   # exact equilibrium
-        Plant.landed_state(params, p_Q_ned_xy, yaw=0.0) -> PlantState  # on the ground
-        .cable_events -> [CableEvent(t, kind, energy_before, energy_after, impulse)]
-        .ground_events -> [GroundEvent(t, body, kind, energy_before, energy_after, impulse)]
-        .t, .cable_taut, .quad_landed, .load_on_ground, .thrust_applied_n, .saturated,
-        .rate_integrator, .params, .integrator
-    hover_state(params, p_L_ned, yaw=0.0) -> PlantState   # with Δ, wind drag, offset; equilibrium.py
-    landed_state(params, p_Q_ned_xy, yaw=0.0) -> PlantState
-    taut_state(params, *, p_L_ned, q, R_ned_frd=None, omega_frd=None, v_L_ned=None,
-               omega_L=None, motor_thrust_n=None, t=0.0) -> PlantState   # any taut start
-    rotation_from_quat(q) -> (3, 3);  quat_from_rotation(R) -> (4,)
-    bench.run_all() -> dict   # speed / accuracy / conservation numbers for `companion bench`
-    bench.cable_drop(), bench.liftoff() -> dict   # switch counts, jerk energy vs analytic
+What a user needs:
+  * `PlantParams` (params.py): the vehicle, load, cable, autopilot rate loop and ground, each
+    field with its unit and frame; frozen, validated.
+  * `PlantState` (state.py): a frozen snapshot: quad and load position / velocity (NED),
+    attitude and body rate (FRD), motor thrusts [N] in PX4 quad-X order, cable taut / tension
+    [N], contact flags; derived cable direction ``q``, ``q_dot``, ``omega_L`` (DESIGN §4).
+  * `Plant` (plant.py): the integrator (``"rk4"`` or ``"rk2"``) stepping either ideal
+    actuators (total thrust [N] along -z FRD and torque [N m] FRD) or the emulated autopilot
+    (body-rate command [rad/s] FRD and normalised thrust in [0, 1]; armed motors hold at
+    least ``idle_throttle``; disarmed, they spin down to 0 N), 1 kHz in the sims; an
+    external force [N, NED] on the quad CoM; the recorded cable and ground events
+    (`events.py`: time, kind, kinetic energy before / after [J], impulse [N s]).
+  * Initial states (equilibrium.py): an exact hover equilibrium with the load hanging (with
+    Δ, wind drag and the attachment offset), landed on the ground, or any taut state.
+  * `rotation_from_quat` / `quat_from_rotation`: numpy wrappers of `slungload_core.maths`.
+  * `bench`: the speed, accuracy and conservation figures for `companion bench`.
 
 External force (issue #3's gust fault): one 3-list owned by the Plant and read by every
 derivative it builds (`dynamics.make_derivative(params, external)`; the contact modes of

@@ -46,6 +46,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from slungload_core.maths import G
+
 THRUST_CURVES = ("linear", "quadratic")
 
 
@@ -137,7 +139,7 @@ class PlantParams:
     rate_ki: np.ndarray = field(default_factory=lambda: np.array([5.0, 5.0, 3.0]))
     rate_kd: np.ndarray = field(default_factory=lambda: np.array([0.4, 0.4, 0.3]))
     rate_i_limit: float = 100.0
-    g: float = 9.81
+    g: float = G
     cable_restitution: float = 0.0
     ground_z_ned: float | None = None
     landing_gear_height: float = 0.05
