@@ -53,13 +53,15 @@ def p_enu_from_ned(p_ned: object) -> np.ndarray:
 def v_frd_from_flu(v_flu: object) -> np.ndarray:
     """Body vector FLU -> FRD: (f, l, u) -> (f, -l, -u).  Body rates, offsets, forces."""
     v = as_float_array(v_flu, "v_flu", (3,), batch=True)
-    return v * np.array([1.0, -1.0, -1.0])
+    out: np.ndarray = v * np.array([1.0, -1.0, -1.0])
+    return out
 
 
 def v_flu_from_frd(v_frd: object) -> np.ndarray:
     """Body vector FRD -> FLU: (f, r, d) -> (f, -r, -d)."""
     v = as_float_array(v_frd, "v_frd", (3,), batch=True)
-    return v * np.array([1.0, -1.0, -1.0])
+    out: np.ndarray = v * np.array([1.0, -1.0, -1.0])
+    return out
 
 
 # ----------------------------------------------------------------------------- rotations

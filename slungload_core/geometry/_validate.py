@@ -1,15 +1,17 @@
 """Shape checks shared by the geometry modules (scipy-style messages)."""
 
 import numpy as np
+import numpy.typing as npt
 
 
-def as_float_array(x: object, name: str, shape: tuple[int, ...], *, batch: bool = False) -> np.ndarray:
+def as_float_array(x: object, name: str, shape: tuple[int, ...], *, batch: bool = False
+                   ) -> npt.NDArray[np.float64]:
     """x as a float64 array whose trailing dims are shape.
 
     batch=True also accepts leading dimensions, i.e. shape (..., *shape).
     Raises ValueError "Expected `name` to have shape (3,), got (4,)."
     """
-    arr = np.asarray(x, dtype=float)
+    arr = np.asarray(x, dtype=np.float64)
     n = len(shape)
     ok = arr.shape[arr.ndim - n:] == shape and (arr.ndim >= n if batch else arr.ndim == n)
     if not ok:

@@ -23,7 +23,8 @@ def proj_par(q: object, x: object) -> np.ndarray:
     """Π∥_q x = q (q·x): the part of x along the unit vector q.  Shapes (..., 3)."""
     Q = as_float_array(q, "q", (3,), batch=True)
     X = as_float_array(x, "x", (3,), batch=True)
-    return Q * np.sum(Q * X, axis=-1, keepdims=True)
+    out: np.ndarray = Q * np.sum(Q * X, axis=-1, keepdims=True)
+    return out
 
 
 def proj_perp(q: object, x: object) -> np.ndarray:
@@ -35,7 +36,8 @@ def proj_perp(q: object, x: object) -> np.ndarray:
     Q = as_float_array(q, "q", (3,), batch=True)
     X = as_float_array(x, "x", (3,), batch=True)
     qq = np.sum(Q * Q, axis=-1, keepdims=True)
-    return X * qq - Q * np.sum(Q * X, axis=-1, keepdims=True)
+    out: np.ndarray = X * qq - Q * np.sum(Q * X, axis=-1, keepdims=True)
+    return out
 
 
 def normalize(x: object) -> np.ndarray:
@@ -44,13 +46,14 @@ def normalize(x: object) -> np.ndarray:
     n = np.linalg.norm(X, axis=-1, keepdims=True)
     if np.any(n == 0.0):
         raise ValueError("Expected `x` to have non-zero norm, got a zero vector.")
-    return X / n
+    out: np.ndarray = X / n
+    return out
 
 
 def is_unit(q: object, tol: float = _UNIT_TOL) -> bool:
     """True if q has shape (3,), is finite and | |q| - 1 | <= tol."""
     Q = np.asarray(q, dtype=float)
-    return Q.shape == (3,) and bool(np.all(np.isfinite(Q))) and abs(np.linalg.norm(Q) - 1.0) <= tol
+    return Q.shape == (3,) and bool(np.all(np.isfinite(Q))) and bool(abs(np.linalg.norm(Q) - 1.0) <= tol)
 
 
 def is_tangent(q: object, v: object, tol: float = _UNIT_TOL) -> bool:

@@ -53,7 +53,8 @@ def exp_map(omega: object) -> np.ndarray:
         a = math.sin(th) / th
         b = (1.0 - math.cos(th)) / th2
     K = hat(w)
-    return np.eye(3) + a * K + b * (K @ K)
+    out: np.ndarray = np.eye(3) + a * K + b * (K @ K)
+    return out
 
 
 def log_map(R: object) -> np.ndarray:
@@ -79,7 +80,8 @@ def log_map(R: object) -> np.ndarray:
     axis /= np.linalg.norm(axis)
     if float(axis @ skew) < 0.0:
         axis = -axis
-    return th * axis
+    out: np.ndarray = th * axis
+    return out
 
 
 def quat_normalize(q: object) -> np.ndarray:
@@ -88,7 +90,8 @@ def quat_normalize(q: object) -> np.ndarray:
     n = np.linalg.norm(Q, axis=-1, keepdims=True)
     if np.any(n == 0.0):
         raise ValueError("Expected `q` to have non-zero norm, got a zero quaternion.")
-    return Q / n
+    out: np.ndarray = Q / n
+    return out
 
 
 def quat_to_R(q_wxyz: object) -> np.ndarray:
@@ -124,7 +127,8 @@ def quat_mul(p_wxyz: object, q_wxyz: object) -> np.ndarray:
 def quat_conj(q_wxyz: object) -> np.ndarray:
     """Conjugate (w, -x, -y, -z): the inverse rotation of a unit quaternion; (..., 4)."""
     Q = as_float_array(q_wxyz, "q", (4,), batch=True)
-    return Q * np.array([1.0, -1.0, -1.0, -1.0])
+    out: np.ndarray = Q * np.array([1.0, -1.0, -1.0, -1.0])
+    return out
 
 
 def is_rotation(R: object, tol: float = 1e-9) -> bool:
@@ -143,4 +147,5 @@ def orthonormalize(R: object) -> np.ndarray:
     M = as_float_array(R, "R", (3, 3))
     U, _, Vt = np.linalg.svd(M)
     D = np.diag([1.0, 1.0, float(np.sign(np.linalg.det(U @ Vt))) or 1.0])
-    return U @ D @ Vt
+    out: np.ndarray = U @ D @ Vt
+    return out
