@@ -59,7 +59,6 @@ from slungload_core.config_sections import (
     WorldConfig,
 )
 from slungload_core.config_spec import (
-    _G,
     _OVERRIDES,
     _SPEC,
     ConfigError,
@@ -73,6 +72,7 @@ from slungload_core.config_spec import (
     _suggest,
     _to_plain,
 )
+from slungload_core.maths import G as _G  # [m/s^2] for the hover-feasibility check
 
 
 def _config_dir() -> Path:

@@ -8,16 +8,13 @@ import difflib
 import math
 import numbers
 import re
-import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from types import MappingProxyType
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeGuard, TypeVar
 
 import numpy as np
 
-from slungload_core.maths import G as _G  # [m/s^2] only for the hover-feasibility check below
 _SPEC = "config_spec"
 _OVERRIDES = "<overrides>"
 
@@ -117,7 +114,7 @@ class _Invalid(Exception):
         self.entry = entry
 
 
-def _is_real(x: object) -> bool:
+def _is_real(x: object) -> TypeGuard[numbers.Real]:
     return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
 
 
@@ -128,7 +125,7 @@ def _got(x: object) -> str:
 def _check_number(spec: Spec, x: object, what: str = "") -> float:
     if not _is_real(x):
         raise _Invalid(f"{what}{_got(x)}")
-    v = float(x)  # type: ignore[arg-type]
+    v = float(x)
     if (not math.isfinite(v)
             or (spec.lo is not None and (v < spec.lo or (spec.lo_open and v == spec.lo)))
             or (spec.hi is not None and (v > spec.hi or (spec.hi_open and v == spec.hi)))):
@@ -218,9 +215,12 @@ class _Section:
 
     __slots__ = ()
     SECTION: ClassVar[str] = ""
+    # set on each section by _section's @dataclass; declared so that mypy takes sections for
+    # dataclasses (dataclasses.fields / replace accept them)
+    __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+        for f in dataclasses.fields(self):
             spec = f.metadata[_SPEC]
             try:
                 value = _coerce(spec, getattr(self, f.name))
@@ -232,18 +232,22 @@ class _Section:
     def to_dict(self) -> dict[str, object]:
         """Plain {toml_key: value} with vectors as lists (JSON/TOML friendly)."""
         return {_key(f): _to_plain(getattr(self, f.name))
-                for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+                for f in dataclasses.fields(self)}
 
     def __eq__(self, other: object) -> bool:
-        if type(other) is not type(self):
+        if not isinstance(other, _Section) or type(other) is not type(self):
             return NotImplemented
-        return self.to_dict() == other.to_dict()  # type: ignore[attr-defined]
+        return self.to_dict() == other.to_dict()
 
     __hash__ = None  # type: ignore[assignment]
 
 
-def _section(name: str):
-    def wrap(cls: type) -> type:
+_S = TypeVar("_S", bound=_Section)
+
+
+def _section(name: str) -> Callable[[type[_S]], type[_S]]:
+    """Class decorator: the frozen, slotted dataclass of the TOML section ``[name]``."""
+    def wrap(cls: type[_S]) -> type[_S]:
         cls.SECTION = name
         return dataclass(frozen=True, slots=True, eq=False)(cls)
     return wrap
