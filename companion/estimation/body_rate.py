@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 
-from companion.estimation.translation import ca_riccati_step, lowpass_gain
+from companion.estimation.translation import Cov6, ca_riccati_step, lowpass_gain
 from slungload_core.maths import Quat, Vec3, quat_conj, quat_exp, quat_log, quat_mul
 
 _ZERO3: Vec3 = (0.0, 0.0, 0.0)
@@ -102,7 +102,7 @@ class AttitudeKalman:
         self._q: Quat = (1.0, 0.0, 0.0, 0.0)
         self._omega: Vec3 = _ZERO3
         self._alpha: Vec3 = _ZERO3
-        self._P: tuple[float, ...] = (0.0,) * 6
+        self._P: Cov6 = (0.0,) * 6
 
     @property
     def covariance(self) -> tuple[float, ...]:

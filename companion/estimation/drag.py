@@ -32,10 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from companion.control.external import (DRAG_EPS, DragModel, ExternalForces, clamp_norm, drag_force,
-                                        load_force_across)
+from companion.control.external import DRAG_EPS, DragModel, ExternalForces, clamp_norm, drag_force, load_force_across
 from companion.control.types import VehicleModel
-
 
 
 @dataclass(frozen=True, slots=True)

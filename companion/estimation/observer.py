@@ -61,6 +61,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from slungload_core.maths import (
@@ -328,7 +329,7 @@ class ModelObserver:
         tau_f, tau_w = p.tau_f, p.tau_omega
         delta = self._delta
         x0, x1, x2, v0, v1, v2, q0, q1, q2, l0, l1, l2 = s[1:13]
-        quat = s[13:17]
+        quat: Sequence[float] = s[13:17]  # (w, x, y, z), a tuple once stepped
         w0, w1, w2, f = s[17:21]
         b0, b1, b2, c0, c1, c2 = s[21:27]
         lag_h = -1.0

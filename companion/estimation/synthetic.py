@@ -131,7 +131,7 @@ def sample_frames(truth: MotionTruth, *, pos_sigma: float = 5e-4,
     or not, flipped or not), so the noise at a sample depends only on ``seed`` and the sigmas.
     """
     rng = np.random.default_rng(seed)
-    n = truth.t.shape[0]
+    n = int(truth.t.shape[0])
     n_L = rng.normal(0.0, pos_sigma, (n, 3))
     n_Q = rng.normal(0.0, pos_sigma, (n, 3))
     n_att = rng.normal(0.0, att_sigma_rad, (n, 3))

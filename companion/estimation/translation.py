@@ -31,8 +31,10 @@ def lowpass_gain(cutoff_hz: float, dt: float) -> float:
     return -math.expm1(-2.0 * math.pi * cutoff_hz * dt)
 
 
-def ca_riccati_step(P: tuple[float, ...], dt: float, s2: float,
-                    r: float) -> tuple[tuple[float, ...], float, float, float]:
+Cov6 = tuple[float, float, float, float, float, float]  # (Ppp, Ppv, Ppa, Pvv, Pva, Paa)
+
+
+def ca_riccati_step(P: Cov6, dt: float, s2: float, r: float) -> tuple[Cov6, float, float, float]:
     """One predict + update of the constant-acceleration Kalman covariance, closed form.
 
     ``P`` is the posterior upper triangle ``(P00, P01, P02, P11, P12, P22)`` of the state
@@ -150,7 +152,7 @@ class ConstantAccelerationKalman:
     @property
     def covariance(self) -> tuple[float, float, float, float, float, float]:
         """Shared posterior covariance upper triangle ``(Ppp, Ppv, Ppa, Pvv, Pva, Paa)``."""
-        return self._P  # type: ignore[return-value]
+        return self._P
 
     def update(self, dt: float, z: list[float]) -> tuple[list[float], list[float], list[float]]:
         """Advance by ``dt`` [s] > 0 (ignored on the first frame) with positions ``z`` [m]."""
