@@ -14,8 +14,7 @@ picks by ``cfg.backend``.
 from companion.link.bucket import TokenBucket
 from companion.link.config import LinkConfig
 from companion.link.thrust import ThrustCurve
-from companion.link.types import (Link, LinkError, LinkStats, StatusText, VehicleInfo,
-                                  VehicleStatus)
+from companion.link.types import Link, LinkError, LinkStats, StatusText, VehicleInfo, VehicleStatus
 
 
 def open_link(config: LinkConfig) -> Link:

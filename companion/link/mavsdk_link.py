@@ -34,13 +34,13 @@ import math
 import threading
 import time
 from collections import deque
+from typing import Any
 
 from companion.link import modes
 from companion.link.accounting import SETPOINT_BYTES, Accounting, MavsdkTrafficModel
 from companion.link.bucket import TokenBucket
 from companion.link.config import LinkConfig, mavsdk_url
-from companion.link.types import (LinkError, LinkStats, StatusText, VehicleInfo,
-                                  VehicleStatus)
+from companion.link.types import LinkError, LinkStats, StatusText, VehicleInfo, VehicleStatus
 from companion.link.vehicle_state import MAX_TEXTS
 
 log = logging.getLogger("companion.link")
@@ -90,8 +90,12 @@ class MavsdkLink:
         self._acc = Accounting(config.budget_bytes_s, estimated=True)
         self._bucket = TokenBucket(config.rate_hz)
         self._lock = threading.Lock()            # accounting + model of MAVSDK's resends
-        self._mavsdk = self._system = None
-        self._tel = self._action = self._offboard = None
+        # MAVSDK objects, made by connect (mavsdk has no type information)
+        self._mavsdk: Any = None
+        self._system: Any = None
+        self._tel: Any = None
+        self._action: Any = None
+        self._offboard: Any = None
         self._info: VehicleInfo | None = None
         self._closed = False
         self._hb_t = -math.inf
@@ -100,8 +104,9 @@ class MavsdkLink:
         self._text_seq = 0
         self._model = MavsdkTrafficModel(self._acc)
         self._stream_t0 = math.inf
-        self._AttitudeRate = None
-        self._cache: dict[str, object] = {}      # telemetry written by MAVSDK's callbacks
+        self._AttitudeRate: Any = None
+        self._Attitude: Any = None
+        self._cache: dict[str, Any] = {}         # telemetry written by MAVSDK's callbacks
         self._offboard_on = False
         self.watchdog_trips = 0
 
@@ -201,7 +206,7 @@ class MavsdkLink:
         from mavsdk.plugins.info import Info
         try:
             v = Info(system).get_version()
-        except Exception as e:                   # InfoError: not yet received
+        except Exception as e:  # noqa: BLE001 - mavsdk's InfoError (not yet received) or a gRPC error: no version
             log.debug("link (mavsdk): no version: %r", e)
             return None
         return f"{v.flight_sw_major}.{v.flight_sw_minor}.{v.flight_sw_patch}"
@@ -236,7 +241,7 @@ class MavsdkLink:
                 if self._cache.get("armed"):
                     log.warning("link (mavsdk): closing while the vehicle is ARMED (mode %s): it "
                                 "is now on its own failsafes", self._mode())
-            except Exception as e:
+            except Exception as e:  # noqa: BLE001 - close never raises; the warning is best effort
                 log.debug("link (mavsdk) close: %r", e)
         if self._mavsdk is not None:
             self._mavsdk.destroy()
@@ -247,15 +252,17 @@ class MavsdkLink:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _require(self, what: str) -> None:
+    def _require(self, what: str) -> VehicleInfo:
+        """The connected vehicle (LinkError if not connected)."""
         if self._info is None or self._closed:
             raise LinkError(f"{what}: not connected (call connect() first)")
+        return self._info
 
     def _require_px4(self, what: str) -> None:
-        self._require(what)
-        if self._info.autopilot != "px4":
+        info = self._require(what)
+        if info.autopilot != "px4":
             raise LinkError(f"{what}: the MAVSDK backend flies PX4 only, this vehicle is "
-                            f"{self._info.autopilot}: use backend='pymavlink'")
+                            f"{info.autopilot}: use backend='pymavlink'")
 
     # ------------------------------------------------------------------ setpoints
 
@@ -283,7 +290,7 @@ class MavsdkLink:
         u = self._curve.to_norm(thrust_n)
         try:
             self._offboard.set_attitude_rate(self._AttitudeRate(wx * _DEG, wy * _DEG, wz * _DEG, u))
-        except Exception as e:                   # OffboardError: no system / connection
+        except Exception as e:  # noqa: BLE001 - any MAVSDK failure (OffboardError: no system, ...) is a LinkError
             raise LinkError(f"submit: MAVSDK set_attitude_rate failed: {e}") from None
         now = self._clock()
         with self._lock:
@@ -310,7 +317,7 @@ class MavsdkLink:
         try:
             self._offboard.set_attitude(self._Attitude(roll * _DEG, pitch * _DEG, yaw * _DEG,
                                                        self._curve.to_norm(thrust_n)))
-        except Exception as e:
+        except Exception as e:  # noqa: BLE001 - any MAVSDK failure is a LinkError
             raise LinkError(f"submit_attitude: MAVSDK set_attitude failed: {e}") from None
         with self._lock:
             self._model.setpoint(self._clock())
@@ -325,7 +332,7 @@ class MavsdkLink:
             self._model.command(self._clock())
         try:
             fn()
-        except Exception as e:                   # ActionError / OffboardError
+        except Exception as e:  # noqa: BLE001 - ActionError / OffboardError / gRPC: reported as a LinkError below
             result = getattr(getattr(e, "result", None), "name", type(e).__name__)
             end = time.monotonic() + 0.2
             while self._text_seq == text0 and time.monotonic() < end:
@@ -400,11 +407,11 @@ class MavsdkLink:
 
     def preflight(self) -> list[str]:
         """[] for PX4 with a live link; ArduPilot is refused (the MAVSDK backend is PX4-only)."""
-        self._require("preflight")
+        info = self._require("preflight")
         out = []
-        if self._info.autopilot != "px4":
+        if info.autopilot != "px4":
             out.append(f"the MAVSDK backend flies PX4 only, this vehicle is "
-                       f"{self._info.autopilot}: set the link backend to 'pymavlink'")
+                       f"{info.autopilot}: set the link backend to 'pymavlink'")
         age = self._clock() - self._hb_t
         if age > self.cfg.heartbeat_timeout_s:
             out.append(f"no heartbeat from the vehicle for {age:.1f} s: check the link "

@@ -94,7 +94,8 @@ class PymavlinkLink:
         t_end = time.monotonic() + timeout_s
         self._tx.open()
         st = self._state
-        if not st.wait(lambda: st.target is not None, timeout_s):
+        target = st.target if st.wait(lambda: st.target is not None, timeout_s) else None
+        if target is None:
             sig = self._tx.mav.signing
             hint = (f"; {st.bad} undecodable frames (signing: {sig.badsig_count} bad signatures,"
                     f" {sig.reject_count} unsigned rejected: does the vehicle sign with this key?)"
@@ -103,7 +104,7 @@ class PymavlinkLink:
             self.close()
             raise LinkError(f"connect: no autopilot heartbeat on {self.cfg.url} within "
                             f"{timeout_s:g} s ({self._acc.bytes_in} bytes received{hint})")
-        sysid, compid = st.target
+        sysid, compid = target
         if self.cfg.source_system == 0:
             self._tx.set_source_system(sysid)
         self._info = VehicleInfo(st.autopilot, sysid, compid, None, st.mav_type,
@@ -144,10 +145,15 @@ class PymavlinkLink:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _target(self, what: str) -> tuple[int, int]:
+    def _vehicle(self, what: str) -> VehicleInfo:
+        """The connected vehicle (LinkError if not connected)."""
         if self._info is None or self._closed:
             raise LinkError(f"{what}: not connected (call connect() first)")
-        return self._info.sysid, self._info.compid
+        return self._info
+
+    def _target(self, what: str) -> tuple[int, int]:
+        info = self._vehicle(what)
+        return info.sysid, info.compid
 
     # ------------------------------------------------------------------ setpoints
 
@@ -221,7 +227,7 @@ class PymavlinkLink:
                 else:
                     acc.commands += 1
                 for _ in range(50):                   # IN_PROGRESS extends the wait
-                    got = st.wait(lambda: self._ack(seq, command), cfg.command_timeout_s)
+                    got = st.wait(lambda: self._ack(seq, command), cfg.command_timeout_s)  # noqa: B023 - called at once
                     if not got:
                         break
                     seq, ack = got
@@ -241,7 +247,7 @@ class PymavlinkLink:
             # then "Arming denied: ..."): collect until 50 ms pass without one (0.5 s at most).
             st.wait(lambda: st.text_seq > text0, 0.2)
             n, give_up = st.text_seq, time.monotonic() + 0.5
-            while time.monotonic() < give_up and st.wait(lambda: st.text_seq > n, 0.05):
+            while time.monotonic() < give_up and st.wait(lambda: st.text_seq > n, 0.05):  # noqa: B023 - called at once
                 n = st.text_seq
             texts = st.texts_since(text0)[-3:]
             result = _RESULTS.get(ack.result, str(ack.result))
@@ -252,7 +258,7 @@ class PymavlinkLink:
 
     def _request(self, msg_id: int) -> None:
         """MAV_CMD_REQUEST_MESSAGE, fire and forget (its ack is ignored)."""
-        sysid, compid = self._info.sysid, self._info.compid
+        sysid, compid = self._target("request")
         msg = self._tx.mav.command_long_encode(sysid, compid, mav2.MAV_CMD_REQUEST_MESSAGE, 0,
                                                msg_id, 0, 0, 0, 0, 0, 0)
         self._tx.send(msg, self._clock())
@@ -275,7 +281,7 @@ class PymavlinkLink:
                 seq = st.param_seq
                 msg = self._tx.mav.param_request_read_encode(sysid, compid, name.encode(), -1)
                 self._tx.send(msg, self._clock())
-                got = st.wait(lambda: name in st.params and st.params[name][3] > seq,
+                got = st.wait(lambda: name in st.params and st.params[name][3] > seq,  # noqa: B023 - called at once
                               cfg.command_timeout_s)
                 if got:
                     self.vehicle_params[name] = st.params[name][0]
@@ -316,16 +322,15 @@ class PymavlinkLink:
     def set_mode(self, name: str) -> None:
         """Switch to a mode by normalized name ("hold", "land", "external", or one of the
         autopilot's own, `companion.link.modes`); confirmed by heartbeat."""
-        self._target(f"set_mode({name!r})")
-        params, cm = modes.mode_command(self._info.autopilot, name)
+        info = self._vehicle(f"set_mode({name!r})")
+        params, cm = modes.mode_command(info.autopilot, name)
         self._command(mav2.MAV_CMD_DO_SET_MODE, params, f"set_mode({name!r})")
         self._verify_mode(cm, f"set_mode({name!r})")
 
     def start_offboard(self, *, require_stream: bool = True) -> None:
         """PX4 OFFBOARD / ArduPilot GUIDED_NOGPS (module docstring). require_stream=False skips
         the local PX4 stream check (the vehicle then judges)."""
-        self._target("start_offboard")
-        ap = self._info.autopilot
+        ap = self._vehicle("start_offboard").autopilot
         if ap == "px4" and require_stream:
             now = self._clock()
             age, dur = now - self._stream_last, now - self._stream_t0
@@ -359,13 +364,13 @@ class PymavlinkLink:
         """Problems that forbid flight, each a sentence naming the fix ([] = none).
         ArduPilot: GUID_OPTIONS bit 3. PX4: reads COM_OF_LOSS_T / COM_OBL_RC_ACT into
         `vehicle_params` (reported, not judged)."""
-        self._target("preflight")
+        info = self._vehicle("preflight")
         out = []
         s = self.status()
         if not s.link_alive:
             out.append(f"no heartbeat from the vehicle for {s.heartbeat_age_s:.1f} s: check the "
                        f"link ({self.cfg.url}) and that the autopilot is running")
-        if self._info.autopilot == "ardupilot":
+        if info.autopilot == "ardupilot":
             problem = self._guid_options_problem()
             if problem:
                 out.append(problem)

@@ -32,7 +32,7 @@ import socket
 import statistics
 import time
 from dataclasses import asdict, dataclass
-from typing import Callable
+from typing import Any, Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
@@ -40,7 +40,7 @@ from companion.link.transport import pack_setpoint
 
 KEY = bytes(range(32))
 TIMESTAMP0 = 123_456_789              # signing timestamp [10 us since 2015]; any start will do
-SETPOINT = dict(target=(1, 1), type_mask=128, wx=0.12, wy=-0.34, wz=0.056, thrust=0.55)
+SETPOINT: dict[str, Any] = dict(target=(1, 1), type_mask=128, wx=0.12, wy=-0.34, wz=0.056, thrust=0.55)
 
 
 @dataclass(frozen=True, slots=True)

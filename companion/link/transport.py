@@ -22,6 +22,7 @@ import math
 import socket
 import threading
 import time
+from typing import Any
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav2
@@ -62,9 +63,9 @@ class MavlinkTransport:
         self.cfg, self.state, self.acc = cfg, state, acc
         self.clock = cfg.clock
         self.lock = threading.Lock()
-        self.conn = None
-        self.mav = None
-        self._udp = None                           # (socket, is_server) for the fast path
+        self.conn: Any = None                      # the mavutil connection (pymavlink is untyped)
+        self.mav: Any = None                       # its mavlink2 MAVLink packer/parser
+        self._udp: tuple[Any, bool] | None = None  # (socket, is_server) for the fast path
         self._stop = threading.Event()
         self._rx: threading.Thread | None = None
 
@@ -77,7 +78,7 @@ class MavlinkTransport:
             conn = mavutil.mavlink_connection(host if kind == "serial" else cfg.url,
                                               baud=cfg.baud, source_system=src,
                                               source_component=cfg.source_component, retries=0)
-        except Exception as e:                   # OSError, serial.SerialException, ...
+        except Exception as e:  # noqa: BLE001 - any failure to open is a LinkError (OSError, SerialException, ...)
             raise LinkError(f"cannot open {cfg.url!r}: {e}") from None
         mav = mav2.MAVLink(conn, srcSystem=src, srcComponent=cfg.source_component)
         mav.robust_parsing = True
@@ -105,7 +106,7 @@ class MavlinkTransport:
         if self.conn is not None:
             try:
                 self.conn.close()
-            except Exception as e:               # already closed by the OS
+            except Exception as e:  # noqa: BLE001 - close never raises (e.g. already closed by the OS)
                 log.debug("link close: %r", e)
 
     def set_source_system(self, sysid: int) -> None:
@@ -186,7 +187,7 @@ class MavlinkTransport:
                     for m in mav.parse_buffer(data) or ():
                         st.on_message(m)
                     acc.heartbeats_received = st.heartbeats
-            except Exception as e:                # socket closed at shutdown, or a bad frame
+            except Exception as e:  # noqa: BLE001 - the receiver must not die (socket closed at shutdown, a bad frame)
                 if self._stop.is_set():
                     return
                 st.bad += 1

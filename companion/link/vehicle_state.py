@@ -17,7 +17,7 @@ import struct
 import threading
 import time
 from collections import deque
-from typing import Callable
+from typing import Any, Callable
 
 from companion.link import modes
 from companion.link.types import StatusText, VehicleStatus
@@ -68,7 +68,7 @@ class VehicleState:
         self.version = None
         self.texts: deque[StatusText] = deque(maxlen=MAX_TEXTS)
         self.text_seq = 0
-        self.acks: deque[tuple[int, object]] = deque(maxlen=64)   # (seq, COMMAND_ACK)
+        self.acks: deque[tuple[int, Any]] = deque(maxlen=64)   # (seq, COMMAND_ACK: pymavlink, untyped)
         self.ack_seq = 0
         self.params: dict[str, tuple[float, int, float, int]] = {}  # name -> (value, type, t, seq)
         self.param_seq = 0
@@ -115,7 +115,8 @@ class VehicleState:
         self._on_heartbeat(msg)
 
     def _on_heartbeat(self, msg) -> None:
-        if msg.get_srcComponent() != self.target[1]:
+        target = self.target  # set: heartbeats are handled from the first (_discover) on
+        if target is None or msg.get_srcComponent() != target[1]:
             return
         with self.cond:
             self.hb = msg
