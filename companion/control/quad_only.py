@@ -17,7 +17,7 @@ ramps through; the interpreted graph is the same expression with numbers at the 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable
 from typing import Any, cast
 
 import numpy as np
@@ -62,7 +62,7 @@ class QuadOnlyController:
         """∫e_x [m s], NED (its force is −m k_i ∫e_x)."""
         return self._int
 
-    def set_integral(self, integral_ned: Sequence[float]) -> None:
+    def set_integral(self, integral_ned: Iterable[float]) -> None:
         x, y, z = (float(v) for v in integral_ned)
         self._int = (x, y, z)
 
@@ -70,7 +70,7 @@ class QuadOnlyController:
     def delta_hat_frd(self) -> np.ndarray:
         return np.zeros(3)
 
-    def reset(self, delta_hat_frd: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+    def reset(self, delta_hat_frd: Iterable[float] = (0.0, 0.0, 0.0)) -> None:
         self._int = (0.0, 0.0, 0.0)
 
     def update(self, s: ControlState, ref: ReferenceJet, dt: float) -> ControlOutput:

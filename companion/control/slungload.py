@@ -66,7 +66,7 @@ The rate law needs F to order 1 (x_L^d to order 5); the torque law F to order 2 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any, cast
 
 import numpy as np
@@ -107,7 +107,7 @@ class SlungLoadController:
     def delta_hat_frd(self) -> np.ndarray:
         return np.array(self._delta_hat)
 
-    def reset(self, delta_hat_frd: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+    def reset(self, delta_hat_frd: Iterable[float] = (0.0, 0.0, 0.0)) -> None:
         x, y, z = (float(v) for v in delta_hat_frd)
         self._delta_hat = (x, y, z)
 

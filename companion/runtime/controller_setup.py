@@ -17,17 +17,19 @@ from slungload_core.maths import G
 
 def vehicle_model(cfg: Config) -> VehicleModel:
     """The controller's model: nominal values from the config (not the plant's impairments)."""
+    jx, jy, jz = (float(v) for v in cfg.vehicle.inertia)
     return VehicleModel(
         m_Q=cfg.vehicle.mass, m_L=cfg.load.mass, cable_length=cfg.cable.length,
-        inertia_diag=tuple(float(v) for v in cfg.vehicle.inertia), g=G,
+        inertia_diag=(jx, jy, jz), g=G,
     )
 
 
 def slungload_gains(cfg: Config) -> SlungLoadGains:
     k = cfg.gains
+    l1, l2, l3 = (float(v) for v in k.lambda_)
     return SlungLoadGains(
         k_x=k.k_x, k_v=k.k_v, k_q=k.k_q, k_omega=k.k_omega, k_R=k.k_R, k_omega_b=k.k_omega_b,
-        p=k.p, lam=tuple(float(v) for v in k.lambda_), g_I=k.g_I, k_xI=k.k_xI, k_qI=k.k_qI,
+        p=k.p, lam=(l1, l2, l3), g_I=k.g_I, k_xI=k.k_xI, k_qI=k.k_qI,
         delta_max=k.delta_max, delta_max_z=k.delta_max_z, e_x_max=k.e_x_max, e_v_max=k.e_v_max, g_c=k.g_c, c_max=k.c_max, force_floor=k.force_floor,
         delta_gate_x=k.delta_gate_x, delta_gate_v=k.delta_gate_v,
         delta_gate_q=k.delta_gate_q, delta_gate_omega=k.delta_gate_omega,

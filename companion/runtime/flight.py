@@ -40,22 +40,28 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from slungload_core.config import Config
 from companion.control.quad_only import QuadOnlyController
 from companion.control.slungload import SlungLoadController
+from companion.estimation.drag import LoadForceFeedforward
 from companion.estimation.estimator import StateEstimator
 from companion.estimation.observer import ModelObserver, ObserverParams
-from companion.estimation.types import BadSampleError
+from companion.estimation.types import BadSampleError, EstimatedState
 from companion.mocap.assembler import VehiclePose
+from companion.runtime.controller_setup import (
+    drag_fit_on,
+    estimate_control_state,
+    predicted_control_state,
+    slungload_gains,
+    vehicle_model,
+)
 from companion.runtime.gcmode import loop_gc
 from companion.runtime.mission import OUTAGE_PHASES, FlightDirector, MissionConfig, SafetyConfig, VehicleView
+from companion.runtime.mission_types import Action
 from companion.runtime.recorder import FlightRecorder
+from companion.runtime.timing import TimingStats
+from slungload_core.config import Config
 from slungload_core.geometry.so3 import R_to_quat
 from slungload_core.maths import G
-from companion.estimation.drag import LoadForceFeedforward
-from companion.runtime.controller_setup import (drag_fit_on, estimate_control_state, predicted_control_state, slungload_gains,
-                                   vehicle_model)
-from companion.runtime.timing import TimingStats
 
 log = logging.getLogger("companion.flight")
 SWITCH_INTERVAL_S = 0.0005
@@ -84,16 +90,16 @@ class _Actions:
     def __init__(self, link) -> None:
         self.link = link
         self._thread: threading.Thread | None = None
-        self._result: tuple[str, bool, str] | None = None
+        self._result: tuple[Action, bool, str] | None = None
         self._lock = threading.Lock()
 
-    def start(self, name: str) -> None:
+    def start(self, name: Action) -> None:
         if self._thread is not None and self._thread.is_alive():
             raise RuntimeError(f"action {name!r} requested while another runs")
         self._thread = threading.Thread(target=self._run, args=(name,), name=f"link-{name}", daemon=True)
         self._thread.start()
 
-    def _run(self, name: str) -> None:
+    def _run(self, name: Action) -> None:
         try:
             if name == "offboard":
                 self.link.start_offboard()
@@ -111,7 +117,7 @@ class _Actions:
         with self._lock:
             self._result = res
 
-    def poll(self) -> tuple[str, bool, str] | None:
+    def poll(self) -> tuple[Action, bool, str] | None:
         with self._lock:
             r, self._result = self._result, None
         return r
@@ -164,7 +170,7 @@ class Flight:
         self.timing = TimingStats()
         self.counters = {"frames": 0, "bad_frames": 0, "steps": 0, "timer_steps": 0, "sent": 0, "not_sent": 0,
                          "clamped_thrust": 0, "clamped_rate": 0, "non_finite_cmd": 0}
-        self.est = None
+        self.est: EstimatedState | None = None
         self._last_frame_t: float | None = None
         self._last_pose_t: float | None = None  # [s] capture time of the newest vehicle pose (any frame)
         self.rejoin_s = mission.rejoin_s
@@ -261,6 +267,8 @@ class Flight:
                 self._reacquire_event(obs)
 
     def _reacquire_event(self, obs: ModelObserver) -> None:
+        if obs.last_reacquire is None:  # set whenever `reacquired` counts one
+            return
         t, e_L, e_q, e_R = obs.last_reacquire
         parts = [f"{name} {fmt(v)}" for name, v, fmt in (
             ("load", e_L, lambda v: f"{v * 100:.1f} cm"), ("cable", e_q, lambda v: f"{math.degrees(v):.1f} deg"),
@@ -365,6 +373,8 @@ class Flight:
     def _seed_slung(self, t: float) -> None:
         """Hand-over: observer from the estimate, Δ̄ from the vehicle controller's integral."""
         e = self.est
+        if e is None:
+            raise ValueError("hand-over to the slung-load law: expected a state estimate, got none yet")
         R = e.R_ned_frd
         I = np.array(self.vctrl.integral_ned)
         delta_ned = self.model.m_T * self.cfg.quad_only.k_i * I
@@ -409,7 +419,8 @@ class Flight:
             out_s = self.slung.update(cs, dem.ref_load.sample(t_ref if self.predict else t), dt_adapt, ext, drag)
         if out_v is not None and out_s is not None:
             b = dem.blend
-            w = tuple((1 - b) * a + b * c for a, c in zip(out_v.omega_cmd_frd.tolist(), out_s.omega_cmd_frd.tolist()))
+            w = tuple((1 - b) * a + b * c
+                      for a, c in zip(out_v.omega_cmd_frd.tolist(), out_s.omega_cmd_frd.tolist(), strict=True))
             return w, (1 - b) * out_v.thrust_n + b * out_s.thrust_n, out_s
         out = out_v if out_v is not None else out_s
         return tuple(out.omega_cmd_frd.tolist()), out.thrust_n, out
