@@ -31,14 +31,19 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from slungload_core.config import Config, load_config, profile_path, trajectory_path
+
+if TYPE_CHECKING:
+    from companion.estimation.types import MocapFrame
 
 HERE = Path(__file__).resolve().parent  # git describes the checkout this runs from, if any
 TRAJECTORY = "lissajous"
@@ -235,7 +240,8 @@ def time_estimator(recording: FlightRecording | None = None, n: int | None = Non
     from companion.estimation.types import BadSampleError
 
     if recording is not None and recording.frames:
-        frames, kwargs = recording.frames, recording.estimator_kwargs
+        frames: Sequence[MocapFrame] = recording.frames
+        kwargs = recording.estimator_kwargs
     else:
         from companion.estimation.benchmark import lissajous_stream
 

@@ -27,14 +27,16 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from companion.control.external import DragModel, ExternalForces
 from companion.control.types import ControlState
 from companion.estimation.drag import LoadForceFeedforward
 from companion.estimation.estimator import StateEstimator
 from companion.estimation.observer import ModelObserver, ObserverParams
-from companion.estimation.types import BadSampleError, MocapFrame
+from companion.estimation.types import BadSampleError, EstimatedState, MocapFrame
 from companion.runtime.controller_setup import (
     G,
     drag_fit_on,
@@ -121,7 +123,8 @@ def flight_judge(cfg: Config, plant: Plant) -> Callable[[float, PlantState, np.n
         elif ps.p_L_ned[2] >= z_free or ps.p_Q_ned[2] >= z_free - gear:
             return crashed(f"{'load' if ps.p_L_ned[2] >= z_free else 'vehicle'} touched the ground "
                            f"(z = {max(ps.p_L_ned[2], ps.p_Q_ned[2] + gear):.2f} m, no ground plane)", t)
-        out = fence_breach({"load": ps.p_L_ned, "vehicle": ps.p_Q_ned}, lo, hi)
+        bodies: dict[str, Any] = {"load": ps.p_L_ned, "vehicle": ps.p_Q_ned}  # arrays, shape (3,)
+        out = fence_breach(bodies, lo, hi)
         if out is not None:
             return crashed(out[0], t)
         tilt = tilt_deg(ps.R_ned_frd)
@@ -212,14 +215,14 @@ class MocapPath:
     def __init__(self, cfg: Config, rng: np.random.Generator, observer) -> None:
         imp, c = cfg.impairments, cfg.estimation
         self.observer = observer
-        self.est = None if observer is not None else StateEstimator(
+        self.est: StateEstimator | None = None if observer is not None else StateEstimator(
             cable_length=cfg.cable.length, vel_filter=c.vel_filter, lowpass_cutoff_hz=c.lowpass_cutoff_hz,
             accel_sigma=c.accel_sigma, pos_sigma=max(imp.mocap_pos_noise, 1e-4),
         )
         self.sampler = MocapSampler(rate=imp.mocap_rate, pos_noise=imp.mocap_pos_noise,
                                     att_noise_deg=imp.mocap_att_noise_deg, latency=imp.mocap_latency,
                                     jitter=imp.mocap_latency_jitter, drop=imp.mocap_drop, rng=rng)
-        self.est_state = None
+        self.est_state: EstimatedState | None = None
         self.new_frame = False
         self.frames = 0
         self.bad = 0
@@ -237,7 +240,7 @@ class MocapPath:
         for smp in (mocap.deliver(t) if mocap.pending(t) else ()):
             try:
                 frame = MocapFrame(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned)
-                if observer is None:
+                if observer is None and self.est is not None:  # (one of the two is set)
                     self.est_state = self.est.update(frame)
                 elif frame.t_capture <= self._last_stamp:
                     raise BadSampleError(f"stamp {frame.t_capture:.4f} s not after {self._last_stamp:.4f} s")
@@ -267,7 +270,8 @@ class ControlStep:
         self.horizon_extra = cfg.prediction.horizon_extra
         self.load_ff = (LoadForceFeedforward(vehicle_model(cfg), cfg.prediction.force_max)
                         if drag_fit_on(cfg, controller) else None)
-        self._ext = self._drag = None
+        self._ext: ExternalForces | None = None
+        self._drag: DragModel | None = None
         self.seq = 0
         self.steps = 0
         self.floor_steps = 0
@@ -340,7 +344,7 @@ class Recorder:
         c["saturated"].append(bool(saturated))
 
     def log(self, window_start_s: float) -> dict:
-        log = {k: np.array(v) for k, v in self.cols.items()}
+        log: dict[str, Any] = {k: np.array(v) for k, v in self.cols.items()}
         log["window_start"] = window_start_s
         return log
 
@@ -392,7 +396,7 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
         t = i * dt
         if mocap is not None:
             mocap.step(t, plant)
-        run_ctrl = mocap.new_frame if triggered else (i % ctrl_every == 0)
+        run_ctrl = mocap.new_frame if triggered and mocap is not None else (i % ctrl_every == 0)
         if run_ctrl and (mocap is None or mocap.have_state):
             if mocap is not None:
                 mocap.new_frame = False
