@@ -283,7 +283,7 @@ class MocapInput:
             return
         try:
             self._on_vehicle_only(t, p, q)
-        except Exception:                                  # noqa: BLE001
+        except Exception:                                  # noqa: BLE001 - consumer's bug
             self._consumer_error("on_vehicle_only")
 
     def _consumer_error(self, what: str) -> None:

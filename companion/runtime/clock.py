@@ -96,5 +96,5 @@ class SimClock:
     def close(self) -> None:
         try:
             self._sub.undeclare()
-        except Exception:  # noqa: BLE001
+        except Exception:  # noqa: BLE001 - close never raises (the session may be gone already)
             pass

@@ -86,7 +86,7 @@ def _records(path: Path):
         fh.seek(0)
         try:
             yield from StreamReader(fh, validate_crcs=True).records
-        except Exception as exc:  # noqa: BLE001
+        except Exception as exc:  # noqa: BLE001 - any reader error: a log cut by a crash (below)
             # A crash mid-chunk leaves a partial record (EndOfFile, struct.error, a zstd or CRC
             # error, ...): whatever it is, report it and keep everything read before it.
             yield ("truncated", f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__)
