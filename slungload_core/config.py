@@ -205,9 +205,11 @@ def _raise_first(problems: list, merged: "_Merged | None") -> None:
 
 def _layer_of(merged: "_Merged", section: str, key: str) -> tuple[object, str, int]:
     entry = merged.get(section, {}).get(key)
-    if entry is None and section.startswith("plant."):
+    if entry is None and section.startswith("plant."):  # a plant key no table set: the model's
         return merged[section.removeprefix("plant.")][key]
-    return entry  # type: ignore[return-value]
+    if entry is None:  # default.toml sets every key, so a loaded config has them all
+        raise KeyError(f"{section}.{key} has no layer")
+    return entry
 
 
 # --------------------------------------------------------------------------- loading

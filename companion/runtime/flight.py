@@ -95,7 +95,7 @@ class _Actions:
 
     def start(self, name: Action) -> None:
         if self._thread is not None and self._thread.is_alive():
-            raise RuntimeError(f"action {name!r} requested while another runs")
+            raise RuntimeError(f"action {str(name)!r} requested while another runs")
         self._thread = threading.Thread(target=self._run, args=(name,), name=f"link-{name}", daemon=True)
         self._thread.start()
 
@@ -110,7 +110,7 @@ class _Actions:
             elif name == "autoland":
                 self.link.set_mode("land")
             else:
-                raise ValueError(f"unknown action {name!r}")
+                raise ValueError(f"unknown action {str(name)!r}")
             res = (name, True, "")
         except Exception as exc:  # noqa: BLE001 - reported to the director, which decides
             res = (name, False, str(exc))

@@ -83,7 +83,7 @@ from companion.control.types import VehicleModel
 from companion.runtime.exits import ExitRules
 from companion.runtime.mission_landing import Landing
 from companion.runtime.mission_outage import Outages
-from companion.runtime.mission_types import (  # noqa: F401
+from companion.runtime.mission_types import (  # noqa: F401 - re-exported for flight.py and the tools
     AIRBORNE_PHASES,
     OUTAGE_PHASES,
     SLUNG_PHASES,
