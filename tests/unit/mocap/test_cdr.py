@@ -7,7 +7,7 @@ import math
 import struct
 
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_typestore
 
@@ -53,8 +53,13 @@ def test_that_the_layout_is_the_ros2_cdr_one():
 
 @given(sec=sec_st, nsec=nsec_st, frame_id=frame_ids, p=st.tuples(finite, finite, finite),
        q=st.tuples(finite, finite, finite, finite))
+@example(sec=2**31 - 1, nsec=999_999_881, frame_id="0", p=(0.0, 0.0, 0.0), q=(0.0, 0.0, 0.0, 0.0))
 def test_that_encode_matches_rosbags_byte_for_byte(sec, nsec, frame_id, p, q):
     stamp = sec + nsec * 1e-9
+    if stamp >= 2**31:  # the float rounds past the last int32 second: not a ROS stamp, refused
+        with pytest.raises(ValueError, match="int32 seconds range"):
+            encode_pose_stamped(stamp, frame_id, p, q)
+        return
     s2, n2 = stamp_from_seconds(stamp)          # float seconds lose ns beyond ~2^23 s
     assert abs((s2 - sec) * 1e9 + (n2 - nsec)) <= max(1.0, abs(stamp) * 2.3e-16 * 1e9)
     assert encode_pose_stamped(stamp, frame_id, p, q) == rosbags_bytes(s2, n2, frame_id, p, q)
