@@ -213,34 +213,38 @@ def _layer_of(merged: "_Merged", section: str, key: str) -> tuple[object, str, i
 
 
 # --------------------------------------------------------------------------- loading
+def _names(folder: Path) -> list[str]:
+    return sorted(p.stem for p in folder.glob("*.toml"))
+
+
+def _preset(folder: Path, what: str, name: str) -> Path:
+    """folder/<name>.toml, or a ConfigError listing what folder holds."""
+    path = folder / f"{name}.toml"
+    if not path.is_file():
+        names = _names(folder)
+        raise ConfigError(f"unknown {what} {name!r}{_suggest(name, names)} available: "
+                          f"{', '.join(names) or '(none)'} (in {folder})")
+    return path
+
+
 def available_profiles() -> list[str]:
     """Names of the simulation profiles in configs/sim/ (sorted)."""
-    return sorted(p.stem for p in PROFILE_DIR.glob("*.toml"))
+    return _names(PROFILE_DIR)
 
 
 def profile_path(name: str) -> Path:
     """Path of configs/sim/<name>.toml; ConfigError listing the available profiles if absent."""
-    path = PROFILE_DIR / f"{name}.toml"
-    if not path.is_file():
-        names = available_profiles()
-        raise ConfigError(f"unknown profile {name!r}{_suggest(name, names)} available: "
-                          f"{', '.join(names) or '(none)'} (in {PROFILE_DIR})")
-    return path
+    return _preset(PROFILE_DIR, "profile", name)
 
 
 def available_trajectories() -> list[str]:
     """Names of the trajectory presets in configs/trajectory/ (sorted)."""
-    return sorted(p.stem for p in TRAJECTORY_DIR.glob("*.toml"))
+    return _names(TRAJECTORY_DIR)
 
 
 def trajectory_path(name: str) -> Path:
     """Path of configs/trajectory/<name>.toml; ConfigError listing the presets if absent."""
-    path = TRAJECTORY_DIR / f"{name}.toml"
-    if not path.is_file():
-        names = available_trajectories()
-        raise ConfigError(f"unknown trajectory {name!r}{_suggest(name, names)} available: "
-                          f"{', '.join(names) or '(none)'} (in {TRAJECTORY_DIR})")
-    return path
+    return _preset(TRAJECTORY_DIR, "trajectory", name)
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
