@@ -6,8 +6,7 @@ import functools
 
 import pytest
 
-from slungload_core.config import trajectory_path
-from slungload_core.config import load_config, profile_path
+from slungload_core.config import load_config, profile_path, trajectory_path
 from slungload_tools.sim import SimResult, run_sim
 
 

@@ -16,9 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slungload_core.config import trajectory_path
-from slungload_core.config import load_config, profile_path
 from companion.runtime.exits import LOAD_ERR_BOUND_M, LOAD_ERR_HOLD_S
+from slungload_core.config import load_config, profile_path, trajectory_path
 from slungload_tools.sim import run_sim
 
 REPO = Path(__file__).resolve().parents[2]
@@ -108,7 +107,7 @@ def test_that_a_load_error_above_the_bound_for_the_hold_time_is_a_divergence(tmp
     the fence, below max tilt, off the ground."""
     world = "[cable]\nlength = 1.5\n[plant.load]\ndrag_coeff = 0.05\n[impairments]\nwind = [3.0, 0.0, 0.0]\n"
     res = fly(tmp_path, "paper-lab", "hover", world, 10.0, controller="quad-only")
-    assert res.exit.startswith(f"diverged: load error "), res.exit
+    assert res.exit.startswith("diverged: load error "), res.exit
     assert f"above {LOAD_ERR_BOUND_M:g} m for {LOAD_ERR_HOLD_S:.1f} s" in res.exit
     t, e = res.log["t"], np.linalg.norm(res.log["p_L"] - res.log["p_L_ref"], axis=1)
     assert longest_above(t, e, LOAD_ERR_BOUND_M) == pytest.approx(LOAD_ERR_HOLD_S, abs=0.011)

@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 
 from companion.cli import main as companion_main
-from slungload_core.config import trajectory_path
-from slungload_core.config import load_config, profile_path
+from slungload_core.config import load_config, profile_path, trajectory_path
 from slungload_tools.sim import run_sim, vehicle_model
 
 G = 9.81

@@ -13,8 +13,7 @@ import os
 
 import pytest
 
-from slungload_core.config import trajectory_path
-from slungload_core.config import load_config, profile_path
+from slungload_core.config import load_config, profile_path, trajectory_path
 from slungload_tools.sim import run_sim
 
 DRAG_WIND = {"plant.load": {"drag_coeff": 0.01}, "plant.vehicle": {"drag_coeff": 0.01},

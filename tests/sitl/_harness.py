@@ -140,7 +140,7 @@ class SimVehicle:
                     self.max_step_s = max(self.max_step_s, time.perf_counter() - s0)
                     n += 1
                 time.sleep(0.001)
-        except BaseException as e:               # surfaced by stop()
+        except BaseException as e:  # noqa: BLE001 - the vehicle thread's error, surfaced by stop()
             self.error = e
 
     def start(self) -> "SimVehicle":
@@ -214,7 +214,7 @@ class Gcs:
         while not self._stop.is_set():
             try:
                 msg = self.m.recv_match(blocking=True, timeout=0.1)
-            except Exception:                    # socket closed at shutdown
+            except Exception:  # noqa: BLE001 - the socket closed at shutdown
                 return
             if msg is None:
                 continue

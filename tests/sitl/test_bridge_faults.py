@@ -105,7 +105,7 @@ class Client:
         while not self._stop.is_set():
             try:
                 msg = self.m.recv_match(blocking=True, timeout=0.1)
-            except Exception:                    # socket closed at shutdown
+            except Exception:  # noqa: BLE001 - the socket closed at shutdown
                 return
             if msg is None:
                 continue
@@ -246,7 +246,7 @@ def test_that_a_mocap_blackout_sent_on_the_fault_key_is_a_gap_of_its_length(tmp_
         while session is None:
             try:
                 session = zenoh.open(cfg)
-            except Exception:                                # the bridge is not listening yet
+            except Exception:  # noqa: BLE001 - the bridge is not listening yet
                 assert time.monotonic() < deadline, "cannot reach the bridge's zenoh session"
                 time.sleep(0.2)
 

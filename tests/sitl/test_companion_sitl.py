@@ -143,10 +143,9 @@ def test_bridge_killed_mid_flight_companion_exits_nonzero_within_2_s(tmp_path):
 
 
 def test_garbage_nan_and_jumping_mocap_are_dropped_and_counted_while_flying(tmp_path):
-    import zenoh
 
-    from slungload_core.cdr import encode_pose_stamped
     from sim_bridge.zenoh_session import open_session
+    from slungload_core.cdr import encode_pose_stamped
 
     mav, zen = _ports(10)
     attacker_port = 7499

@@ -13,10 +13,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 pytest.importorskip("mavsdk")
 
-from companion.link import LinkError  # noqa: E402
-from companion.link.mavsdk_link import MavsdkLink  # noqa: E402
-from tests.sitl._harness import wait_for  # noqa: E402
-from tests.sitl.test_link_support import Relay, hover_n, link_config, stream, vehicle  # noqa: E402
+from companion.link import LinkError
+from companion.link.mavsdk_link import MavsdkLink
+from tests.sitl._harness import wait_for
+from tests.sitl.test_link_support import Relay, hover_n, link_config, stream, vehicle
 
 pytestmark = [pytest.mark.sitl, pytest.mark.timeout(60)]
 SP = mav2.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET

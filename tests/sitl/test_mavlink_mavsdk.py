@@ -12,11 +12,11 @@ import pytest
 from tests.sitl._harness import SimVehicle, wait_for
 
 mavsdk = pytest.importorskip("mavsdk")
-from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
-from mavsdk.plugins.action import Action  # noqa: E402
-from mavsdk.plugins.offboard.offboard import AttitudeRate, Offboard  # noqa: E402
-from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
-from mavsdk.plugins.telemetry.telemetry import FlightMode  # noqa: E402
+from mavsdk import ComponentType, Configuration, Mavsdk
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.offboard.offboard import AttitudeRate, Offboard
+from mavsdk.plugins.telemetry import Telemetry
+from mavsdk.plugins.telemetry.telemetry import FlightMode
 
 pytestmark = [pytest.mark.sitl, pytest.mark.timeout(90)]
 INDEX = 22

@@ -24,11 +24,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slungload_core.cdr import encode_pose_stamped, pose_stamped_layout
 from companion.mocap.input import MocapInput, MocapInputConfig
 from sim_bridge.mocap_pub import MocapPublisher
 from sim_bridge.truthlog import read_truth
 from sim_bridge.zenoh_session import open_session
+from slungload_core.cdr import encode_pose_stamped, pose_stamped_layout
 
 pytestmark = [pytest.mark.sitl, pytest.mark.timeout(60)]
 REPO = Path(__file__).resolve().parents[2]
@@ -172,7 +172,7 @@ def test_that_bad_samples_are_counted_by_reason_while_good_frames_flow_at_100_hz
     t_arr = np.array([r[1] for r in rows])
     rate = (len(rows) - 1) / (t_arr[-1] - t_arr[0])
     assert rate == pytest.approx(100.0, rel=0.01)
-    for (frame, _, _), (stamp, pq, qq, pl) in zip(rows, published):
+    for (frame, _, _), (_stamp, pq, qq, pl) in zip(rows, published):
         np.testing.assert_allclose(frame.p_quad_ned, pq, rtol=0, atol=1e-12)
         np.testing.assert_allclose(frame.quat_ned_frd, qq, rtol=0, atol=1e-12)
         np.testing.assert_allclose(frame.p_load_ned, pl, rtol=0, atol=1e-12)

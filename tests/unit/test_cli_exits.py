@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import json
 
-from companion import cli, cli_common as cli_flight
+from companion import cli
+from companion import cli_common as cli_flight
 from slungload_tools import sitl
 
 

@@ -12,8 +12,17 @@ from hypothesis import strategies as st
 
 from slungload_core import maths
 from slungload_core.geometry import so3
-from slungload_core.maths import (quat_angle, quat_conj, quat_exp, quat_from_rows, quat_log,
-                                  quat_mul, quat_to_R, quat_to_R9, quat_unit)
+from slungload_core.maths import (
+    quat_angle,
+    quat_conj,
+    quat_exp,
+    quat_from_rows,
+    quat_log,
+    quat_mul,
+    quat_to_R,
+    quat_to_R9,
+    quat_unit,
+)
 
 finite = st.floats(-1.0, 1.0, allow_nan=False)
 quats = st.tuples(finite, finite, finite, finite).filter(

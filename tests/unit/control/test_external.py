@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 
 from companion.control import attitude, jet
-from companion.control.external import (DragModel, ExternalForces, drag_force, external_terms,
-                                        load_force_across)
+from companion.control.external import DragModel, ExternalForces, drag_force, external_terms, load_force_across
 from companion.control.slungload import SlungLoadController, _project_delta, closed_loop_jets
 from companion.control.types import ControlState, SlungLoadGains
 from tests.unit.control.test_slungload import GAINS, MODEL, lissajous_derivs, rot_exp

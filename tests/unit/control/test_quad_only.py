@@ -43,11 +43,11 @@ def ref_at(x_L_d, yaw: float = 0.0, a_d=(0.0, 0.0, 0.0)) -> SimpleNamespace:
     return SimpleNamespace(p_ned_derivs=P, yaw_derivs=Y)
 
 
-def state(p_Q, v_Q=(0.0, 0.0, 0.0), R=np.eye(3), omega=(0.0, 0.0, 0.0), p_L=None, v_L=(0.0, 0.0, 0.0),
+def state(p_Q, v_Q=(0.0, 0.0, 0.0), R=None, omega=(0.0, 0.0, 0.0), p_L=None, v_L=(0.0, 0.0, 0.0),
           q=(0.0, 0.0, 1.0), omega_L=(0.0, 0.0, 0.0)) -> ControlState:
     p_Q = np.asarray(p_Q, float)
     p_L = p_Q + ELL * E3 if p_L is None else p_L
-    return ControlState(0.0, p_L, v_L, q, omega_L, R, omega, p_Q, v_Q)
+    return ControlState(0.0, p_L, v_L, q, omega_L, np.eye(3) if R is None else R, omega, p_Q, v_Q)
 
 
 # ----------------------------------------------------------------------------- equilibrium

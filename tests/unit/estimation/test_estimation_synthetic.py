@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from companion.estimation.synthetic import (constant_rate_truth, sample_frames,
-                                            slung_lissajous_truth)
+from companion.estimation.synthetic import constant_rate_truth, sample_frames, slung_lissajous_truth
 from slungload_core.maths import quat_conj, quat_log, quat_mul
 
 T = np.linspace(0.0, 20.0, 57)

@@ -9,9 +9,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from companion.estimation.benchmark import NumpyKalmanBank
-from companion.estimation.translation import (BackwardDifferenceLowpass,
-                                              ConstantAccelerationKalman, ca_riccati_step,
-                                              lowpass_gain)
+from companion.estimation.translation import (
+    BackwardDifferenceLowpass,
+    ConstantAccelerationKalman,
+    ca_riccati_step,
+    lowpass_gain,
+)
 
 
 def full(P) -> np.ndarray:
@@ -53,7 +56,7 @@ def test_that_float_kalman_matches_the_numpy_reference_on_noisy_data():
 
 def test_that_kalman_covariance_stays_positive_definite_and_converges():
     kf = ConstantAccelerationKalman(5.0, 5e-4)
-    for k in range(500):
+    for _ in range(500):
         kf.update(0.01, [0.0] * 6)
         assert np.all(np.linalg.eigvalsh(full(kf.covariance)) > 0.0)
     before = kf.covariance
@@ -81,9 +84,9 @@ def jittered_stamps(n: int, seed: int) -> np.ndarray:
 def test_that_lowpass_velocity_is_exact_for_constant_velocity_with_variable_dt():
     ts = jittered_stamps(200, 1)
     out = run(BackwardDifferenceLowpass(20.0), ts, lambda t: (P0 + V * t).tolist())
-    for p, v, a in out[1:]:
+    for _, v, _ in out[1:]:
         np.testing.assert_allclose(v, V, atol=1e-9)
-    for p, v, a in out[2:]:
+    for _, _, a in out[2:]:
         np.testing.assert_allclose(a, 0.0, atol=1e-6)
 
 

@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.estimation.types import (QUAT_NORM_TOL, BadSampleError, EstimatedState,
-                                        MocapFrame)
+from companion.estimation.types import QUAT_NORM_TOL, BadSampleError, EstimatedState, MocapFrame
 
 
 def frame(**overrides) -> MocapFrame:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from companion.estimation.observer import ModelObserver, ObserverParams
-from tests.unit.estimation.test_observer import ELL, G, M_L, M_Q, plant
+from tests.unit.estimation.test_observer import ELL, M_L, M_Q, G, plant
 
 FRAME = 0.01  # [s] mocap period
 

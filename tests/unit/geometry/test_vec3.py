@@ -3,7 +3,8 @@
 import numpy as np
 from hypothesis import given
 
-from slungload_core.geometry import so3, vec3 as v3
+from slungload_core.geometry import so3
+from slungload_core.geometry import vec3 as v3
 from tests.unit.geometry.strategies import rotvec, unit_vec3, vec3
 
 

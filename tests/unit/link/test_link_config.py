@@ -8,8 +8,7 @@ import struct
 
 import pytest
 
-from companion.link import LinkConfig, ThrustCurve, open_link
-from companion.link import modes
+from companion.link import LinkConfig, ThrustCurve, modes, open_link
 from companion.link.accounting import Accounting
 from companion.link.config import mavsdk_url, parse_url
 from companion.link.vehicle_state import param_value

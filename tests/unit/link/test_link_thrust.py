@@ -52,8 +52,8 @@ def test_that_the_hover_calibration_holds_the_mass_at_the_hover_throttle(kind):
                                      {"hover_throttle": 0.45, "thrust_curve": "linear"},
                                      {"thrust_curve": "linear"}])
 def test_that_from_config_gives_the_sims_throttle_map(vehicle):
-    from slungload_core.config import load_config
     from companion.runtime.controller_setup import thrust_to_throttle
+    from slungload_core.config import load_config
     cfg = load_config([], overrides={"vehicle": vehicle} if vehicle else None)
     c, sim = ThrustCurve.from_config(cfg), thrust_to_throttle(cfg)
     for f in (0.0, 0.3, 1.0, 2.5, 4.0, 5.9, 9.0):

@@ -11,8 +11,13 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_typestore
 
-from slungload_core.cdr import (MALFORMED_REASONS, MalformedPoseError, decode_pose_stamped,
-                                 encode_pose_stamped, stamp_from_seconds)
+from slungload_core.cdr import (
+    MALFORMED_REASONS,
+    MalformedPoseError,
+    decode_pose_stamped,
+    encode_pose_stamped,
+    stamp_from_seconds,
+)
 
 TS = get_typestore(Stores.ROS2_HUMBLE)
 PS = "geometry_msgs/msg/PoseStamped"

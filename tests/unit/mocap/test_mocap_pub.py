@@ -14,12 +14,11 @@ from hypothesis import given
 from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_typestore
 
+from sim_bridge.impairments import MocapSampler
+from sim_bridge.mocap_pub import MocapPublisher, body_names, p_enu_from_ned, pose_key, quat_xyzw_enu_flu_from_ned_frd
+from sim_bridge.plant import Plant, PlantParams, rotation_from_quat
 from slungload_core import frames
 from slungload_core.cdr import encode_pose_stamped
-from sim_bridge.impairments import MocapSampler
-from sim_bridge.mocap_pub import (MocapPublisher, body_names, p_enu_from_ned, pose_key,
-                                  quat_xyzw_enu_flu_from_ned_frd)
-from sim_bridge.plant import Plant, PlantParams, rotation_from_quat
 
 TS = get_typestore(Stores.ROS2_HUMBLE)
 PS = "geometry_msgs/msg/PoseStamped"

@@ -11,12 +11,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from slungload_core import frames
 from companion.mocap.clocksync import ClockSync
 from companion.mocap.input import MocapInputConfig
-from companion.mocap.validate import (REJECT_REASONS, SampleValidator, position_ned,
-                                      quat_ned_frd)
+from companion.mocap.validate import REJECT_REASONS, SampleValidator, position_ned, quat_ned_frd
 from companion.mocap.zenoh_source import PoseSample
+from slungload_core import frames
 
 IDENT = (0.0, 0.0, 0.0, 1.0)
 LAT = 0.002                 # [s] arrival latency used by the helpers

@@ -7,9 +7,16 @@ import json
 
 import pytest
 
-from sim_bridge.zenoh_session import (FAULT_MAX_BYTES, FAULT_REJECT_REASONS, FaultListener,
-                                      MalformedFaultError, check_loopback_endpoint, fault_key,
-                                      publish_fault, session_config)
+from sim_bridge.zenoh_session import (
+    FAULT_MAX_BYTES,
+    FAULT_REJECT_REASONS,
+    FaultListener,
+    MalformedFaultError,
+    check_loopback_endpoint,
+    fault_key,
+    publish_fault,
+    session_config,
+)
 
 
 @pytest.mark.parametrize("ep", ["tcp/127.0.0.1:7447", "udp/127.0.0.1:0", "tcp/127.3.2.1:65535",

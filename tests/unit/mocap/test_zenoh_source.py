@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from slungload_core.cdr import MALFORMED_REASONS, encode_pose_stamped
 from companion.mocap.zenoh_source import PoseSample, ZenohMocapSource, open_mocap_session
+from slungload_core.cdr import MALFORMED_REASONS, encode_pose_stamped
 
 
 class FakeZBytes:

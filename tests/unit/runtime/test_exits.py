@@ -8,8 +8,16 @@ import math
 import numpy as np
 import pytest
 
-from companion.runtime.exits import (LOAD_ERR_BOUND_M, LOAD_ERR_HOLD_S, LOAD_ERR_MAX_M, LoadErrorWatch, crashed,
-                                     diverged, fence_breach, tilt_deg)
+from companion.runtime.exits import (
+    LOAD_ERR_BOUND_M,
+    LOAD_ERR_HOLD_S,
+    LOAD_ERR_MAX_M,
+    LoadErrorWatch,
+    crashed,
+    diverged,
+    fence_breach,
+    tilt_deg,
+)
 
 LO, HI = (-3.0, -3.0, -3.0), (3.0, 3.0, 0.5)
 

@@ -16,9 +16,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from companion.runtime.flightlog import (
-    TOPICS, FlightLog, NotAnMcapError, append_records, load_log, read_log,
-)
+from companion.runtime.flightlog import TOPICS, FlightLog, NotAnMcapError, append_records, load_log, read_log
 from companion.runtime.flightlog_topics import check_record
 
 ROOT = Path(__file__).parents[3]
@@ -191,7 +189,7 @@ def test_that_the_file_is_what_foxglove_reads(flight, logged):
                 if prop["type"] == "array":
                     assert prop["items"]["type"] in allowed - {"array"}, name
         n = 0
-        for _, channel, message in reader.iter_messages(topics=["/control"]):
+        for _, _channel, message in reader.iter_messages(topics=["/control"]):
             rec = json.loads(message.data, parse_constant=lambda c: pytest.fail(f"non-JSON {c}"))
             assert message.log_time == message.publish_time == round(rec["t"] * 1e9)
             n += 1

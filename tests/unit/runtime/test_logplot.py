@@ -11,12 +11,10 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from slungload_tools import logplot
 from companion.runtime.flightlog import FlightLog, NotAnMcapError, load_log
+from slungload_tools import logplot
 from slungload_tools.logplot import FIGURE_NAMES, build_log_figures, euler_zyx_deg, plot_log
-from tests.unit.runtime.test_flightlog import (
-    T0, _quat_yaw_pitch_roll, synthetic_flight, write_synthetic_log,
-)
+from tests.unit.runtime.test_flightlog import T0, _quat_yaw_pitch_roll, synthetic_flight, write_synthetic_log
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

@@ -147,7 +147,6 @@ def test_mocap_lost_levels_then_autolands_after_land_after_s(coast_s):
 def test_mocap_back_within_a_second_brakes_vehicle_only_then_lands():
     r = Run(duration=20.0, safety=SafetyConfig(blackout_coast_s=0.0))  # (coasted: test_mission_outage)
     r.to_track()
-    t0 = r.d.track_t0
     for _ in range(30):
         r.step(None, age=0.3)
     dem = r.step(hanging(r.t))
@@ -165,10 +164,13 @@ def test_mocap_back_within_a_second_brakes_vehicle_only_then_lands():
 def test_slack_cable_in_track_goes_vehicle_only():
     r = Run(duration=20.0)
     r.to_track()
-    slack = lambda t: state(t, (0, 0, -0.5), (0, 0, -0.15))  # 0.35 m apart: slack
+
+    def slack(t):  # 0.35 m apart: slack
+        return state(t, (0, 0, -0.5), (0, 0, -0.15))
+
     n = 0
     while r.d.phase == "track":
-        dem = r.step(slack(r.t))
+        r.step(slack(r.t))
         n += 1
     assert r.d.phase == "slack_hold" and n * DT == pytest.approx(0.15, abs=0.02)
     assert r.step(slack(r.t)).mode == "vehicle"
@@ -232,7 +234,10 @@ def test_heading_never_steps_between_phases():
 def test_slack_that_persists_lands_vehicle_only():
     r = Run(duration=20.0)
     r.to_track()
-    slack = lambda t: state(t, (0, 0, -0.5), (0, 0, -0.15))
+
+    def slack(t):
+        return state(t, (0, 0, -0.5), (0, 0, -0.15))
+
     r.until("slack_hold", slack)
     r.until("descend", slack)
     assert any(k == "land_request" and "slack" in x for _, k, x in r.d.events)

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from slungload_tools.sitl import OUTAGE_SETTLE_S, carry_windows, outage_windows, track_cut, truth_metrics
 from companion.trajectory import make_trajectory
+from slungload_tools.sitl import OUTAGE_SETTLE_S, carry_windows, outage_windows, track_cut, truth_metrics
 
 TRACK_T0 = 11.5  # [s] companion clock
 

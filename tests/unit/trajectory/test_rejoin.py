@@ -7,11 +7,18 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from companion.trajectory import make_trajectory
-from companion.trajectory.segment import (REJOIN_DERIVATIVE_MAX, REJOIN_EXCURSION_MAX, REJOIN_M, Rejoin, Shifted,
-                                         rejoin_bound)
+from companion.trajectory.segment import (
+    REJOIN_DERIVATIVE_MAX,
+    REJOIN_EXCURSION_MAX,
+    REJOIN_M,
+    Rejoin,
+    Shifted,
+    rejoin_bound,
+)
 from companion.trajectory.timewarp import _s_jet, sigma_jet
 
 G = np.array([0.0, 0.0, 9.81])

@@ -8,14 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion.trajectory.jet import (
-    MAX_ORDER,
-    atan2_jet,
-    bell_polynomials,
-    bell_table,
-    compose,
-    compose_any_order,
-)
+from companion.trajectory.jet import MAX_ORDER, atan2_jet, bell_polynomials, bell_table, compose, compose_any_order
 
 finite = st.floats(min_value=-3.0, max_value=3.0, allow_nan=False, allow_infinity=False)
 derivs6 = st.lists(finite, min_size=6, max_size=6)
