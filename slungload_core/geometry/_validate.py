@@ -18,3 +18,13 @@ def as_float_array(x: object, name: str, shape: tuple[int, ...], *, batch: bool 
         want = "(..., " + ", ".join(map(str, shape)) + ")" if batch else str(shape)
         raise ValueError(f"Expected `{name}` to have shape {want}, got {arr.shape}.")
     return arr
+
+
+def unit_rows(x: object, name: str, width: int, what: str) -> npt.NDArray[np.float64]:
+    """x / |x| over the last axis of shape (..., width); ValueError naming ``what`` on a zero row."""
+    X = as_float_array(x, name, (width,), batch=True)
+    n = np.linalg.norm(X, axis=-1, keepdims=True)
+    if np.any(n == 0.0):
+        raise ValueError(f"Expected `{name}` to have non-zero norm, got a zero {what}.")
+    out: npt.NDArray[np.float64] = X / n
+    return out

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from slungload_core.geometry._validate import as_float_array
+from slungload_core.geometry._validate import as_float_array, unit_rows
 from slungload_core.geometry.so3 import exp_map
 from slungload_core.geometry.vec3 import cross3
 
@@ -42,12 +42,7 @@ def proj_perp(q: object, x: object) -> np.ndarray:
 
 def normalize(x: object) -> np.ndarray:
     """x / |x| for shape (..., 3); ValueError on a zero vector (a point of S^2 needs |x| > 0)."""
-    X = as_float_array(x, "x", (3,), batch=True)
-    n = np.linalg.norm(X, axis=-1, keepdims=True)
-    if np.any(n == 0.0):
-        raise ValueError("Expected `x` to have non-zero norm, got a zero vector.")
-    out: np.ndarray = X / n
-    return out
+    return unit_rows(x, "x", 3, "vector")
 
 
 def is_unit(q: object, tol: float = _UNIT_TOL) -> bool:

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from slungload_core import maths
-from slungload_core.geometry._validate import as_float_array
+from slungload_core.geometry._validate import as_float_array, unit_rows
 
 _SMALL_ANGLE = 1e-4  # [rad] below it, exp/log use Taylor series (error < 1e-17)
 
@@ -86,12 +86,7 @@ def log_map(R: object) -> np.ndarray:
 
 def quat_normalize(q: object) -> np.ndarray:
     """q / |q| for shape (..., 4); ValueError on a zero-norm quaternion."""
-    Q = as_float_array(q, "q", (4,), batch=True)
-    n = np.linalg.norm(Q, axis=-1, keepdims=True)
-    if np.any(n == 0.0):
-        raise ValueError("Expected `q` to have non-zero norm, got a zero quaternion.")
-    out: np.ndarray = Q / n
-    return out
+    return unit_rows(q, "q", 4, "quaternion")
 
 
 def quat_to_R(q_wxyz: object) -> np.ndarray:
