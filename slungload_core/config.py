@@ -47,8 +47,10 @@ from slungload_core.config_sections import (
     GainsConfig,
     ImpairmentsConfig,
     LinkSection,
+    LiveSection,
     LoadConfig,
     MissionSection,
+    MocapBridgeSection,
     MocapSection,
     PredictionConfig,
     QuadOnlyConfig,
@@ -117,6 +119,8 @@ class Config:
     mocap: MocapSection
     mission: MissionSection
     safety: SafetySection
+    mocap_bridge: MocapBridgeSection
+    live: LiveSection
     plant_overrides: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
     sources: Mapping[tuple[str, ...], tuple[str, int]] = field(default_factory=dict, repr=False)
     plant: PlantConfig = field(init=False, repr=False)

@@ -5,7 +5,20 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from slungload_core.config_spec import _FRAC, _NONNEG, _POS, _enum, _num, _Section, _section, _spec, _str, _table, _vec
+from slungload_core.config_spec import (
+    _FRAC,
+    _NONNEG,
+    _POS,
+    _enum,
+    _num,
+    _rows,
+    _Section,
+    _section,
+    _spec,
+    _str,
+    _table,
+    _vec,
+)
 
 
 # --------------------------------------------------------------------------- sections
@@ -77,7 +90,7 @@ class QuadOnlyConfig(_Section):
 @_section("trajectory")
 class TrajectoryConfig(_Section):
     """Load reference trajectory."""
-    kind: str = _enum("lissajous", "circle", "hover")
+    kind: str = _enum("lissajous", "circle", "hover", "waypoints", "csv")
     a: float = _num("m", _NONNEG)
     b: float = _num("rad/s", _NONNEG)
     radius: float = _num("m", _NONNEG)
@@ -87,6 +100,13 @@ class TrajectoryConfig(_Section):
                                  choices=("tangent",))
     duration: float = _num("s", _POS)
     blend_time: float = _num("s", _NONNEG)
+    frame: str = _enum("ned", "enu")  # of waypoints and csv_file positions
+    waypoints: tuple[tuple[float, ...], ...] = _rows("m", 3, 5, "x, y, z [m] in trajectory.frame, "
+                                                     "then optional yaw [deg] and dwell [s]")
+    csv_file: str = _str(r".*", "a path to a CSV file of t, x, y, z[, yaw] (relative: to the config file), or ''")
+    max_speed: float = _num("m/s", _POS)  # of the load, for the time allocation of waypoints / csv
+    max_accel: float = _num("m/s^2", _POS)
+    smoothness: str = _enum("snap", "crackle")
 
 
 @_section("impairments")
@@ -227,6 +247,29 @@ class MocapSection(_Section):
     max_speed: float = _num("m/s", "(0, inf)")
     jump_margin: float = _num("m", "[0, inf)")
     latency_min: float = _num("s", "[0, 0.5)")
+    key_style: str = _enum("ros2dds", "rmw_zenoh")
+    domain_id: int = _spec("int", rng="[0, 232]")  # ROS_DOMAIN_ID of the rmw_zenoh key layout
+    system_latency: float = _num("s", "[0, 1)")  # companion mocap-bridge: capture -> receipt
+
+
+@_section("mocap_bridge")
+class MocapBridgeSection(_Section):
+    """`companion mocap-bridge`: a mocap system (libmotioncapture) → zenoh PoseStamped."""
+    system: str = _enum("vicon", "optitrack", "qualisys", "vrpn", "nokov", "fzmotion", "motionanalysis", "mock")
+    host: str = _str(r"[^\s]*", "a host name or address of the mocap server, or '' (give --host)")
+    quad_name: str = _str(r"[^\s]*", "the vehicle's rigid-body name in the mocap system, or '' (= mocap.quad_body)")
+    load_name: str = _str(r"[^\s]*", "the load's rigid-body name in the mocap system, or '' (= mocap.load_body)")
+    listen: str = _str(r"(tcp|udp)/[^\s,]+:[0-9]{1,5}", "a zenoh locator 'tcp/127.0.0.1:PORT'")
+    report_s: float = _num("s", "(0, 60]")
+    reconnect_s: float = _num("s", "(0, 60]")
+
+
+@_section("live")
+class LiveSection(_Section):
+    """`--live`: the Foxglove WebSocket view of a flight (127.0.0.1)."""
+    port: int = _spec("int", rng="[1024, 65535]")
+    rate_hz: float = _num("Hz", "(0, 100]")
+    track_s: float = _num("s", "(0, 60]")
 
 
 @_section("mission")

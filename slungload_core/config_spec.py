@@ -28,13 +28,16 @@ class ConfigError(ValueError):
 class Spec:
     """Schema of one config key.
 
-    kind: "float" | "int" | "bool" | "enum" | "vec" | "float_or_enum" | "str" | "table".
+    kind: "float" | "int" | "bool" | "enum" | "vec" | "float_or_enum" | "str" | "table" | "rows".
     lo/hi bound numbers, vector elements and table values (None = unbounded, ``*_open`` =
     strict); choices are the allowed strings; length is the vector length; distinct
     requires pairwise-distinct elements; key is the TOML name when it differs from the
     field name. "str": a string matching the regular expression ``pattern`` (described by
     ``what``). "table": a TOML table of entries NAME = number, NAME matching ``pattern``;
-    stored as a read-only mapping, merged per entry across layers.
+    stored as a read-only mapping, merged per entry across layers. "rows": a list (may be
+    empty) of rows of ``length`` to ``max_length`` finite numbers each (e.g. waypoints
+    ``[x, y, z]`` or ``[x, y, z, yaw, dwell]``); stored as a tuple of tuples of floats, a
+    later layer replaces the whole list.
     """
 
     kind: str
@@ -49,6 +52,7 @@ class Spec:
     key: str | None = None
     pattern: str = ""
     what: str = ""
+    max_length: int = 0
 
     def interval(self) -> str:
         lo = "-inf" if self.lo is None else f"{self.lo:g}"
@@ -69,6 +73,8 @@ class Spec:
                    + (", pairwise distinct" if self.distinct else ""),
             "str": f"a string, {self.what}",
             "table": f"a table of {self.what} = {number}",
+            "rows": f"a list of rows of {self.length} to {max(self.length, self.max_length)} finite numbers"
+                    f" ({self.what}){unit}",
         }[self.kind]
 
 
@@ -100,6 +106,10 @@ def _str(pattern: str, what: str) -> Any:
 
 def _table(unit: str, rng: str, pattern: str, what: str) -> Any:
     return _spec("table", unit, rng, pattern=pattern, what=what)
+
+
+def _rows(unit: str, length: int, max_length: int, what: str) -> Any:
+    return _spec("rows", unit, length=length, max_length=max_length, what=what)
 
 
 _POS, _NONNEG, _FRAC = "(0, inf)", "[0, inf)", "[0, 1)"
@@ -171,6 +181,8 @@ def _coerce(spec: Spec, x: object) -> object:
             except _Invalid as exc:
                 raise _Invalid(str(exc), entry=name) from None
         return MappingProxyType(out)
+    if kind == "rows":
+        return _coerce_rows(spec, x)
     if isinstance(x, np.ndarray) and x.shape != (spec.length,):
         raise _Invalid(f"an array of shape {x.shape}")
     if not isinstance(x, (list, tuple, np.ndarray)):
@@ -186,6 +198,22 @@ def _coerce(spec: Spec, x: object) -> object:
     return arr
 
 
+def _coerce_rows(spec: Spec, x: object) -> tuple[tuple[float, ...], ...]:
+    if isinstance(x, np.ndarray):
+        x = x.tolist()
+    if not isinstance(x, (list, tuple)):
+        raise _Invalid(_got(x))
+    rows = []
+    top = max(spec.length, spec.max_length)
+    for i, row in enumerate(x):
+        if isinstance(row, np.ndarray):
+            row = row.tolist()
+        if not isinstance(row, (list, tuple)) or not spec.length <= len(row) <= top:
+            raise _Invalid(f"row [{i}] = {_got(row)}")
+        rows.append(tuple(_check_number(spec, v, f"row [{i}] element [{j}] = ") for j, v in enumerate(row)))
+    return tuple(rows)
+
+
 def _key(f: dataclasses.Field) -> str:
     return f.metadata[_SPEC].key or f.name
 
@@ -198,6 +226,8 @@ def _fmt(source: str | None, section: str, key: str, expected: str, got: str) ->
 def _to_plain(v: object) -> object:
     if isinstance(v, np.ndarray):
         return v.tolist()
+    if isinstance(v, tuple) and all(isinstance(r, tuple) for r in v):
+        return [list(r) for r in v]
     return dict(v) if isinstance(v, Mapping) else v
 
 

@@ -39,8 +39,9 @@ def test_that_the_loader_reads_the_configs_of_this_checkout():
 
 def test_that_the_flight_install_carries_only_what_the_flight_needs():
     deps = {d.split(">")[0].split("=")[0].split("[")[0].strip() for d in PYPROJECT["project"]["dependencies"]}
-    assert deps == {"numpy", "pymavlink", "eclipse-zenoh", "mcap", "pyserial"}
+    assert deps == {"numpy", "pymavlink", "eclipse-zenoh", "mcap", "pyserial", "foxglove-sdk"}
     extras = PYPROJECT["project"]["optional-dependencies"]
     assert any(d.startswith("matplotlib") for d in extras["sim"])
     assert any(d.startswith("mavsdk") for d in extras["mavsdk"])
+    assert any(d.startswith("motioncapture") for d in extras["mocap"])
     assert any(d.startswith("rosbags") for d in extras["test"])
