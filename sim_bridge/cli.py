@@ -43,6 +43,9 @@ def _build_parser() -> argparse.ArgumentParser:
                    help="when the loop falls more than MS ms (wall) behind its pace, continue at pace from "
                         "there instead of catching up (for companions on <ns>/sim/clock)")
     r.add_argument("--autopilot", choices=["px4", "ardupilot"], help="personality (default bridge.personality)")
+    r.add_argument("--params-file", action="append", default=[], metavar="FILE", type=Path,
+                   help="autopilot parameter file (QGroundControl .params or Mission Planner .parm, repeatable): "
+                        "the parameters the emulation has are applied over bridge.params, the others listed")
     r.add_argument("--fault", action="append", default=[], metavar="KIND[=V]@T[:D]",
                    help="inject a fault: mocap_blackout, load_occlusion, link_loss, thrust_loss=F, gust=FX,FY,FZ")
     r.add_argument("--duration", type=float, default=math.inf, help="stop after S simulated seconds")
@@ -60,16 +63,38 @@ def _build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _with_param_files(cfg, paths: list[Path], args: argparse.Namespace):
+    """``cfg`` with the emulated parameters of ``--params-file`` files over ``bridge.params``
+    (later files win); prints what was applied and what the emulation does not have."""
+    from sim_bridge.autopilot.core import param_table
+    from sim_bridge.param_files import read_param_file, split_known
+    from slungload_core.config import load_config
+
+    personality = args.autopilot or cfg.bridge.personality
+    table = param_table(personality)
+    params = dict(cfg.bridge.params)
+    for path in args.params_file:
+        known, other = split_known(read_param_file(path), table)
+        params.update(known)
+        print(f"sim-bridge: {path}: {len(known)} parameters applied ({', '.join(known) or 'none'})"
+              + (f"; {len(other)} not emulated by the {personality} personality, ignored: {', '.join(other)}"
+                 if other else ""), file=sys.stderr)
+    return load_config(paths, {"bridge": {"personality": personality, "params": params}})
+
+
 def _run(args: argparse.Namespace) -> int:
     from sim_bridge.bridge import Bridge
     from sim_bridge.faults import FaultSpecError, parse_fault
     from sim_bridge.from_config import bridge_options, plant_params
+    from sim_bridge.param_files import ParamFileError
     from slungload_core.config import ConfigError, load_config, profile_path
 
     try:
         cfg = load_config([profile_path(args.profile), *map(Path, args.config)])
+        if args.params_file:
+            cfg = _with_param_files(cfg, [profile_path(args.profile), *map(Path, args.config)], args)
         faults = tuple(parse_fault(f) for f in args.fault)
-    except (ConfigError, FaultSpecError) as exc:
+    except (ConfigError, FaultSpecError, ParamFileError) as exc:
         print(f"sim-bridge: {exc}", file=sys.stderr)
         return 2
     for name, port in (("--mavlink-bind-base", args.mavlink_bind_base),
