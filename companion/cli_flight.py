@@ -41,51 +41,119 @@ def cmd_run(args) -> int:
     return exit_code(app.exit, app.code)
 
 
-def _link(args, cfg):
+def _connect(args, cfg):
+    """(link, info, t_connect [s, monotonic], the link's stats then) of the configured vehicle
+    (LinkError if none)."""
     from companion.link import open_link
     from companion.runtime.app import link_config
 
     link = open_link(link_config(cfg, time.monotonic, backend=args.link, url=args.url))
     info = link.connect(args.timeout)
     _say(f"vehicle: {info.autopilot} sysid {info.sysid} compid {info.compid} firmware {info.firmware or '?'}")
-    return link
+    return link, info, time.monotonic(), link.stats()
+
+
+def _link(args, cfg):
+    return _connect(args, cfg)[0]
+
+
+def _mocap_watch(cfg):
+    """A `MocapWatch` on the configured mocap input, or None (said why) if it cannot open."""
+    from companion.cli_status import MocapWatch
+
+    try:
+        return MocapWatch(cfg)
+    except Exception as exc:  # noqa: BLE001 - zenoh's errors have no common type; the status says it
+        _say(f"mocap: cannot open the mocap input on {cfg.mocap.connect}: {exc}")
+        return None
+
+
+def _emit(args, report: dict, lines: list[str]) -> None:
+    """One JSON object with --json, else the lines (what happened, then the table)."""
+    if getattr(args, "json", False):
+        print(json.dumps(report, default=str))
+    else:
+        print("\n".join(lines), flush=True)
 
 
 def cmd_vehicle(args) -> int:
-    """arm / disarm / kill / status: one command with acks and retries, then exit."""
+    """arm / disarm / kill / status: one command with acks and retries, then exit; prints
+    what was done and the vehicle's answer in words, then its state (companion.cli_status),
+    or with --json one JSON object (today's keys, plus vehicle, link, params, command,
+    answer and, for status, mocap)."""
+    from companion import cli_status as cs
     from companion.link import LinkError
 
     cfg = _flight_config(args)
+    watch = _mocap_watch(cfg) if args.cmd == "status" else None
     try:
-        link = _link(args, cfg)
-    except (LinkError, TimeoutError, OSError) as exc:
-        _say(f"no vehicle: {exc}")
-        return 3
-    try:
-        if args.cmd == "arm":
-            problems = link.preflight()
-            if problems:
-                for p in problems:
-                    _say(f"preflight: {p}")
-                return 4
-            link.arm()
-        elif args.cmd == "disarm":
-            link.disarm()
-        elif args.cmd == "kill":
-            link.kill()
-        st = link.status()
-        out = {"armed": st.armed, "mode": st.mode, "landed_state": st.landed_state, "battery_v": st.battery_v,
-               "battery_remaining": st.battery_remaining, "heartbeat_age_s": round(st.heartbeat_age_s, 3),
-               "failsafe": st.failsafe, "altitude_m": st.altitude_m,
-               "preflight": link.preflight() if args.cmd == "status" else None,
-               "statustexts": [s.text for s in st.statustexts][-5:]}
-        print(json.dumps(out))
-        return 0
-    except LinkError as exc:
-        _say(f"{args.cmd} refused: {exc}")
-        return 1
+        try:
+            link, info, t_conn, base = _connect(args, cfg)
+        except (LinkError, TimeoutError, OSError) as exc:
+            _say(f"no vehicle: {exc}")
+            if watch is not None:
+                mocap = watch.result()
+                _emit(args, {"vehicle": None, "error": f"no vehicle: {exc}", "mocap": mocap},
+                      [cs.table(cs.mocap_rows(mocap) + [("problem" if i == 0 else "", p)
+                                                        for i, p in enumerate(mocap["problems"])])])
+            return 3
+        try:
+            return _vehicle_command(args, cfg, link, info, (t_conn, base), watch)
+        finally:
+            link.close()
     finally:
-        link.close()
+        if watch is not None:
+            watch.close()
+
+
+def _vehicle_command(args, cfg, link, info, conn, watch) -> int:
+    from companion import cli_status as cs
+    from companion.link import LinkError
+
+    cmd = args.cmd
+    t_conn, base = conn
+    before = cs.vehicle_report(link, info, cfg, t_conn)
+    answer: dict = {"command": cmd}
+    lines: list[str] = []
+    code = 0
+    if cmd == "status":
+        before["preflight"] = link.preflight()
+        cs.read_failsafe_params(link, info.autopilot)
+    elif cmd == "arm" and (problems := link.preflight()):
+        answer.update(ok=False, result="preflight", text="arm refused: preflight problems (not sent)",
+                      problems=problems)
+        lines.append(answer["text"])
+        lines.extend(f"  {p}" for p in problems)
+        for p in problems:
+            _say(f"preflight: {p}")
+        code = 4
+    else:
+        t0 = time.monotonic()
+        try:
+            getattr(link, cmd)()
+            answer.update(ok=True, result="ACCEPTED", seconds=round(time.monotonic() - t0, 3),
+                          text=cs.accepted_text(cmd, time.monotonic() - t0))
+        except LinkError as exc:
+            text, fix = cs.refusal(cmd, exc, before, info.autopilot)
+            answer.update(ok=False, result=cs.ack_name(exc.result), statustext=exc.statustext, text=text,
+                          fix=fix, error=str(exc))
+            _say(f"{text}; fix: {fix}")
+            code = 1
+        lines.append(answer["text"])
+    mocap = watch.result() if watch is not None else None  # (waits out its listening time)
+    if cmd == "status":  # and the link's: heartbeats and bytes over LINK_WAIT_S at least
+        time.sleep(max(0.0, t_conn + cs.LINK_WAIT_S - time.monotonic()))
+    report = cs.vehicle_report(link, info, cfg, t_conn, preflight=before["preflight"], base=base)
+    if cmd == "status":
+        report.update(command=cmd, mocap=mocap)
+        lines.append(cs.status_table(report))
+    else:
+        report.update(command=cmd, answer=answer)
+        lines.append(cs.short_status(report))
+        if answer.get("fix"):
+            lines.append(f"fix: {answer['fix']}")
+    _emit(args, report, lines)
+    return code
 
 
 def cfg_args(p: argparse.ArgumentParser, trajectory: bool = True) -> None:
@@ -115,4 +183,5 @@ def add_commands(sub) -> None:
         v.add_argument("--link", choices=["pymavlink", "mavsdk"], help="link backend (default: [link] backend)")
         v.add_argument("--url", help="MAVLink URL (default: [link] url)")
         v.add_argument("--timeout", type=float, default=5.0, help="wait this long for the vehicle [s]")
+        v.add_argument("--json", action="store_true", help="print one JSON object (for scripts) instead of words")
         v.set_defaults(func=cmd_vehicle)

@@ -36,6 +36,7 @@ import time
 from collections import deque
 from typing import Any
 
+from companion.hints import fix_text, hint_text
 from companion.link import modes
 from companion.link.accounting import SETPOINT_BYTES, Accounting, MavsdkTrafficModel
 from companion.link.bucket import TokenBucket
@@ -139,7 +140,8 @@ class MavsdkLink:
         system = self._find_system(timeout_s)
         if system is None:
             self.close()
-            raise LinkError(f"connect: no autopilot heartbeat on {url} within {timeout_s:g} s")
+            raise LinkError(f"connect: no autopilot heartbeat on {url} within {timeout_s:g} s: "
+                            + fix_text("no_heartbeat", url=self.cfg.url, port=url.rpartition(":")[2]))
         self._system = system
         self._tel, self._action, self._offboard = Telemetry(system), Action(system), Offboard(system)
         tel = self._tel
@@ -410,12 +412,11 @@ class MavsdkLink:
         info = self._require("preflight")
         out = []
         if info.autopilot != "px4":
-            out.append(f"the MAVSDK backend flies PX4 only, this vehicle is "
-                       f"{info.autopilot}: set the link backend to 'pymavlink'")
+            out.append(hint_text("mavsdk_px4_only", autopilot=info.autopilot))
         age = self._clock() - self._hb_t
         if age > self.cfg.heartbeat_timeout_s:
-            out.append(f"no heartbeat from the vehicle for {age:.1f} s: check the link "
-                       f"({self.cfg.url}) and that the autopilot is running")
+            out.append(hint_text("heartbeat_lost", info.autopilot, age=age, url=self.cfg.url,
+                                 port=self.cfg.url.rpartition(":")[2]))
         return out
 
     # ------------------------------------------------------------------ observation

@@ -35,6 +35,7 @@ import time
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
+from companion.hints import fix_text, hint_text
 from companion.link import modes
 from companion.link.accounting import Accounting
 from companion.link.bucket import TokenBucket
@@ -53,6 +54,11 @@ STREAM_GAP_S = 0.5                    # >= 2 Hz
 _RESULTS = {e: v.name for e, v in mav2.enums["MAV_RESULT"].items()}
 _CMDS = mav2.enums["MAV_CMD"]
 _IN_PROGRESS = mav2.MAV_RESULT_IN_PROGRESS
+
+
+def _port(url: str) -> str:
+    """The port of a pymavlink URL, or the device of a serial one (for the hints)."""
+    return url.rpartition(":")[2] if url.startswith(("udp", "tcp")) else url
 
 
 def _finite(*xs: float) -> bool:
@@ -103,7 +109,8 @@ class PymavlinkLink:
                     f"; {st.bad} undecodable frames" if st.bad else "")
             self.close()
             raise LinkError(f"connect: no autopilot heartbeat on {self.cfg.url} within "
-                            f"{timeout_s:g} s ({self._acc.bytes_in} bytes received{hint})")
+                            f"{timeout_s:g} s ({self._acc.bytes_in} bytes received{hint}): "
+                            + fix_text("no_heartbeat", url=self.cfg.url, port=_port(self.cfg.url)))
         sysid, compid = target
         if self.cfg.source_system == 0:
             self._tx.set_source_system(sysid)
@@ -351,14 +358,10 @@ class PymavlinkLink:
         try:
             v = int(self.read_param("GUID_OPTIONS"))
         except LinkError as e:
-            return (f"cannot read GUID_OPTIONS ({e}), so it is unknown whether ArduPilot reads "
-                    f"thrust as thrust: fix the link and run preflight again")
+            return hint_text("guid_options_unread", "ardupilot", error=e)
         if v & GUID_THRUST_AS_THRUST:
             return ""
-        return (f"GUID_OPTIONS={v} makes ArduPilot read SET_ATTITUDE_TARGET thrust as a climb "
-                f"rate (0.5 = hold height), not as thrust: set GUID_OPTIONS to "
-                f"{v | GUID_THRUST_AS_THRUST} (bit 3, 'SetAttitudeTarget interprets Thrust As "
-                f"Thrust') and reboot the autopilot")
+        return hint_text("guid_options", "ardupilot", value=v, fixed=v | GUID_THRUST_AS_THRUST)
 
     def preflight(self) -> list[str]:
         """Problems that forbid flight, each a sentence naming the fix ([] = none).
@@ -368,8 +371,8 @@ class PymavlinkLink:
         out = []
         s = self.status()
         if not s.link_alive:
-            out.append(f"no heartbeat from the vehicle for {s.heartbeat_age_s:.1f} s: check the "
-                       f"link ({self.cfg.url}) and that the autopilot is running")
+            out.append(hint_text("heartbeat_lost", info.autopilot, age=s.heartbeat_age_s, url=self.cfg.url,
+                                 port=_port(self.cfg.url)))
         if info.autopilot == "ardupilot":
             problem = self._guid_options_problem()
             if problem:

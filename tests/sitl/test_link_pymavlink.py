@@ -98,9 +98,9 @@ def test_that_ardupilot_without_guid_options_bit3_is_refused_with_the_fix_named(
     problems = link.preflight()
     assert len(problems) == 1, problems
     p = problems[0]
-    assert f"GUID_OPTIONS={options}" in p and f"set GUID_OPTIONS to {options | 8}" in p
+    assert f"GUID_OPTIONS={options}" in p and f"set GUID_OPTIONS = {options | 8}" in p
     assert "climb rate" in p and "reboot" in p
-    with pytest.raises(LinkError, match=f"set GUID_OPTIONS to {options | 8}"):
+    with pytest.raises(LinkError, match=f"set GUID_OPTIONS = {options | 8}"):
         link.start_offboard()
     assert v.ap.mode_name == "STABILIZE" and not v.ap.armed
 
