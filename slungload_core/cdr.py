@@ -1,4 +1,6 @@
-"""`geometry_msgs/msg/PoseStamped` as ROS 2 CDR (little endian): the mocap wire payload.
+"""`geometry_msgs/msg/PoseStamped` as ROS 2 CDR (little endian): the mocap wire payload; and
+`motion_capture_tracking_interfaces/msg/NamedPoseArray` (motion_capture_tracking /
+Crazyswarm2's ``poses`` topic: all bodies of one capture in one message), decoded at the end.
 
 DESIGN.md §6: a mocap body is published on ``<namespace>/<body>/pose`` as a PoseStamped the
 way a ROS 2 mocap driver looks through zenoh-bridge-ros2dds: header.stamp = capture time,
@@ -32,7 +34,8 @@ import struct
 CDR_LE = b"\x00\x01"
 CDR_BE = b"\x00\x00"
 MAX_FRAME_ID_BYTES = 255          # [bytes] longer frame ids are rejected (ROS ids are short)
-MALFORMED_REASONS = ("truncated", "encapsulation", "length", "frame_id", "stamp", "non_finite")
+MALFORMED_REASONS = ("truncated", "encapsulation", "length", "frame_id", "stamp", "non_finite",
+                     "name")  # "name": NamedPoseArray only
 
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
@@ -168,3 +171,146 @@ def decode_pose_stamped(payload) -> tuple[float, str, tuple, tuple]:
         raise MalformedPoseError("non_finite", f"position ({x}, {y}, {z}), orientation "
                                  f"({qx}, {qy}, {qz}, {qw})")
     return sec + nsec * 1e-9, fid, (x, y, z), (qx, qy, qz, qw)
+
+
+# ----------------------------------------------------------------------------- NamedPoseArray
+NAMED_POSE_ARRAY = "motion_capture_tracking_interfaces/msg/NamedPoseArray"
+MAX_NAMED_POSES = 1024            # [-] more poses in one message are rejected ("length")
+_NPA_HEADER = struct.Struct("<4siII")  # encapsulation, stamp sec, nanosec, frame_id length
+
+
+def _check_name(what: str, raw: bytes) -> str:
+    if not raw or 0 in raw:
+        raise MalformedPoseError("frame_id" if what == "frame_id" else "name",
+                                 f"{what} {raw!r} empty or with a NUL inside")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MalformedPoseError("frame_id" if what == "frame_id" else "name",
+                                 f"{what} not UTF-8: {exc}") from exc
+
+
+def encode_named_pose_array(stamp_s: float, frame_id: str, poses) -> bytes:
+    """Serialize one `motion_capture_tracking_interfaces/msg/NamedPoseArray` (CDR little
+    endian, encapsulation header included): ``std_msgs/Header header`` then ``NamedPose[]
+    poses``, a NamedPose being ``string name`` + ``geometry_msgs/Pose pose``.
+
+    Args:
+        stamp_s: header stamp [s]; frame_id: header frame id (non-empty, no NUL, <= 255 bytes).
+        poses: sequence of (name, (x, y, z) [m], (qx, qy, qz, qw)); names as frame ids.
+            Orientations may be NaN (the driver's "no orientation" for a point body);
+            positions must be finite.
+
+    Raises:
+        ValueError: bad stamp, frame id, name, lengths, a non-finite position or more than
+        `MAX_NAMED_POSES` poses.
+    """
+    sec, nsec = stamp_from_seconds(stamp_s)
+    _, fid = _layout(frame_id)
+    poses = list(poses)
+    if len(poses) > MAX_NAMED_POSES:
+        raise ValueError(f"poses expected at most {MAX_NAMED_POSES}, got {len(poses)}")
+    out = bytearray(_NPA_HEADER.pack(b"\x00\x01\x00\x00", sec, nsec, len(fid)))
+    out += fid
+    out += b"\x00" * (-(len(out) - 4) % 4)
+    out += _U32.pack(len(poses))
+    for item in poses:
+        try:
+            name, p_xyz, q_xyzw = item
+            _, nm = _layout(name)
+            x, y, z = (float(v) for v in p_xyz)
+            q = tuple(float(v) for v in q_xyzw)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"pose expected (name, 3 numbers, 4 numbers), got {item!r}: {exc}"
+                             ) from exc
+        if len(q) != 4 or not (_isfinite(x) and _isfinite(y) and _isfinite(z)):
+            raise ValueError(f"pose {name!r}: expected a finite position and 4 quaternion "
+                             f"numbers, got {p_xyz!r}, {q_xyzw!r}")
+        out += _U32.pack(len(nm))
+        out += nm
+        out += b"\x00" * (-(len(out) - 4) % 8)
+        out += _POSE.pack(x, y, z, *q)
+    return bytes(out)
+
+
+def decode_named_pose_array(payload) -> tuple[float, str, list[tuple[str, tuple, tuple]]]:
+    """Parse one `motion_capture_tracking_interfaces/msg/NamedPoseArray` CDR payload (the
+    ``poses`` topic of motion_capture_tracking / Crazyswarm2; layout in
+    `encode_named_pose_array`; CDR alignment counted after the 4-byte encapsulation header).
+
+    Returns:
+        (stamp_s [s], frame_id, [(name, (x, y, z) [m], (qx, qy, qz, qw)), ...]) in message
+        order. Positions are finite; an orientation may be NaN (motion_capture_tracking sends
+        NaN for a body tracked without orientation, e.g. a single-marker load): the
+        consumer's check, as for PoseStamped's quaternion norm.
+
+    Raises:
+        MalformedPoseError: ``reason`` as `decode_pose_stamped` ("truncated",
+        "encapsulation", "length" (trailing bytes, or more than `MAX_NAMED_POSES` poses),
+        "frame_id", "stamp", "non_finite" (a position NaN/inf, or an inf orientation)), plus
+        "name" (a pose's name empty, too long, unterminated, with a NUL or not UTF-8).
+    """
+    b = bytes(payload)
+    n = len(b)
+    if n < 4:
+        raise MalformedPoseError("truncated", f"{n} bytes, shorter than the 4-byte CDR header")
+    rep = b[:2]
+    if rep != CDR_LE:
+        what = "big-endian CDR (00 00) is not supported" if rep == CDR_BE else \
+            f"encapsulation {rep.hex(' ')} is not CDR_LE (00 01)"
+        raise MalformedPoseError("encapsulation", what)
+    if n < 16:
+        raise MalformedPoseError("truncated", f"{n} bytes, header needs at least 16")
+    _, sec, nsec, slen = _NPA_HEADER.unpack_from(b, 0)
+    if nsec >= 1_000_000_000:
+        raise MalformedPoseError("stamp", f"nanosec {nsec} >= 1e9")
+    if not 1 <= slen <= MAX_FRAME_ID_BYTES + 1:
+        raise MalformedPoseError("frame_id", f"frame_id length {slen} outside [1, "
+                                 f"{MAX_FRAME_ID_BYTES + 1}] (NUL included)")
+    off = 16 + slen
+    if n < off:
+        raise MalformedPoseError("truncated", f"{n} bytes, frame_id of {slen - 1} bytes needs "
+                                 f"{off}")
+    if b[off - 1] != 0:
+        raise MalformedPoseError("frame_id", f"frame_id of {slen} bytes not NUL-terminated")
+    fid = _check_name("frame_id", b[16:off - 1])
+    off += -(off - 4) % 4
+    if n < off + 4:
+        raise MalformedPoseError("truncated", f"{n} bytes, the poses count needs {off + 4}")
+    count = _U32.unpack_from(b, off)[0]
+    off += 4
+    if count > MAX_NAMED_POSES:
+        raise MalformedPoseError("length", f"{count} poses, more than {MAX_NAMED_POSES}")
+    poses = []
+    for i in range(count):
+        off += -(off - 4) % 4
+        if n < off + 4:
+            raise MalformedPoseError("truncated", f"{n} bytes, pose {i} of {count} needs "
+                                     f"{off + 4}")
+        mlen = _U32.unpack_from(b, off)[0]
+        if not 1 <= mlen <= MAX_FRAME_ID_BYTES + 1:
+            raise MalformedPoseError("name", f"pose {i}: name length {mlen} outside [1, "
+                                     f"{MAX_FRAME_ID_BYTES + 1}] (NUL included)")
+        end = off + 4 + mlen
+        if n < end:
+            raise MalformedPoseError("truncated", f"{n} bytes, pose {i}'s name needs {end}")
+        if b[end - 1] != 0:
+            raise MalformedPoseError("name", f"pose {i}: name of {mlen} bytes not "
+                                     "NUL-terminated")
+        name = _check_name(f"pose {i}: name", b[off + 4:end - 1])
+        off = end + (-(end - 4) % 8)
+        if n < off + 56:
+            raise MalformedPoseError("truncated", f"{n} bytes, pose {i} ({name!r}) needs "
+                                     f"{off + 56}")
+        x, y, z, qx, qy, qz, qw = _POSE.unpack_from(b, off)
+        off += 56
+        if not (_isfinite(x) and _isfinite(y) and _isfinite(z)) \
+                or math.isinf(qx) or math.isinf(qy) or math.isinf(qz) or math.isinf(qw):
+            raise MalformedPoseError("non_finite", f"pose {i} ({name!r}): position ({x}, {y}, "
+                                     f"{z}), orientation ({qx}, {qy}, {qz}, {qw})")
+        poses.append((name, (x, y, z), (qx, qy, qz, qw)))
+    pad = b[3] & 3
+    if n != off + pad:
+        raise MalformedPoseError("length", f"{n} bytes, expected {off + pad} "
+                                 f"({n - off} trailing, {pad} declared as padding)")
+    return sec + nsec * 1e-9, fid, poses

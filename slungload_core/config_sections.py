@@ -247,8 +247,8 @@ class MocapSection(_Section):
     max_speed: float = _num("m/s", "(0, inf)")
     jump_margin: float = _num("m", "[0, inf)")
     latency_min: float = _num("s", "[0, 0.5)")
-    key_style: str = _enum("ros2dds", "rmw_zenoh")
-    domain_id: int = _spec("int", rng="[0, 232]")  # ROS_DOMAIN_ID of the rmw_zenoh key layout
+    key_style: str = _enum("ros2dds", "rmw_zenoh", "named_poses", "rmw_zenoh_named_poses")
+    domain_id: int = _spec("int", rng="[0, 232]")  # ROS_DOMAIN_ID of the rmw_zenoh key layouts
     system_latency: float = _num("s", "[0, 1)")  # companion mocap-bridge: capture -> receipt
 
 
@@ -308,3 +308,4 @@ class SafetySection(_Section):
     max_rate_rad_s: float = _num("rad/s", "(0, 20]")
     thrust_min_n: float = _num("N", "[0, inf)")
     thrust_max_n: float = _num("N", "(0, inf)")
+    plan_check: bool = _spec("bool")  # the preflight plan check (companion.runtime.plan)

@@ -39,6 +39,8 @@ from companion.mocap.clocksync import ClockSync
 from companion.mocap.validate import KINDS, SampleValidator
 from companion.mocap.zenoh_source import (
     DEFAULT_CONNECT,
+    KEY_STYLES,
+    MAX_DOMAIN_ID,
     PoseSample,
     ZenohMocapSource,
     _check_endpoint,
@@ -74,7 +76,10 @@ class MocapInputConfig:
 
     frame: "enu" (REP-103 ENU/FLU, converted) or "ned" (already NED/FRD).
     quad_body, load_body: body names (keys ``<namespace>/<body>/pose``).
-    namespace: key prefix. connect: zenoh endpoints (loopback unless allow_remote).
+    namespace: key prefix. key_style: zenoh key layout, one of `zenoh_source.KEY_STYLES`
+    ("ros2dds" | "rmw_zenoh" | "named_poses" | "rmw_zenoh_named_poses"; zenoh_source's
+    docstring). domain_id: ROS_DOMAIN_ID of the rmw_zenoh styles [0, 232].
+    connect: zenoh endpoints (loopback unless allow_remote).
     mode: zenoh session mode "peer" | "client" | "router".
     max_age_s [s]: older samples (companion clock) are stale.
     max_speed_m_s [m/s], jump_margin_m [m]: the plausible-jump bound.
@@ -90,6 +95,8 @@ class MocapInputConfig:
     quad_body: str = "quad"
     load_body: str = "load"
     namespace: str = "mocap"
+    key_style: str = "ros2dds"
+    domain_id: int = 0
     connect: tuple[str, ...] = DEFAULT_CONNECT
     mode: str = "peer"
     allow_remote: bool = False
@@ -116,6 +123,12 @@ class MocapInputConfig:
             raise _bad("load_body", f"a name other than quad_body {self.quad_body!r}",
                        self.load_body)
         _check_chunk("namespace", self.namespace, multi=True)
+        if self.key_style not in KEY_STYLES:
+            raise _bad("key_style", f"one of {KEY_STYLES}", self.key_style)
+        if isinstance(self.domain_id, bool) or not isinstance(self.domain_id, int) \
+                or not 0 <= self.domain_id <= MAX_DOMAIN_ID:
+            raise _bad("domain_id", f"an int in [0, {MAX_DOMAIN_ID}] (ROS_DOMAIN_ID)",
+                       self.domain_id)
         if not isinstance(self.allow_remote, bool):
             raise _bad("allow_remote", "a bool", self.allow_remote)
         if isinstance(self.connect, str) or not isinstance(self.connect, (tuple, list)):
@@ -227,7 +240,9 @@ class MocapInput:
                 self._own_session = session
             try:
                 self._source = ZenohMocapSource(session, namespace=cfg.namespace,
-                                                callback=self.feed, clock=clock)
+                                                callback=self.feed, clock=clock,
+                                                key_style=cfg.key_style,
+                                                domain_id=cfg.domain_id)
             except BaseException:
                 self.close()
                 raise
