@@ -57,8 +57,14 @@ Exit rules (companion.runtime.exits): ground contact while the load is carried, 
 breach is the mission's ``exit`` (``crashed: ...`` / ``diverged: ...``) whatever follows: the
 director lands — from a slung-load phase by the vehicle-only ``brake`` path of a mocap outage,
 else as `request_land` — and how the landing went (``landed early: crashed: ...``,
-``autoland: ...``) is ``ended`` and a ``mission_end`` event. With the vehicle link lost the
-verdict is recorded, nothing commanded.
+``autoland: ...``) is ``ended`` and a ``mission_end`` event. With the vehicle link lost, the
+vehicle's own failsafe flies it (PX4 COM_OBL_RC_ACT, ArduPilot GUID_TIMEOUT): a breach then is
+recorded (``failsafe_verdict``), nothing commanded. If the vehicle's failsafe ends the mission
+(``vehicle_failsafe``), the exit says that first and the breach after it: ``vehicle_failsafe:
+vehicle landed and disarmed; while the vehicle's failsafe flew it: crashed: load left the
+geofence ...`` (a load swinging out, or set down, under an autopilot that does not know it is
+there); otherwise, the link back and offboard still on, the breach is the verdict as above.
+Either way the exit never reads ``completed``.
 
 How a step runs: the vehicle's link and mode are watched (link lost / back, ``vehicle_failsafe``);
 a stale estimate in the air starts an outage (`Outages.watch`); the handlers of the phases that
@@ -129,6 +135,7 @@ class FlightDirector:
         self.m, self.cfg, self.safety, self.traj = model, cfg, safety, trajectory
         self.exit: str | None = None
         self.verdict: str | None = None
+        self.failsafe_verdict: str | None = None  # the first breach while the vehicle link was lost
         self.ended: str | None = None
         self.track_t0: float | None = None
         self.track_t1: float | None = None
@@ -216,9 +223,14 @@ class FlightDirector:
         if self.exit is None:
             self._outages.close(t)
             self.ended = reason
-            if self.verdict is not None:
+            if self.verdict is not None or self.failsafe_verdict is not None:
                 self.event(t, "mission_end", reason)
-            self.exit = self.verdict if self.verdict is not None else reason
+            if self.verdict is not None:
+                self.exit = self.verdict
+            elif self.failsafe_verdict is not None and self.phase == Phase.VEHICLE_FAILSAFE:
+                self.exit = f"{reason}; while the vehicle's failsafe flew it: {self.failsafe_verdict}"
+            else:
+                self.exit = self.failsafe_verdict if self.failsafe_verdict is not None else reason
             self.event(t, "exit", self.exit)
             self._clock.phase = Phase.DONE
 
@@ -285,9 +297,9 @@ class FlightDirector:
         found, severe = self._rules.breach(t, est, self.phase, self._refs.load_plan.traj, self.site.ground_L_z,
                                            self.site.ground_Q_z)
         if found is None or not s.vehicle.link_alive:  # link lost: the vehicle flies its own failsafe
-            if found is not None and self.verdict is None:
-                self.verdict = found
-                self.event(t, found.partition(":")[0], found)
+            if found is not None and self.verdict is None and self.failsafe_verdict is None:
+                self.failsafe_verdict = found
+                self.event(t, found.partition(":")[0], f"{found} (vehicle link lost: its own failsafe flies it)")
             return None
         first = self.verdict is None
         if first:

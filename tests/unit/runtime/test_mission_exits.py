@@ -158,10 +158,26 @@ def test_that_with_the_vehicle_link_lost_the_crash_is_recorded_but_nothing_comma
     r.to_track()
     lost = VehicleView(link_alive=False, armed=True, offboard=True, mode="offboard")
     r.step(at_ref(r, (3.2, 0.0, 0.0)), view=lost)
-    assert r.d.verdict.startswith("crashed: load left the geofence")
+    assert r.d.failsafe_verdict.startswith("crashed: load left the geofence") and r.d.verdict is None
     assert r.d.phase == "track" and not any(k == "land_request" for _, k, _ in r.d.events)
+    r.step(at_ref(r, (3.3, 0.0, 0.0)), view=lost)  # only the first breach is kept
+    assert "[3.20, " in r.d.failsafe_verdict
     r.step(at_ref(r), view=OFF)  # the vehicle's failsafe landed it
-    assert r.d.exit == r.d.verdict
+    assert r.d.exit == f"vehicle_failsafe: vehicle landed and disarmed; while the vehicle's failsafe flew it: " \
+                       f"{r.d.failsafe_verdict}"
+    assert r.d.exit != "completed" and r.d.ended == "vehicle_failsafe: vehicle landed and disarmed"
+
+
+def test_that_a_breach_during_a_link_blip_is_the_exit_when_the_vehicle_stayed_in_offboard():
+    r = Run(duration=20.0)
+    r.to_track()
+    lost = VehicleView(link_alive=False, armed=True, offboard=True, mode="offboard")
+    r.step(at_ref(r, (3.2, 0.0, 0.0)), view=lost)
+    for _ in range(20):
+        r.step(at_ref(r))  # the link back, still in offboard, the load back in the fence
+    assert r.d.verdict is None and r.d.phase == "track"
+    r.d.finish(r.t, "completed")  # however the mission ends, it is not "completed"
+    assert r.d.exit == r.d.failsafe_verdict and r.d.exit.startswith("crashed: load left the geofence")
 
 
 def test_that_a_breach_during_take_off_lands_vehicle_only_from_where_it_is():
