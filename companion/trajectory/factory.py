@@ -10,19 +10,34 @@ Kinds (positions NED [m], path parameter tau [s], see ``paths.py``):
 
 Every kind is flown through the C^6 time warp of ``timewarp.py`` (start and stop blends of
 ``blend_time`` [s] inside ``duration`` [s]), so in cruise ``tau = t - blend_time / 2``.
+
+User kinds (issue #11), built by :func:`trajectory_from_settings` from a ``[trajectory]``
+section: ``waypoints`` (``waypoints.py``: minimum-snap/crackle through the rows, rest-to-rest
+legs through the warp, timed by ``max_speed``/``max_accel``) and ``csv`` (``csvpath.py``: the
+file's samples smoothed, flown on the file's clock between two blends).  For both the plan's
+own length is flown; ``duration`` must be at least that long and the last point is held
+until ``duration``.
 """
 
 from __future__ import annotations
 
 import math
 from numbers import Real
+from typing import TYPE_CHECKING
 
+from companion.trajectory.csvpath import make_csv_trajectory, parse_csv
 from companion.trajectory.paths import CirclePath, HoverPath, LissajousPath
 from companion.trajectory.reference import Trajectory
 from companion.trajectory.timewarp import TimeWarp
 from companion.trajectory.warped import WarpedTrajectory
+from companion.trajectory.waypoints import make_waypoint_trajectory
+
+if TYPE_CHECKING:
+    from slungload_core.config_sections import TrajectoryConfig
 
 KINDS = ("hover", "lissajous", "circle")
+USER_KINDS = ("waypoints", "csv")
+"""Kinds built from user data by :func:`trajectory_from_settings` (not by ``make_trajectory``)."""
 DEFAULT_ALTITUDE_M = {"hover": 1.0, "lissajous": 1.0, "circle": 0.8}
 """Per-kind default of ``altitude`` [m] (height of the path centre above the NED origin)."""
 
@@ -135,3 +150,27 @@ def make_trajectory(
         _check_nonzero("omega", omega)
         path = CirclePath(radius, omega, altitude, yaw0)
     return WarpedTrajectory(kind, path, TimeWarp(duration, blend_time))
+
+
+def trajectory_from_settings(tc: TrajectoryConfig, csv_text: str | None = None) -> Trajectory:
+    """The trajectory of a ``[trajectory]`` section: every kind, the one entry point.
+
+    ``csv_text``: the contents of ``tc.csv_file`` for kind ``"csv"`` (this package does no
+    I/O: ``companion.runtime.trajectory_config.trajectory_from_config`` reads the file).
+    ValueError naming the key on bad settings.
+    """
+    if tc.kind == "waypoints":
+        return make_waypoint_trajectory(
+            tc.waypoints, frame=tc.frame, heading=tc.heading, max_speed=tc.max_speed,
+            max_accel=tc.max_accel, smoothness=tc.smoothness, duration=tc.duration)
+    if tc.kind == "csv":
+        if csv_text is None:
+            raise ValueError("trajectory.csv_file: kind 'csv' needs the file's text (set csv_file to "
+                             "the path of a CSV of t, x, y, z[, yaw])")
+        t, xyz, yaw = parse_csv(csv_text, f"trajectory.csv_file {tc.csv_file!r}")
+        return make_csv_trajectory(
+            t, xyz, yaw, frame=tc.frame, heading=tc.heading, max_speed=tc.max_speed,
+            max_accel=tc.max_accel, smoothness=tc.smoothness, blend_time=tc.blend_time,
+            duration=tc.duration, name=f"trajectory.csv_file {tc.csv_file!r}")
+    return make_trajectory(tc.kind, a=tc.a, b=tc.b, radius=tc.radius, omega=tc.omega, altitude=tc.altitude,
+                           heading=tc.heading, duration=tc.duration, blend_time=tc.blend_time)
