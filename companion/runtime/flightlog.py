@@ -26,6 +26,14 @@ install handlers that close the log and then chain to the handler that was there
 default one re-raises the signal, so the exit status still says "killed by SIGTERM"). SIGINT is
 deliberately not taken: the flight sequence turns Ctrl-C into "land" and closes the log itself.
 
+Derived channels (the Foxglove scene). ``derive(feed, sinks)`` hands every record, on the writer
+thread, to ``feed.feed(topic, t, record)`` (a ``foxglove_scene.SceneFeed``); what it returns,
+``[(topic, t, bytes)]``, is written on the feed's ``CHANNELS`` (registered on first use, their
+own schema and message encodings: protobuf ``foxglove.SceneUpdate`` / ``foxglove.FrameTransforms``
+with the SDK's FileDescriptorSets, JSON for the plots) and passed to each ``sink(topic, t_ns,
+data)`` (the live view). The control loop pays nothing for it: ``write`` is unchanged. A feed or
+sink that raises is counted (``derive_errors``) and logged once; the flight log goes on.
+
 Debug mode (``validate=True``, or by default under pytest or with ``COMPANION_LOG_VALIDATE=1``)
 checks every record's field names and value types against the topic table in ``write`` and
 raises ``ValueError`` naming topic and field; off by default in flight to keep ``write`` cheap.
@@ -46,6 +54,7 @@ import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
@@ -67,7 +76,8 @@ _YIELD_EVERY = 4  # messages encoded between voluntary GIL releases in the write
 class FlightLogStats:
     """Writer counters. ``dropped``: records refused (queue full or log closed); ``written``:
     messages handed to the MCAP writer; ``max_queued``: queue high-water mark; ``flushes``:
-    periodic and requested flushes; ``encode_errors``: records that could not be JSON-encoded."""
+    periodic and requested flushes; ``encode_errors``: records that could not be JSON-encoded;
+    ``derived``: messages of the derived channels written; ``derive_errors``: feed/sink failures."""
 
     written: int
     dropped: int
@@ -76,6 +86,8 @@ class FlightLogStats:
     flushes: int
     encode_errors: int
     bytes_on_disk: int
+    derived: int = 0
+    derive_errors: int = 0
 
 
 def _default_validate() -> bool:
@@ -116,7 +128,11 @@ class FlightLog:
         self._wake = threading.Event()
         self._closing = False
         self._failed = False
-        self._counts = {"written": 0, "max_queued": 0, "flushes": 0, "encode_errors": 0}
+        self._counts = {"written": 0, "max_queued": 0, "flushes": 0, "encode_errors": 0, "derived": 0,
+                        "derive_errors": 0}
+        self._feed: Any = None  # a foxglove_scene.SceneFeed (duck-typed: CHANNELS, feed)
+        self._sinks: tuple = ()
+        self._derived_ids: dict[str, int] = {}
         self._fh = open(self.path, "wb")  # noqa: SIM115 - owned by the writer thread until close
         self._mcap = Writer(self._fh, compression=CompressionType.ZSTD)
         self._mcap.start(profile="", library=LIBRARY)
@@ -153,6 +169,12 @@ class FlightLog:
             self.dropped += 1
             return
         q.append((topic, t, record))
+
+    def derive(self, feed, sinks: Iterable[Callable[[str, int, bytes], None]] = ()) -> None:
+        """Attach derived channels (module docstring) before the first ``write``: ``feed`` has
+        ``CHANNELS`` (foxglove_scene.DerivedChannel) and ``feed(topic, t, record)``."""
+        self._sinks = tuple(sinks)
+        self._feed = feed
 
     def metadata(self, name: str, data: Mapping[str, str]) -> None:
         """Queue an MCAP metadata record (config, profile, version: str → str)."""
@@ -212,7 +234,7 @@ class FlightLog:
         c = self._counts
         size = self.path.stat().st_size if self.path.exists() else 0
         return FlightLogStats(c["written"], self.dropped, len(self._queue), c["max_queued"],
-                              c["flushes"], c["encode_errors"], size)
+                              c["flushes"], c["encode_errors"], size, c["derived"], c["derive_errors"])
 
     def __enter__(self) -> FlightLog:
         return self
@@ -269,6 +291,31 @@ class FlightLog:
         self._mcap.add_message(self._channels[topic], log_time=t_ns, publish_time=t_ns,
                                data=data, sequence=self._seq[topic])
         self._counts["written"] += 1
+        if self._feed is not None:
+            self._derive(topic, t, rec)
+
+    def _derive(self, topic: str, t: float, rec: Mapping[str, object]) -> None:
+        feed, ids = self._feed, self._derived_ids
+        try:
+            if not ids:
+                for ch in feed.CHANNELS:
+                    sid = self._mcap.register_schema(ch.schema_name, ch.schema_encoding, ch.schema_data)
+                    ids[ch.topic] = self._mcap.register_channel(ch.topic, ch.message_encoding, sid)
+                    self._seq[ch.topic] = 0
+            out = feed.feed(topic, t, rec)
+            for dtopic, dt, data in out:
+                t_ns = time_ns(dt)
+                self._seq[dtopic] += 1
+                self._mcap.add_message(ids[dtopic], log_time=t_ns, publish_time=t_ns, data=data,
+                                       sequence=self._seq[dtopic])
+                self._counts["derived"] += 1
+                for sink in self._sinks:
+                    sink(dtopic, t_ns, data)
+        except Exception:  # noqa: BLE001 - the scene must not cost the flight log; counted, said once
+            self._counts["derive_errors"] += 1
+            if self._counts["derive_errors"] == 1:
+                _log.exception("flight log: the derived (Foxglove scene) channels failed on a %s record",
+                               topic)
 
     def _serve_requests(self) -> None:
         while self._requests:

@@ -113,6 +113,39 @@ TOPICS: dict[str, tuple[tuple[str, str, str], ...]] = {
     ),
 }
 
+# The Foxglove view's JSON topics (companion.runtime.foxglove_scene, decimated to [live] rate_hz): in
+# the log only when the scene is attached (FlightLog.derive), and on the live server (--live).
+SCENE_TOPICS: dict[str, tuple[tuple[str, str, str], ...]] = {
+    "/plots": (
+        _T,
+        ("phase", STR, "flight phase"),
+        ("phase_index", INT, "flight phase as its index in mission_types.Phase (-1: unknown) [-]"),
+        ("load_err_m", NUM, "load position error |x_L - x_L^d| [m]"),
+        ("e_x_ned", VEC3, "load position error x_L - x_L^d, NED [m]"),
+        ("cable_err_rad", NUM, "cable direction error, angle between q and q^d [rad]"),
+        ("psi_att", NUM, "attitude error function Psi [-]"),
+        ("thrust_n", NUM, "commanded thrust f [N]"),
+        ("thrust_norm", NUM, "commanded thrust, normalised 0..1 [-]"),
+        ("omega_frd", VEC3, "vehicle body rates, FRD [rad/s]"),
+        ("omega_cmd_frd", VEC3, "commanded body rates, FRD [rad/s]"),
+        ("taut", BOOL, "cable taut"),
+    ),
+    "/health": (
+        _T,
+        ("link_rate_hz", NUM, "setpoints sent per second over the last second [Hz]"),
+        ("link_bytes_s", NUM, "setpoint bytes sent per second over the last second [B/s]"),
+        ("link_budget_bytes_s", NUM, "the link's byte budget [B/s]"),
+        ("link_budget_use", NUM, "link_bytes_s / link_budget_bytes_s [-]"),
+        ("link_alive", BOOL, "autopilot heartbeats arriving"),
+        ("armed", BOOL, "vehicle armed"),
+        ("mocap_rate_hz", NUM, "control steps on a fresh mocap frame per second [Hz]"),
+        ("mocap_age_ms", NUM, "mocap frame age at control time [ms]"),
+        ("compute_ms", NUM, "control step compute time [ms]"),
+        ("arrival_to_send_ms", NUM, "mocap frame arrival to setpoint sent [ms]"),
+        ("overruns", INT, "control steps that overran their period so far [-]"),
+    ),
+}
+
 _FIELDS: dict[str, dict[str, str]] = {
     topic: {name: kind for name, kind, _ in fields} for topic, fields in TOPICS.items()
 }
@@ -127,8 +160,9 @@ def _property(kind: str, description: str) -> dict:
 
 
 def topic_schema(topic: str) -> dict:
-    """JSON Schema (draft 2020-12) of ``topic``'s messages, titled ``companion.<Topic>``."""
-    fields = TOPICS[topic]
+    """JSON Schema (draft 2020-12) of ``topic``'s messages (of ``TOPICS`` or ``SCENE_TOPICS``),
+    titled ``companion.<Topic>``."""
+    fields = TOPICS[topic] if topic in TOPICS else SCENE_TOPICS[topic]
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": "companion." + topic.strip("/").capitalize(),
