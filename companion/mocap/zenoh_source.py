@@ -11,7 +11,9 @@ Key styles (``key_style``; `key_expr` builds the subscription, `body_of` parses 
   PoseStamped per body on ``/<prefix>/<body>/pose`` is covered by ``namespace = "<prefix>"``:
   vrpn_mocap (``/vrpn_mocap/<tracker>/pose``: namespace "vrpn_mocap"), vrpn_client_ros
   (``/vrpn_client_node/<tracker>/pose``: namespace "vrpn_client_node"), this project's ROS
-  convention ``/mocap/<body>/pose``.
+  convention ``/mocap/<body>/pose``. NOT covered without a ROS-side remap: Raphtor's
+  natnet_ros2 (``<tracker>/pose_stamped``, in Motive's own axes unless configured) and
+  mocap4ros2 (``rigid_bodies``: one mocap4r2_msgs/RigidBodies array, not decoded here).
 - ``"rmw_zenoh"``: ROS 2 nodes on rmw_zenoh_cpp, no bridge. rmw_zenoh's data key is
   ``<domain_id>/<topic without the leading/trailing slash>/<DDS type name>/<type hash>``
   (rmw_zenoh_cpp liveliness_utils.cpp `TopicInfo`), here
@@ -23,10 +25,13 @@ Key styles (``key_style``; `key_expr` builds the subscription, `body_of` parses 
   source timestamp [ns, system clock], publisher gid: `rmw_zenoh_attachment`) is ignored.
 - ``"named_poses"``: motion_capture_tracking (Crazyswarm2's mocap node) publishes all bodies
   of a capture in one ``motion_capture_tracking_interfaces/msg/NamedPoseArray`` on its
-  ``poses`` topic; through zenoh-bridge-ros2dds the key is ``<namespace>/poses`` (run the node
-  in namespace ``/<namespace>`` or remap ``poses:=/<namespace>/poses``). Each message is
-  split into one sample per named pose (same stamp, frame id, key), so validation, assembly
-  and estimation are unchanged.
+  ``poses`` topic; through zenoh-bridge-ros2dds the key is ``<namespace>/poses`` (the bridge
+  run with ``-n /<namespace>`` prefixes it, or run the node in that namespace). Each message
+  is split into one sample per named pose (same stamp, frame id, key), so validation,
+  assembly and estimation are unchanged; bodies other than quad_body/load_body count as
+  ``unknown_body``. motion_capture_tracking >= 1.0.6 is needed (before, the header stamp
+  was never set: every sample would be a non-monotonic stamp); NamedPoseArrayV2 is not
+  decoded.
 - ``"rmw_zenoh_named_poses"``: the same message under rmw_zenoh:
   ``<domain_id>/<namespace>/poses/motion_capture_tracking_interfaces::msg::dds_::NamedPoseArray_/*``.
 
