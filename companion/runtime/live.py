@@ -19,6 +19,7 @@ A port in use is a ``LiveError`` naming the port and the fix (``--live-port``, `
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 
 from companion.runtime.foxglove_scene import CHANNELS, SceneFeed, path_of
@@ -111,18 +112,18 @@ def scene_feed(cfg, trajectory) -> SceneFeed:
                      link_budget_bytes_s=cfg.link.budget_bytes_s, arm_length=cfg.vehicle.arm_length)
 
 
-def attach_scene(flog, cfg, trajectory, *, live_port: int | None = None, say=None) -> LiveServer | None:
+def attach_scene(flog, cfg, trajectory, *, live_port: int | None = None) -> LiveServer | None:
     """The Foxglove scene into the flight log ``flog`` and, with ``live_port``, the live view
-    (returned; the caller closes it after the log). Raises ``LiveError`` (port in use; a live
-    view without a flight log)."""
+    (returned; the caller closes it after the log), its URL printed on stderr (also under
+    ``--json``: it is what to open). Raises ``LiveError`` (port in use; a live view without a
+    flight log)."""
     server = None
     if live_port is not None:
         if flog is None:
             raise LiveError("live view: --live needs the flight log (it feeds the view)")
         server = LiveServer(live_port)
-        if say is not None:
-            say(f"live view: {server.url} -- open in Foxglove: Open connection -> Foxglove WebSocket "
-                "(layout: configs/foxglove-layout.json)")
+        print(f"companion: live view: {server.url} -- open in Foxglove: Open connection -> Foxglove WebSocket "
+              "(layout: configs/foxglove-layout.json)", file=sys.stderr, flush=True)
     if flog is not None:
         flog.derive(scene_feed(cfg, trajectory), sinks=(server.publish,) if server is not None else ())
     return server
