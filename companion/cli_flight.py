@@ -22,23 +22,94 @@ def _log_path(args) -> Path:
 
 
 def cmd_run(args) -> int:
-    """The whole mission against the configured vehicle and mocap (the arena)."""
+    """The whole mission against the configured vehicle and mocap (the arena). Prints the start
+    (trajectory, duration, log), each phase as it changes, a progress line (companion.cli_common
+    .Progress) and the end (exit, the load error the companion measured, the log)."""
+    from companion.cli_common import Progress
     from companion.runtime.app import fly
     from companion.runtime.clock import ScaledClock
 
     cfg = _flight_config(args, trajectory=getattr(args, "trajectory", None), duration=getattr(args, "duration", None))
     log = _log_path(args)
     _say(f"mission: {cfg.trajectory.kind} for {cfg.trajectory.duration:g} s; log {log}")
-    app = fly(cfg, clock=ScaledClock(1.0), log_path=log, on_progress=_say)
-    _say(f"exit: {app.exit}")
-    if app.result is not None:
-        for _, kind, text in app.result.events:
-            if kind == "mission_end":  # after a crashed/diverged verdict: how the failsafe landing went
-                _say(f"then the landing: {text}")
-        t = app.result.timing
-        _say(f"control step p50 {t['compute_s']['p50'] * 1e3:.2f} ms, p99 {t['compute_s']['p99'] * 1e3:.2f} ms; "
-             f"mocap arrival -> sent p99 {t['arrival_to_send_s']['p99'] * 1e3:.2f} ms")
+    from companion.runtime.live import live_port
+
+    _mocap_precheck(cfg)
+    clock = ScaledClock(1.0)
+    progress = Progress(args.cmd, track_s=cfg.trajectory.duration)
+    progress.attach_clock(clock)
+    with progress:
+        app = fly(cfg, clock=clock, log_path=log, on_progress=progress, live_port=live_port(args, cfg))
+    for line in run_summary(app, cfg, log):
+        _say(line)
     return exit_code(app.exit, app.code)
+
+
+def _mocap_precheck(cfg) -> None:
+    """Listen to the mocap input for a moment before the flight and say what arrives, or what
+    to fix (companion.hints); the flight itself waits in preflight until fresh mocap arrives."""
+    from companion.cli_status import mocap_rows
+
+    watch = _mocap_watch(cfg)
+    if watch is None:
+        return
+    try:
+        m = watch.result()
+    finally:
+        watch.close()
+    for _, text in mocap_rows(m):
+        _say(f"mocap: {text}")
+    for p in m["problems"]:
+        _say(f"mocap problem: {p}")
+
+
+def run_summary(app, cfg, log: Path | None) -> list[str]:
+    """The end of a flight in words: exit (and the landing after a verdict), the load's RMS
+    error over the metric window as the companion measured it (its mocap-based estimate, the
+    log's /control e_x: no ground truth in the arena), the step timing, the log."""
+    out = [f"exit: {app.exit}"]
+    res = app.result
+    if res is not None:
+        for _, kind, text in res.events:
+            if kind == "mission_end":  # after a crashed/diverged verdict: how the failsafe landing went
+                out.append(f"then the landing: {text}")
+        rmse = _logged_rmse(log, cfg.trajectory.kind, res.track_t0, res.track_t1)
+        if rmse is not None:
+            out.append(f"load RMSE {rmse[0] * 100:.2f} cm over track t >= {rmse[1]:g} s (the companion's "
+                       f"mocap estimate, not ground truth)")
+        t = res.timing
+        out.append(f"control step p50 {t['compute_s']['p50'] * 1e3:.2f} ms, p99 {t['compute_s']['p99'] * 1e3:.2f} ms; "
+                   f"mocap arrival -> sent p99 {t['arrival_to_send_s']['p99'] * 1e3:.2f} ms")
+    if log is not None and Path(log).exists():
+        out.append(f"log: {log}")
+    return out
+
+
+def _logged_rmse(log: Path | None, kind: str, t0: float | None, t1: float | None) -> tuple[float, float] | None:
+    """(RMS of |e_x| [m], window start [s, track time]) from the log's /control over the track's
+    metric window (companion.runtime.metrics.window_start_for); None without a track or a log."""
+    if log is None or t0 is None or not Path(log).exists():
+        return None
+    try:
+        import numpy as np
+
+        from companion.runtime.flightlog_read import read_log
+        from companion.runtime.metrics import window_start_for
+
+        c = read_log(log).get("/control")
+        if not c or not len(c.get("t", [])):
+            return None
+        t = np.asarray(c["t"], float) - t0
+        w0 = window_start_for(kind)
+        end = (t1 - t0) if t1 is not None else t[-1]
+        sel = (t >= w0) & (t <= end)
+        if not np.any(sel):
+            w0, sel = 0.0, (t >= 0.0) & (t <= end)
+        e = np.linalg.norm(np.asarray(c["e_x"], float)[sel], axis=1)
+        e = e[np.isfinite(e)]
+        return (float(np.sqrt(np.mean(e ** 2))), w0) if len(e) else None
+    except Exception:  # noqa: BLE001 - the summary must not hide the flight's exit
+        return None
 
 
 def _connect(args, cfg):
@@ -164,16 +235,24 @@ def cfg_args(p: argparse.ArgumentParser, trajectory: bool = True) -> None:
         p.add_argument("--duration", type=float, help="track duration [s] (overrides trajectory.duration)")
 
 
+def live_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--live", action="store_true",
+                   help="serve the flight to Foxglove (WebSocket on 127.0.0.1, port [live] port; exit 7 if taken)")
+    p.add_argument("--live-port", type=int, metavar="PORT", help="the live view's port (implies --live)")
+
+
 def add_commands(sub) -> None:
     r = sub.add_parser("run", help="fly the whole mission (arena): take off, track, land")
     cfg_args(r)
     r.add_argument("--log", metavar="FILE.mcap", help="flight log (default logs/flight-<UTC time>.mcap)")
+    live_args(r)
     r.set_defaults(func=cmd_run)
     t = sub.add_parser("track", help="fly a trajectory (take off, track NAME for S seconds, land)")
     cfg_args(t, trajectory=False)
     t.add_argument("--trajectory", required=True)
     t.add_argument("--duration", type=float, required=True)
     t.add_argument("--log", metavar="FILE.mcap")
+    live_args(t)
     t.set_defaults(func=cmd_run)
     for name, what in (("arm", "arm (after the preflight checks)"), ("disarm", "disarm (refused in the air)"),
                        ("kill", "force disarm, also in the air: the motors stop"),

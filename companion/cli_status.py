@@ -122,11 +122,17 @@ class MocapWatch:
     def result(self, wait_s: float = MOCAP_WAIT_S) -> dict:
         """Per body: ``rate_hz`` (arrivals of its key, (n - 1) / span), ``accepted`` (by the
         input's checks), ``age_s`` since its last accepted sample; ``keys_seen`` {key: rate};
-        ``problems``: sentences with their fix (`companion.hints`). Waits until ``wait_s`` [s]
-        after the start."""
-        rest = self.t0 + wait_s - self._clock()
-        if rest > 0:
-            time.sleep(rest)
+        ``problems``: sentences with their fix (`companion.hints`). Listens ``wait_s`` [s] from
+        the first sample (the session takes a moment to connect), at most ``2 wait_s`` from the
+        start when nothing arrives."""
+        while True:
+            with self._lock:
+                first = min((v[1] for v in self.keys.values()), default=None)
+            end = self.t0 + 2.0 * wait_s if first is None else min(first + wait_s, self.t0 + 2.0 * wait_s)
+            rest = end - self._clock()
+            if rest <= 0:
+                break
+            time.sleep(min(rest, 0.02))
         now = self._clock()
         st = self.input.stats()
         with self._lock:
@@ -203,8 +209,11 @@ def failsafe_text(r: dict) -> str | None:
     if ap == "px4" and "COM_OF_LOSS_T" in p:
         act = p.get("COM_OBL_RC_ACT")
         name = PX4_OBL_ACTIONS.get(int(act), "?") if act is not None else "not read"
-        return (f"offboard loss after COM_OF_LOSS_T = {p['COM_OF_LOSS_T']:g} s -> COM_OBL_RC_ACT = "
+        text = (f"offboard loss after COM_OF_LOSS_T = {p['COM_OF_LOSS_T']:g} s -> COM_OBL_RC_ACT = "
                 f"{_num(act, 'g')} ({name})")
+        if act is None or int(act) not in (4, 5):  # the RC fallbacks, Return, Terminate, Disarm: not in a lab
+            text += "; " + fix_text("px4_offboard_loss")
+        return text
     if ap == "ardupilot" and "GUID_TIMEOUT" in p:
         g = p.get("GUID_OPTIONS")
         return (f"setpoint loss after GUID_TIMEOUT = {p['GUID_TIMEOUT']:g} s -> level and hold; "
