@@ -183,6 +183,26 @@ def test_that_a_standard_mcap_reader_finds_the_sdk_schemas_and_decodes_the_scene
     assert dec[-1][3].transforms[0].child_frame_id == "vehicle"
 
 
+def test_that_append_records_keeps_the_scene_channels_and_their_schemas(scene_log, tmp_path):
+    import shutil
+
+    from companion.runtime.flightlog import append_records
+
+    path = tmp_path / "appended.mcap"
+    shutil.copy(scene_log[0], path)
+    before = load_log(path).counts
+    assert append_records(path, "/truth", [{"t": 1.5, "p_L_ned": (0.0, 0.0, -1.0), "p_Q_ned": (0.0, 0.0, -2.0),
+                                            "q": (0.0, 0.0, 1.0), "delta_true_frd": (0.0, 0.0, 0.0)}]) == 1
+    after = load_log(path).counts
+    assert after == {**before, "/truth": 1}
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+        assert summary is not None
+        scene = next(c for c in summary.channels.values() if c.topic == "/scene")
+        assert summary.schemas[scene.schema_id].encoding == "protobuf"
+        assert summary.schemas[scene.schema_id].data == next(c.schema_data for c in CHANNELS if c.topic == "/scene")
+
+
 def test_that_live_publishing_with_no_client_is_counted_not_sent(tmp_path):
     n = int(round(DURATION_S / STEP_S))
     feed = _feed()
