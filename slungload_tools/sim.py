@@ -37,6 +37,7 @@ from companion.estimation.drag import LoadForceFeedforward
 from companion.estimation.estimator import StateEstimator
 from companion.estimation.observer import ModelObserver, ObserverParams
 from companion.estimation.types import BadSampleError, EstimatedState, MocapFrame
+from companion.runtime import plan
 from companion.runtime.controller_setup import (
     G,
     drag_fit_on,
@@ -49,7 +50,7 @@ from companion.runtime.controller_setup import (
 from companion.runtime.exits import LoadErrorWatch, crashed, fence_breach, tilt_deg
 from companion.runtime.gcmode import loop_gc
 from companion.runtime.metrics import compute_metrics, window_start_for
-from companion.trajectory import make_trajectory
+from companion.runtime.trajectory_config import trajectory_from_config
 from sim_bridge.from_config import plant_params
 from sim_bridge.impairments import DelayLine, MocapSampler
 from sim_bridge.plant.params import PlantParams
@@ -363,9 +364,11 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
     cpu0 = time.process_time()
     tc, sc, imp, pc = cfg.trajectory, cfg.sim, cfg.impairments, cfg.prediction
     rng = np.random.default_rng(sc.seed)
-    traj = make_trajectory(tc.kind, a=tc.a, b=tc.b, radius=tc.radius, omega=tc.omega,
-                           altitude=tc.altitude, heading=tc.heading, duration=tc.duration,
-                           blend_time=tc.blend_time)
+    traj = trajectory_from_config(cfg)  # every kind; the one Config -> Trajectory entry point
+    _, refused = plan.preflight(cfg, traj)  # geofence, thrust, tilt along the whole plan
+    if refused is not None:
+        return SimResult(metrics=plan.refused_metrics(cfg, controller=controller, profile=profile, reason=refused),
+                         log={}, exit=refused)
     params = plant_params(cfg)
     ref0 = traj.sample(0.0)
     plant = Plant(params, start_state(cfg, params, ref0.p_ned_derivs[0], float(ref0.yaw_derivs[0])),

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 from companion.runtime.clock import ScaledClock, SimClock
 from companion.runtime.flight import Flight, FlightResult, VehicleLost
 from companion.runtime.mission import MissionConfig, SafetyConfig
-from companion.trajectory import make_trajectory
+from companion.runtime.trajectory_config import trajectory_from_config
 from slungload_core.config import Config
 
 if TYPE_CHECKING:  # fly imports the link itself, when it flies
@@ -29,9 +29,8 @@ log = logging.getLogger("companion.app")
 
 
 def trajectory_of(cfg: Config):
-    tc = cfg.trajectory
-    return make_trajectory(tc.kind, a=tc.a, b=tc.b, radius=tc.radius, omega=tc.omega, altitude=tc.altitude,
-                           heading=tc.heading, duration=tc.duration, blend_time=tc.blend_time)
+    """The load reference of ``cfg`` (every kind, the csv file read): see trajectory_config."""
+    return trajectory_from_config(cfg)
 
 
 def mission_config(cfg: Config) -> MissionConfig:
@@ -76,6 +75,7 @@ def mocap_config(cfg: Config, *, connect: tuple[str, ...] | None = None):
 
     m = cfg.mocap
     return MocapInputConfig(frame=m.frame, quad_body=m.quad_body, load_body=m.load_body, namespace=m.namespace,
+                            key_style=m.key_style, domain_id=m.domain_id,
                             connect=tuple(connect or m.connect.split(",")), mode=m.mode, allow_remote=m.allow_remote,
                             max_age_s=m.max_age, max_speed_m_s=m.max_speed, jump_margin_m=m.jump_margin,
                             clock_min_latency_s=m.latency_min)
@@ -93,14 +93,24 @@ class AppResult:
 
 def fly(cfg: Config, *, clock: ScaledClock | SimClock, log_path: Path | None, backend: str | None = None,
         url: str | None = None, connect: tuple[str, ...] | None = None, connect_timeout_s: float = 15.0,
-        on_progress=None, abort=None, profile: str | None = None) -> AppResult:
+        on_progress=None, abort=None, profile: str | None = None, trajectory=None,
+        live_port: int | None = None) -> AppResult:
     """The whole mission on ``cfg``: connect, preflight, fly, land, disarm; never raises for a
     flight problem (the exit reason and code say what happened). ``abort()`` (optional) is
-    polled; a true value is an emergency reason to stop the loop (e.g. the SITL bridge died)."""
+    polled; a true value is an emergency reason to stop the loop (e.g. the SITL bridge died).
+    ``trajectory``: fly this one instead of ``trajectory_of(cfg)`` (``companion goto``). First of
+    all, before anything connects, the plan check (companion.runtime.plan: geofence, thrust,
+    tilt along the whole trajectory): a refused plan exits 4 (``plan refused: ...``)."""
     from companion.link import LinkError, open_link
     from companion.mocap.input import MocapInput
+    from companion.runtime import plan
 
     say = on_progress or (lambda msg: None)
+    traj = trajectory if trajectory is not None else trajectory_of(cfg)
+    line, refused = plan.preflight(cfg, traj)
+    say(line)
+    if refused is not None:
+        return AppResult(None, refused, 4)
     flog = None
     if log_path is not None:
         from companion.runtime.flightlog import FlightLog
@@ -109,11 +119,17 @@ def fly(cfg: Config, *, clock: ScaledClock | SimClock, log_path: Path | None, ba
         import json
 
         flog.metadata("config", {s: json.dumps(v, default=str) for s, v in cfg.to_dict().items()})
-        flog.metadata("flight", {"trajectory": cfg.trajectory.kind, "controller": "slungload",
+        flog.metadata("flight", {"trajectory": getattr(traj, "kind", cfg.trajectory.kind), "controller": "slungload",
                                  "link": backend or cfg.link.backend, "profile": profile or "arena"})
-    link = mocap = None
+    link = mocap = live = None
     flight = None
     try:
+        from companion.runtime.live import EXIT_LIVE, LiveError, attach_scene
+
+        try:  # the Foxglove scene in the log, and with live_port the live view (--live) fed from it
+            live = attach_scene(flog, cfg, traj, live_port=live_port)
+        except LiveError as exc:
+            return AppResult(None, str(exc), EXIT_LIVE)
         mocap = MocapInput(mocap_config(cfg, connect=connect), clock=clock)
         link = open_link(link_config(cfg, clock, backend=backend, url=url))
         say(f"waiting for the vehicle on {url or cfg.link.url} ...")
@@ -127,9 +143,10 @@ def fly(cfg: Config, *, clock: ScaledClock | SimClock, log_path: Path | None, ba
             for p in problems:
                 say(f"preflight: {p}")
             return AppResult(None, "preflight refused: " + " | ".join(problems), 4)
-        flight = Flight(cfg, trajectory_of(cfg), link=link, mocap=mocap, clock=clock, flightlog=flog,
+        flight = Flight(cfg, traj, link=link, mocap=mocap, clock=clock, flightlog=flog,
                         mission=mission_config(cfg), safety=safety_config(cfg), link_latency_s=cfg.link.latency,
-                        progress=lambda t, ph: say(f"t={t:7.2f} s  {ph}"), abort=abort)
+                        progress=getattr(on_progress, "on_phase", None) or (lambda t, ph: say(f"t={t:7.2f} s  {ph}")),
+                        abort=abort)
         with _land_on_sigint(flight):
             try:
                 res = flight.run()
@@ -144,6 +161,8 @@ def fly(cfg: Config, *, clock: ScaledClock | SimClock, log_path: Path | None, ba
                     flight.flush_log()
             finally:
                 flog.close()
+        if live is not None:
+            live.close()
         if link is not None:
             link.close()
         if mocap is not None:

@@ -153,6 +153,7 @@ class SafetyConfig:
     max_rate_rad_s: float = 6.0  # [rad/s] body-rate command norm clamp
     thrust_min_n: float = 0.0  # [N] thrust command clamp
     thrust_max_n: float = 5.5  # [N]
+    plan_check: bool = True  # the trajectory checked before take-off (companion.runtime.plan, app.fly)
 
 
 @dataclass(frozen=True, slots=True)

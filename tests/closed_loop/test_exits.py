@@ -82,7 +82,8 @@ def test_that_without_a_ground_plane_a_load_at_ground_height_is_a_crash(tmp_path
 
 
 def test_that_leaving_the_geofence_is_a_crash(tmp_path):
-    fence = "[safety]\nfence_min_ned = [-0.6, -0.6, -3.0]\nfence_max_ned = [0.6, 0.6, 0.5]\n"
+    # plan_check off: the plan check would refuse this plan before the flight (the in-flight rule is tested)
+    fence = "[safety]\nfence_min_ned = [-0.6, -0.6, -3.0]\nfence_max_ned = [0.6, 0.6, 0.5]\nplan_check = false\n"
     res = fly(tmp_path, "paper-lab", "lissajous", fence, 10.0)  # the Lissajous spans ±1 m
     assert res.exit.startswith("crashed: "), res.exit
     assert "left the geofence at [" in res.exit and "m NED" in res.exit
@@ -93,7 +94,8 @@ def test_that_leaving_the_geofence_is_a_crash(tmp_path):
 
 
 def test_that_a_tilt_beyond_max_tilt_is_a_crash(tmp_path):
-    res = fly(tmp_path, "paper-lab", "circle", "[safety]\nmax_tilt_deg = 5.0\n", 10.0)  # the circle needs ~13°
+    # the circle needs ~13° (plan_check off: the plan check would refuse it before the flight)
+    res = fly(tmp_path, "paper-lab", "circle", "[safety]\nmax_tilt_deg = 5.0\nplan_check = false\n", 10.0)
     assert res.exit.startswith("crashed: tilt "), res.exit
     assert "> safety.max_tilt_deg 5 deg" in res.exit
     tilt = np.degrees(np.arccos(np.clip(res.log["R_ned_frd"][:, 2, 2], -1, 1)))

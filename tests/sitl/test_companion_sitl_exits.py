@@ -13,7 +13,8 @@ pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
 def test_a_geofence_breach_in_track_is_a_crash_even_though_the_vehicle_lands(tmp_path):
     fence = tmp_path / "fence.toml"  # the circle (radius 0.75 m about the take-off spot) leaves |y| <= 0.5 m
-    fence.write_text("[safety]\nfence_min_ned = [-3.0, -0.5, -3.0]\nfence_max_ned = [3.0, 0.5, 0.5]\n")
+    # plan_check off: the plan check would refuse the circle before take-off (the in-flight rule is tested)
+    fence.write_text("[safety]\nfence_min_ned = [-3.0, -0.5, -3.0]\nfence_max_ned = [3.0, 0.5, 0.5]\nplan_check = false\n")
     m, p = sitl(tmp_path, 20, "--trajectory", "circle", "--duration", "20", "--config", str(fence))
     assert m["exit"].startswith("crashed: ") and "left the geofence at [" in m["exit"], (m["exit"], p.stderr[-3000:])
     assert p.returncode == 1 and m["code"] == 1
