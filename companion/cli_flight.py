@@ -164,9 +164,10 @@ def cmd_vehicle(args) -> int:
             _say(f"no vehicle: {exc}")
             if watch is not None:
                 mocap = watch.result()
+                problems = [f"no vehicle: {exc}", *mocap["problems"]]
                 _emit(args, {"vehicle": None, "error": f"no vehicle: {exc}", "mocap": mocap},
-                      [cs.table(cs.mocap_rows(mocap) + [("problem" if i == 0 else "", p)
-                                                        for i, p in enumerate(mocap["problems"])])])
+                      [cs.table([("vehicle", f"none on {args.url or cfg.link.url}"), *cs.mocap_rows(mocap)]
+                                + [("problem" if i == 0 else "", p) for i, p in enumerate(problems)])])
             return 3
         try:
             return _vehicle_command(args, cfg, link, info, (t_conn, base), watch)

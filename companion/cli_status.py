@@ -166,7 +166,7 @@ class MocapWatch:
                 problems.append(hint_text("mocap_stale", body=name, reasons=reasons, max_age=self.mc.max_age_s,
                                           frame=self.mc.frame))
         if not pose_keys:
-            problems.append(hint_text("no_mocap", connect=connect, key=self.key_layout(), wait=wait_s,
+            problems.append(hint_text("no_mocap", connect=connect, key=self.key_layout(), wait=round(now - self.t0, 1),
                                       namespace=self.mc.namespace, key_style=key_style))
         return {"connect": connect, "key": self.key_layout(), "listened_s": round(now - self.t0, 3),
                 "bodies": bodies, "frames": st["frames"],

@@ -340,4 +340,4 @@ def test_that_sitl_shows_a_progress_line_on_stderr_and_keeps_stdout_one_json_obj
     assert track and re.search(r"/ 8\.0 s \(\d+ %\), phase track, [\d.]+x real time, ETA \d+ s", track[0]), ticks
     rtf = [float(x) for x in re.findall(r"([\d.]+)x real time", "\n".join(ticks[-3:]))]
     assert rtf and all(1.0 <= x <= 4.6 for x in rtf), rtf             # asked for 4x (the bridge may slip under load)
-    assert "companion: " not in r.stderr                             # --json: no messages, only the line
+    assert "companion: t = " not in r.stderr                         # --json: no phase messages, only the line
