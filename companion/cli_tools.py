@@ -12,7 +12,8 @@ import importlib.util
 import sys
 from collections.abc import Callable
 
-from companion.cli_flight import cfg_args
+from companion.cli_flight import cfg_args, live_args
+from slungload_core.config import available_trajectories
 
 TOOLS = "slungload_tools.cli"
 SIM_EXTRA = ("matplotlib", "sim_bridge", "slungload_tools")  # what `pip install slungload-companion[sim]` brings
@@ -41,7 +42,7 @@ def add_commands(sub) -> None:
     s = sub.add_parser("sim", help="in-process closed-loop simulated flight; prints metrics")
     s.add_argument("--config", action="append", default=[], metavar="FILE",
                    help="TOML overlay (repeatable; applied in order after profile and trajectory)")
-    s.add_argument("--trajectory", choices=["lissajous", "circle", "hover"], help="trajectory preset")
+    s.add_argument("--trajectory", choices=available_trajectories(), help="trajectory preset (configs/trajectory/)")
     s.add_argument("--profile", help="simulation profile: theory, ideal, paper-lab (configs/sim/)")
     s.add_argument("--controller", choices=["slungload", "quad-only"], default="slungload")
     s.add_argument("--duration", type=float, help="flight length [s] (overrides trajectory.duration)")
@@ -54,6 +55,7 @@ def add_commands(sub) -> None:
     b.add_argument("--json", action="store_true")
     b.add_argument("--sitl", action="store_true",
                    help="time the real-time app in real-time two-process SITL flights instead")
+    b.add_argument("--live", action="store_true", help="with --sitl: each flight also serves the live view")
     b.add_argument("--sitl-duration", type=float, default=30.0, help="track duration of each SITL flight [s]")
     b.set_defaults(func=tool("cmd_bench"))
     p = sub.add_parser("plot", help="PNG figures of a flight log")
@@ -80,4 +82,5 @@ def add_commands(sub) -> None:
     s.add_argument("--zenoh-port", type=int, default=7447, help="bridge's zenoh listen port")
     s.add_argument("--mocap-also", action="append", default=[], metavar="LOCATOR",
                    help="also connect the mocap input to this zenoh endpoint (a second publisher)")
+    live_args(s)
     s.set_defaults(func=tool("cmd_sitl"))

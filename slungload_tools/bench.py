@@ -261,12 +261,11 @@ def time_estimator(recording: FlightRecording | None = None, n: int | None = Non
 
 def time_trajectory(n: int = 6000, cfg: Config | None = None) -> dict:
     """Per-call ``Trajectory.sample(t)`` [us], t on a uniform grid over the flight."""
-    from companion.trajectory import make_trajectory
+    from companion.runtime.trajectory_config import trajectory_from_config
 
-    tc = (cfg or bench_config()).trajectory
-    traj = make_trajectory(tc.kind, a=tc.a, b=tc.b, radius=tc.radius, omega=tc.omega,
-                           altitude=tc.altitude, heading=tc.heading, duration=tc.duration,
-                           blend_time=tc.blend_time)
+    cfg = cfg or bench_config()
+    tc = cfg.trajectory
+    traj = trajectory_from_config(cfg)
     return percentiles_us(_per_call_ns(traj.sample, [(tc.duration * i / n,) for i in range(n)]))
 
 
@@ -383,7 +382,12 @@ def run_bench(progress: bool = False, *, flight_s: float | None = None, sim_runs
     flight_s, sim_runs = float(sizes["flight_s"]), int(sizes["sim_runs"])
     controller_steps, plant_steps = int(sizes["controller_steps"]), int(sizes["plant_steps"])
 
+    from companion.cli_common import Progress
+
+    ticker = Progress("bench", quiet=True).start()  # the progress line on stderr, also with --json
+
     def say(msg: str) -> None:
+        ticker.stage(msg)
         if progress:
             sys.stderr.write(f"companion bench: {msg}\n")
             sys.stderr.flush()
@@ -428,5 +432,6 @@ def run_bench(progress: bool = False, *, flight_s: float | None = None, sim_runs
         out[f"sim_{key}"] = sim[k]
     out["loadavg_end"] = [float(v) for v in os.getloadavg()]
     out["bench_wall_s"] = time.perf_counter() - wall0
+    ticker.stop()
     say(f"done in {out['bench_wall_s']:.1f} s")
     return out
