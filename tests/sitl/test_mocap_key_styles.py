@@ -117,8 +117,12 @@ def test_that_each_key_style_receives_its_own_layout_only_and_converts_it_to_ned
     rows: dict[str, list] = {s: [] for s in KEY_STYLES}
     try:
         for style in KEY_STYLES:
+            # staleness and clock steps are test_mocap_input's subject; here a loaded 2-core
+            # machine (a delivery 5 ms faster than the window's fastest is held as a clock
+            # step, clocksync.py) must not turn a late or an early sample into a lost frame
             cfg = MocapInputConfig(connect=(f"tcp/127.0.0.1:{PORT}",), key_style=style,
-                                   domain_id=DOMAIN, namespace=NS)
+                                   domain_id=DOMAIN, namespace=NS, max_age_s=0.5,
+                                   clock_step_tol_s=0.25)
             inputs[style] = MocapInput(cfg, clock=time.monotonic,
                                        on_frame=lambda f, t, r=rows[style]: r.append((f, t)))
         snd = Sender(pub)
@@ -162,7 +166,8 @@ def test_that_each_key_style_receives_its_own_layout_only_and_converts_it_to_ned
         # for a body name not ours, as unknown_body)
         assert {k: b["received"][k] - a["received"][k] for k in ("quad", "load")} == \
             {"quad": N, "load": N}, style
-        assert b["frames"] - a["frames"] == N and b["incomplete"] == a["incomplete"], style
+        assert b["frames"] - a["frames"] == N and b["incomplete"] == a["incomplete"], \
+            (style, {r: n for r, n in b["rejected"].items() if n}, b["clock_steps"], b["late"])
         rejected = {r: b["rejected"][r] - a["rejected"][r] for r in b["rejected"]}
         named = style.endswith("named_poses")
         assert rejected == {r: (N if named and r == "unknown_body" else 0) for r in rejected}, \
@@ -178,6 +183,8 @@ def test_that_each_key_style_receives_its_own_layout_only_and_converts_it_to_ned
             sign = 1.0 if float(np.dot(frame.quat_ned_frd, qq)) >= 0 else -1.0
             err_q = max(err_q, float(np.max(np.abs(sign * frame.quat_ned_frd - qq))))
             err_l = max(err_l, float(np.max(np.abs(frame.p_load_ned - pl))))
+        proc = b["proc_s"]
         print(f"\n{style}: {len(got)} frames, max |error| position {err_p:.1e} m, "
-              f"quaternion {err_q:.1e}, load {err_l:.1e} m")
+              f"quaternion {err_q:.1e}, load {err_l:.1e} m; per-sample cost p50 "
+              f"{proc['p50'] * 1e6:.1f} us, p99 {proc['p99'] * 1e6:.1f} us (decode not included)")
         assert err_p < 1e-12 and err_q < 1e-12 and err_l < 1e-12, style
