@@ -104,8 +104,8 @@ def parse_csv(text: str, name: str = _KEY) -> tuple[np.ndarray, np.ndarray, np.n
     bad = np.nonzero(np.diff(t) <= 0.0)[0]
     if len(bad):
         i = int(bad[0]) + 1
-        raise ValueError(f"{name} line {rows[i][0]}: t = {t[i]!r} s does not increase "
-                         f"(previous row t = {t[i - 1]!r} s); rows must be sorted by time")
+        raise ValueError(f"{name} line {rows[i][0]}: t = {float(t[i])!r} s does not increase "
+                         f"(previous row t = {float(t[i - 1])!r} s); rows must be sorted by time")
     xyz = data[:, [col["x"], col["y"], col["z"]]]
     yaw = data[:, col["yaw"]] if "yaw" in col else None
     return t, xyz, yaw
