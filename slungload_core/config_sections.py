@@ -262,6 +262,8 @@ class MocapBridgeSection(_Section):
     listen: str = _str(r"(tcp|udp)/[^\s,]+:[0-9]{1,5}", "a zenoh locator 'tcp/127.0.0.1:PORT'")
     report_s: float = _num("s", "(0, 60]")
     reconnect_s: float = _num("s", "(0, 60]")
+    stall_s: float = _num("s", "(0, 60]")
+    connect_timeout_s: float = _num("s", "(0, 600]")
 
 
 @_section("live")
