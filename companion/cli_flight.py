@@ -73,6 +73,10 @@ def run_summary(app, cfg, log: Path | None) -> list[str]:
         for _, kind, text in res.events:
             if kind == "mission_end":  # after a crashed/diverged verdict: how the failsafe landing went
                 out.append(f"then the landing: {text}")
+        if str(app.exit).startswith("vehicle_failsafe"):
+            from companion.hints import fix_text
+
+            out.append(f"fix: {fix_text('vehicle_failsafe')}")
         rmse = _logged_rmse(log, cfg.trajectory.kind, res.track_t0, res.track_t1)
         if rmse is not None:
             out.append(f"load RMSE {rmse[0] * 100:.2f} cm over track t >= {rmse[1]:g} s (the companion's "

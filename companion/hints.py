@@ -74,8 +74,18 @@ HINTS: dict[str, Hint] = {h.key: h for h in (
          "cannot read {name} ({error})",
          "check the link; PX4 must answer PARAM_REQUEST_READ (its offboard-loss failsafe is then unknown)"),
     Hint("px4_stream_first",
-         "PX4 enters OFFBOARD only after setpoints at >= 2 Hz for > 1 s, but {streamed} were sent",
-         "keep sending setpoints for {min_s:g} s, then switch (the companion's mission does this itself)"),
+         "PX4 enters OFFBOARD only after setpoints at >= 2 Hz for > 1 s, but submit() has sent {streamed}",
+         "keep calling submit() for {min_s:g} s, then retry (the companion's mission does this itself)"),
+    Hint("vehicle_failsafe",
+         "the vehicle's own failsafe took over",
+         "see the vehicle's messages; on a lost setpoint stream PX4 waits COM_OF_LOSS_T, then does COM_OBL_RC_ACT "
+         "(4 = Land), ArduPilot levels and holds after GUID_TIMEOUT s (configs/px4-offboard.params, "
+         "configs/ardupilot-guided-nogps.parm); check the link (`companion status`)",
+         fix_px4="see the vehicle's messages; on a lost setpoint stream PX4 waits COM_OF_LOSS_T, then does "
+                 "COM_OBL_RC_ACT (4 = Land for a lab; configs/px4-offboard.params); check the link's budget "
+                 "and loss (`companion status`)",
+         fix_ardupilot="see the vehicle's messages; on a lost setpoint stream ArduPilot levels and holds after "
+                       "GUID_TIMEOUT s (configs/ardupilot-guided-nogps.parm); check the link (`companion status`)"),
     Hint("mavsdk_px4_only",
          "the MAVSDK backend flies PX4 only, this vehicle is {autopilot}",
          "set link.backend = \"pymavlink\" (or --link pymavlink)"),

@@ -263,8 +263,7 @@ class MavsdkLink:
     def _require_px4(self, what: str) -> None:
         info = self._require(what)
         if info.autopilot != "px4":
-            raise LinkError(f"{what}: the MAVSDK backend flies PX4 only, this vehicle is "
-                            f"{info.autopilot}: use backend='pymavlink'")
+            raise LinkError(f"{what}: " + hint_text("mavsdk_px4_only", autopilot=info.autopilot))
 
     # ------------------------------------------------------------------ setpoints
 
@@ -386,10 +385,9 @@ class MavsdkLink:
         if require_stream:
             dur = self._clock() - self._stream_t0
             if not dur >= STREAM_MIN_S:
-                raise LinkError(f"start_offboard: PX4 enters OFFBOARD only after setpoints at "
-                                f">= 2 Hz for > 1 s, but submit() has streamed "
-                                f"{max(0.0, dur):.2f} s: keep calling submit() for "
-                                f"{STREAM_MIN_S:g} s, then retry")
+                raise LinkError("start_offboard: " + hint_text("px4_stream_first", "px4",
+                                                               streamed=f"{max(0.0, dur):.2f} s",
+                                                               min_s=STREAM_MIN_S))
         self._call("start_offboard", self._offboard.start)
         self._verify_mode("offboard", "start_offboard")
         self._offboard_on = True

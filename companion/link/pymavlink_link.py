@@ -343,9 +343,8 @@ class PymavlinkLink:
             age, dur = now - self._stream_last, now - self._stream_t0
             if age > STREAM_GAP_S or dur < STREAM_MIN_S:
                 streamed = f"{max(0.0, dur):.2f} s" if age <= STREAM_GAP_S else "nothing recently"
-                raise LinkError(f"start_offboard: PX4 enters OFFBOARD only after setpoints at "
-                                f">= 2 Hz for > 1 s, but submit() has sent {streamed}: keep "
-                                f"calling submit() for {STREAM_MIN_S:g} s, then retry")
+                raise LinkError("start_offboard: " + hint_text("px4_stream_first", "px4", streamed=streamed,
+                                                               min_s=STREAM_MIN_S))
         if ap == "ardupilot":
             problem = self._guid_options_problem()
             if problem:

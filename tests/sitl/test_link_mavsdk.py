@@ -107,9 +107,9 @@ def test_that_mavsdk_refuses_ardupilot_and_names_the_pymavlink_backend():
         assert info.autopilot == "ardupilot"
         problems = link.preflight()
         assert len(problems) == 1 and "pymavlink" in problems[0], problems
-        with pytest.raises(LinkError, match="backend='pymavlink'"):
+        with pytest.raises(LinkError, match='link.backend = "pymavlink"'):
             link.start_offboard()
-        with pytest.raises(LinkError, match="backend='pymavlink'"):
+        with pytest.raises(LinkError, match='link.backend = "pymavlink"'):
             link.set_mode("land")
         assert v.ap.mode_name == "STABILIZE"
         with pytest.raises(LinkError, match="non-finite"):
