@@ -12,14 +12,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from companion.trajectory import Trajectory, trajectory_from_settings
-from slungload_core.config import Config
+from slungload_core.config import Config, ConfigError
 
 
 def csv_path(cfg: Config) -> Path:
-    """Where ``trajectory.csv_file`` points (module doc); ValueError if it is empty."""
+    """Where ``trajectory.csv_file`` points (module doc); ConfigError if it is empty."""
     name = cfg.trajectory.csv_file
     if not name:
-        raise ValueError("trajectory.csv_file: kind 'csv' needs a CSV file of t, x, y, z[, yaw]; got ''")
+        raise ConfigError("trajectory.csv_file: kind 'csv' needs a CSV file of t, x, y, z[, yaw]; got ''")
     path = Path(name).expanduser()
     source = cfg.source_of("trajectory", "csv_file")
     if not path.is_absolute() and source is not None and not source.startswith("<"):
@@ -28,7 +28,8 @@ def csv_path(cfg: Config) -> Path:
 
 
 def trajectory_from_config(cfg: Config) -> Trajectory:
-    """The load reference of ``cfg`` (any kind); ValueError naming the key on bad settings or an
+    """The load reference of ``cfg`` (any kind).  A ConfigError (a ValueError: the CLI prints
+    ``companion: config error: ...`` and exits 2) naming the key on bad settings, a bad CSV or an
     unreadable ``csv_file``."""
     tc = cfg.trajectory
     text = None
@@ -37,5 +38,10 @@ def trajectory_from_config(cfg: Config) -> Trajectory:
         try:
             text = path.read_text(encoding="utf-8")
         except OSError as e:
-            raise ValueError(f"trajectory.csv_file: cannot read {str(path)!r}: {e.strerror or e}") from None
-    return trajectory_from_settings(tc, text)
+            raise ConfigError(f"trajectory.csv_file: cannot read {str(path)!r}: {e.strerror or e}") from None
+    try:
+        return trajectory_from_settings(tc, text)
+    except ConfigError:
+        raise
+    except ValueError as e:
+        raise ConfigError(str(e)) from None

@@ -9,7 +9,7 @@ import pytest
 
 from companion.runtime.trajectory_config import trajectory_from_config
 from companion.trajectory.csvpath import FIT_TOL_M, make_csv_trajectory, parse_csv
-from slungload_core.config import load_config, profile_path, trajectory_path
+from slungload_core.config import ConfigError, load_config, profile_path, trajectory_path
 
 BLEND = 3.0
 
@@ -174,7 +174,7 @@ def test_that_a_relative_csv_file_is_relative_to_the_config_that_set_it(tmp_path
     traj = trajectory_from_config(load_config([sub / "mine.toml"]))
     np.testing.assert_allclose(traj.sample(0.0).p_ned_derivs[0], xyz[0], atol=1e-3)
     missing = load_config([sub / "mine.toml"], {"trajectory": {"csv_file": "nowhere.csv"}})
-    with pytest.raises(ValueError, match=r"trajectory\.csv_file: cannot read .*nowhere\.csv"):
+    with pytest.raises(ConfigError, match=r"trajectory\.csv_file: cannot read .*nowhere\.csv"):
         trajectory_from_config(missing)
     with pytest.raises(ValueError, match=r"trajectory\.csv_file: kind 'csv' needs a CSV file"):
         trajectory_from_config(load_config([sub / "mine.toml"], {"trajectory": {"csv_file": ""}}))

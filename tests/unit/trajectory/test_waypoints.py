@@ -212,3 +212,12 @@ def test_that_the_square_preset_builds_through_the_config_entry_point():
     fmin, fmax = np.array(cfg.safety.fence_min_ned), np.array(cfg.safety.fence_max_ned)
     pts = np.array([traj.sample(t).p_ned_derivs[0] for t in np.linspace(0, traj.duration, 500)])
     assert (pts > fmin + 1.0).all() and (pts < fmax - 1.0).all()  # well inside the fence
+
+
+def test_that_companion_sim_refuses_a_duration_shorter_than_the_plan_as_a_config_error(capsys):
+    from companion.cli import main
+
+    assert main(["sim", "--profile", "paper-lab", "--trajectory", "square", "--duration", "10", "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "config error: trajectory.duration: 10 s is shorter than the waypoint plan" in err
+    assert "set duration >= 32.5 s" in err
