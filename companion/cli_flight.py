@@ -200,7 +200,7 @@ def _vehicle_command(args, cfg, link, info, conn, watch) -> int:
                       problems=problems)
         lines.append(answer["text"])
         lines.extend(f"  {p}" for p in problems)
-        for p in problems:
+        for p in problems if args.json else ():  # (the words are on stdout otherwise)
             _say(f"preflight: {p}")
         code = 4
     else:
@@ -213,7 +213,8 @@ def _vehicle_command(args, cfg, link, info, conn, watch) -> int:
             text, fix = cs.refusal(cmd, exc, before, info.autopilot)
             answer.update(ok=False, result=cs.ack_name(exc.result), statustext=exc.statustext, text=text,
                           fix=fix, error=str(exc))
-            _say(f"{text}; fix: {fix}")
+            if args.json:
+                _say(f"{text}; fix: {fix}")
             code = 1
         lines.append(answer["text"])
     mocap = watch.result() if watch is not None else None  # (waits out its listening time)
@@ -261,7 +262,7 @@ def add_commands(sub) -> None:
     t.set_defaults(func=cmd_run)
     for name, what in (("arm", "arm (after the preflight checks)"), ("disarm", "disarm (refused in the air)"),
                        ("kill", "force disarm, also in the air: the motors stop"),
-                       ("status", "print the vehicle's state and preflight problems")):
+                       ("status", "the vehicle, link, mocap and preflight problems as a table (--json: one object)")):
         v = sub.add_parser(name, help=what)
         cfg_args(v, trajectory=False)
         v.add_argument("--link", choices=["pymavlink", "mavsdk"], help="link backend (default: [link] backend)")
