@@ -65,7 +65,7 @@ class BridgeStats:
 
         tracked: the names the system tracks (None = not connected / no frame yet).
         """
-        parts = [f"{self.frames / window_s:6.1f} frames/s"]
+        parts = [f"{self.frames / window_s:6.1f} frames/s ({self.total_frames} in all)"]
         for role, name in self.bodies.items():
             c = self._win[role]
             s = f"{role} '{name}' {c.published / window_s:6.1f} Hz, {c.dropouts} dropouts"
