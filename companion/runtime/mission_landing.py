@@ -47,6 +47,7 @@ class Landing:
         self._finish = finish
         self.reasons: list[str] = []  # why the landing was requested, in order (the first is the exit's)
         self._brake_why = "mocap outage"
+        self._land_move: object | None = None  # the load's move above the take-off spot, once planned
 
     def handlers(self) -> dict[Phase, Handler]:
         return {Phase.GOTO_LAND: self.goto_land, Phase.LOWER: self.lower, Phase.RELEASE: self.release,
@@ -63,8 +64,16 @@ class Landing:
 
     # ---- the phases -------------------------------------------------------------------------
     def goto_land(self, s: StepInput) -> Demand:
-        """Slung-load: the load moves above its take-off spot, then is lowered."""
+        """Slung-load: the load moves above its take-off spot, then is lowered. Entered by a land
+        request (Ctrl-C, a limit, an outage's deferred request) without that move planned, the
+        reference in force is flown until it is at rest (at once for a hold: a ``companion goto``
+        hold of unbounded length, a hand-over) and the move is planned from there."""
         t, refs = s.t, self.refs
+        if refs.load_plan.traj is not self._land_move and refs.load_plan.traj is not None:
+            r = refs.load_plan.traj.sample(t)
+            d = r.p_ned_derivs
+            if max(abs(float(x)) for x in (*d[1], *d[2])) < 1e-6:  # [m/s, m/s²] at rest
+                self.plan_land(t, as_xyz(d[0]))
         if t >= refs.load_plan.t_end:
             assert refs.load_plan.traj is not None  # planned on entering goto_land
             self.clock.enter(t, Phase.LOWER)
@@ -184,6 +193,7 @@ class Landing:
         if self.site.hover_start:
             above = (p_L0[0], p_L0[1], p_L0[2])
         self.refs.plan(self.refs.load_plan, t, p_from, above, self.cfg.move_speed)
+        self._land_move = self.refs.load_plan.traj
 
     def release_height(self) -> float:
         """Vehicle height above the resting load [m] from which the side-step keeps the cable

@@ -11,7 +11,9 @@ import pytest
 
 from companion.cli import build_parser, main
 from companion.runtime.goto import UNBOUNDED_HOLD_S, goto_exit_code, heading_rad, hold_trajectory, target_ned
+from companion.runtime.mission import FlightDirector, MissionConfig, SafetyConfig
 from slungload_core.config import load_config
+from tests.unit.runtime.test_mission import MODEL, OFF, Run, ground, hanging, state
 
 CFG = load_config([])
 
@@ -87,3 +89,38 @@ NOT_REACHED = [(3.0, "land_request", "interrupted")]
 ])
 def test_that_only_completed_or_an_interrupted_unbounded_hold_exits_0(exit_reason, code, events, hold, expected):
     assert goto_exit_code(exit_reason, code, events, hold_s=hold) == expected
+
+
+def _director_on_a_hold(hold_s: float | None):
+    r = Run()
+    r.d = FlightDirector(MODEL, hold_trajectory(CFG, (0.3, 0.2, -0.9), hold_s=hold_s), MissionConfig(), SafetyConfig())
+    return r
+
+
+def _at_ref(r):
+    p_L = r.d.load_plan.traj.sample(r.t).p_ned_derivs[0]
+    return state(r.t, p_L - np.array([0.0, 0.0, 0.5]), p_L)
+
+
+def test_that_ctrl_c_in_an_unbounded_hold_moves_the_load_back_and_lowers_it_at_once():
+    """The land request enters goto_land with the hold still the reference; the move above the
+    take-off spot is planned at once (the hold is at rest), not after the hold's 1e6 s."""
+    r = _director_on_a_hold(None)
+    r.until("arming", ground, OFF)
+    r.until("takeoff", ground, OFF)
+    r.until("handover", lambda t: hanging(t))
+    r.until("track", lambda t: _at_ref(r), limit=60.0)
+    for _ in range(100):
+        r.step(_at_ref(r))
+    assert r.d.phase == "track"
+    np.testing.assert_allclose(_at_ref(r).p_L_ned, [0.3, 0.2, -0.9], atol=1e-12)
+    t_req = r.t
+    r.d.request_land(r.t, "interrupted")
+    assert r.d.phase == "goto_land"
+    r.step(_at_ref(r))
+    end = r.d.load_plan.traj.sample(r.d.load_plan.t_end).p_ned_derivs[0]
+    np.testing.assert_allclose(end, [0.0, 0.0, -0.15], atol=1e-9)  # takeoff_lift_m above the take-off spot
+    assert r.d.load_plan.t_end - t_req < 10.0  # the ~1.1 m move at move_speed, not the rest of the hold
+    r.until("lower", lambda t: _at_ref(r), limit=t_req + 15.0)
+    assert r.d.exit is None
+
