@@ -88,8 +88,10 @@ def cmd_mocap_bridge(args: argparse.Namespace) -> int:
     from companion.mocap_bridge.stats import BridgeStats
     try:
         session = open_bridge_session(listen, allow_remote=mc.allow_remote)
-    except (ValueError, BridgeSessionError) as exc:
-        return _fail(f"{exc} (mocap_bridge.listen; non-loopback needs mocap.allow_remote = true)")
+    except ValueError as exc:
+        return _fail(f"mocap_bridge.listen: {exc} (a non-loopback listen needs mocap.allow_remote = true)")
+    except BridgeSessionError as exc:
+        return _fail(str(exc))
     pub = PosePublisher(session, namespace=mc.namespace, quad_body=mc.quad_body, load_body=mc.load_body,
                         system_latency=mc.system_latency)
     src = MocapSource(system, options, [quad_name, load_name], reconnect_s=bc.reconnect_s,

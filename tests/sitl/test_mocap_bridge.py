@@ -9,7 +9,7 @@ converted here by matrices), the stamp (receipt time minus mocap.system_latency)
 raw subscriber on the epoch clock, the once-a-second report line against the rate measured
 here, an untracked body named with the names tracked, the reconnect lines of a host that
 refuses (Qualisys on a closed port), never answers (VICON connect blocking) or stalls (a
-1 Hz mock against stall_s = 0.4 s), and SIGINT -> exit 0 promptly, the worker gone.
+1 Hz mock against stall_s = 0.4 s), and SIGINT / SIGTERM -> exit 0 promptly, the worker gone.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from companion.cli import main
 from companion.mocap.input import MocapInput, MocapInputConfig
 from companion.mocap.zenoh_source import ZenohMocapSource, open_mocap_session
 
@@ -42,7 +43,7 @@ T_NED_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 T_FLU_FRD = np.diag([1.0, -1.0, -1.0])
 STATS = re.compile(r"(\d+\.\d) frames/s \((\d+) in all\) \| quad '(\w+)' +(\d+\.\d) Hz, (\d+) dropouts \| load '(\w+)' +(\d+\.\d) Hz, "
                    r"(\d+) dropouts")
-FINAL = re.compile(r"stopped \(SIGINT\): (\d+) frames; quad '\w+' published (\d+), dropouts (\d+); "
+FINAL = re.compile(r"stopped \(SIG(?:INT|TERM)\): (\d+) frames; quad '\w+' published (\d+), dropouts (\d+); "
                    r"load '\w+' published (\d+), dropouts (\d+)")
 
 
@@ -98,10 +99,10 @@ class Bridge:
             out += [int(c) for c in (task / "children").read_text().split()]
         return out
 
-    def interrupt(self) -> float:
-        """SIGINT; returns how long it took to exit [s] (asserts exit 0)."""
+    def interrupt(self, sig: int = signal.SIGINT) -> float:
+        """SIGINT (or ``sig``); returns how long it took to exit [s] (asserts exit 0)."""
         t0 = time.monotonic()
-        self.proc.send_signal(signal.SIGINT)
+        self.proc.send_signal(sig)
         rc = self.proc.wait(timeout=10)
         dt = time.monotonic() - t0
         self._t.join(timeout=2)
@@ -207,7 +208,8 @@ def test_that_an_untracked_body_is_named_with_the_names_the_system_tracks(tmp_pa
     b = Bridge(tmp_path, "--system", "mock", "--bodies", "quad=cf1,load=plx", "--mock-bodies", MOCK)
     bridges.append(b)
     (_, m), = b.wait_line(r"load 'plx' .*\(NOT TRACKED by the system; it tracks: cf1, pl\)", 15)
-    assert b.interrupt() < 2.0
+    assert b.interrupt(signal.SIGTERM) < 2.0
+    assert "stopped (SIGTERM)" in b.text()
     final = FINAL.search(b.text())
     assert final, b.text()
     n_frames, q_pub, q_drop, l_pub, l_drop = map(int, final.groups())
@@ -240,3 +242,16 @@ def test_that_a_silent_host_is_abandoned_and_a_stalled_one_reconnected(tmp_path,
     worker = v.children()
     assert v.interrupt() < 2.0 and s.interrupt() < 2.0
     assert all(not Path(f"/proc/{w}").exists() for w in worker)
+
+
+def test_that_a_taken_listen_port_exits_2_naming_the_key(capsys) -> None:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    holder = open_mocap_session(connect=(), listen=(ep,))
+    try:
+        assert main(["mocap-bridge", "--system", "mock", "--listen", ep]) == 2
+    finally:
+        holder.close()
+    err = capsys.readouterr().err
+    assert f"zenoh could not listen on {ep} (mocap_bridge.listen)" in err and "Address already in use" in err
+    assert main(["mocap-bridge", "--system", "mock", "--listen", "tcp/10.0.0.1:7447"]) == 2
+    assert "mocap_bridge.listen: endpoint expected a loopback address" in capsys.readouterr().err
