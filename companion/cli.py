@@ -7,7 +7,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from companion import cli_flight, cli_tools
+from companion import cli_flight, cli_goto, cli_tools
+from companion.mocap_bridge import cli as mocap_bridge_cli
 from slungload_core.config import ConfigError
 
 
@@ -16,6 +17,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="cmd", required=True)
     cli_flight.add_commands(sub)
     cli_tools.add_commands(sub)
+    mocap_bridge_cli.add_commands(sub)
+    cli_goto.add_commands(sub)
     return p
 
 
