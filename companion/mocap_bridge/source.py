@@ -59,6 +59,7 @@ class MocapSource:
         self.t_retry = clock()
         self._t_state = self.t_retry
         self._t_last = 0.0
+        self._t_start = self.t_retry
         self._proc: subprocess.Popen | None = None
         self._conn: Connection | None = None
         self.names: tuple[str, ...] | None = None   # tracked names of this connection (None: no frame yet)

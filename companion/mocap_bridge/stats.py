@@ -3,8 +3,8 @@
 Per body: published rate [Hz] and dropouts (frames in which the system did not report the
 body, or reported NaN / a zero rotation). Timing, two figures that are ours to measure
 (libmotioncapture gives no capture time, so the system's own latency is not among them):
-``spacing``: receipt-to-receipt interval of frames [ms], mean and max (the system's frame
-period plus any stutter on the way); ``proc``: receipt -> both zenoh puts done [ms], median and
+``receipt spacing``: receipt-to-receipt interval of frames [ms], mean and max (the system's frame
+period plus any stutter on the way); ``receipt->put``: receipt -> both zenoh puts done [ms], median and
 max (worker pipe hop, encode, puts: what the bridge adds to the mocap's latency).
 A configured body the system does not track is named, with the names it does track.
 """
@@ -74,10 +74,10 @@ class BridgeStats:
             parts.append(s)
         if self._spacing:
             sp = sorted(self._spacing)
-            parts.append(f"spacing {1e3 * sum(sp) / len(sp):.1f} ms mean, {1e3 * sp[-1]:.1f} max")
+            parts.append(f"receipt spacing {1e3 * sum(sp) / len(sp):.1f} ms mean, {1e3 * sp[-1]:.1f} max")
         if self._proc:
             pr = sorted(self._proc)
-            parts.append(f"proc {1e3 * pr[len(pr) // 2]:.2f} ms median, {1e3 * pr[-1]:.2f} max")
+            parts.append(f"receipt->put {1e3 * pr[len(pr) // 2]:.2f} ms median, {1e3 * pr[-1]:.2f} max")
         self.frames = 0
         self._win = {r: BodyCount() for r in self.bodies}
         self._spacing.clear()

@@ -75,7 +75,7 @@ def test_that_the_report_line_names_an_untracked_body_and_counts_dropouts() -> N
     line = st.line(0.5, ("cf1", "pl"))
     assert "100.0 frames/s (50 in all)" in line and "quad 'cf1'  100.0 Hz, 0 dropouts" in line
     assert "load 'plx'    0.0 Hz, 50 dropouts (NOT TRACKED by the system; it tracks: cf1, pl)" in line
-    assert "spacing 10.0 ms mean, 10.0 max" in line and "proc 0.20 ms median" in line
+    assert "receipt spacing 10.0 ms mean, 10.0 max" in line and "receipt->put 0.20 ms median" in line
     assert st.total["load"].dropouts == 50 and st.frames == 0      # window restarted
     assert "NOT TRACKED" not in st.line(1.0, None)                 # not connected: no verdict
 
