@@ -113,18 +113,20 @@ class MocapWatch:
                 k[2] = t
 
     def key_layout(self) -> str:
-        """The key the input listens on, with ``<body>`` for the body name."""
-        m = self.cfg.mocap
-        if getattr(m, "key_style", "ros2dds") == "rmw_zenoh":
-            return f"{getattr(m, 'domain_id', 0)}/{self.mc.namespace}/<body>/pose/<type>/<hash>"
-        return f"{self.mc.namespace}/<body>/pose"
+        """The key expression the input subscribes (companion.mocap.zenoh_source.key_expr)."""
+        from companion.mocap.zenoh_source import key_expr
+
+        return key_expr(self.mc.key_style, self.mc.namespace, self.mc.domain_id)
 
     def result(self, wait_s: float = MOCAP_WAIT_S) -> dict:
-        """Per body: ``rate_hz`` (arrivals of its key, (n - 1) / span), ``accepted`` (by the
-        input's checks), ``age_s`` since its last accepted sample; ``keys_seen`` {key: rate};
+        """Per body: ``rate_hz`` (arrivals of its key, (n - 1) / span; for the named-pose styles
+        its samples over the time since the first), ``received`` / ``accepted`` (by the input's
+        checks), ``age_s`` since its last accepted sample; ``keys_seen`` {key: rate};
         ``problems``: sentences with their fix (`companion.hints`). Listens ``wait_s`` [s] from
         the first sample (the session takes a moment to connect), at most ``2 wait_s`` from the
         start when nothing arrives."""
+        from companion.mocap.zenoh_source import body_of
+
         while True:
             with self._lock:
                 first = min((v[1] for v in self.keys.values()), default=None)
@@ -137,38 +139,44 @@ class MocapWatch:
         st = self.input.stats()
         with self._lock:
             keys = {k: list(v) for k, v in self.keys.items()}
-        pose_keys = {k: v for k, v in keys.items() if "pose" in k.split("/")}
+        posey = {k: v for k, v in keys.items() if {"pose", "poses"} & set(k.split("/"))}
 
         def rate(v: list[float]) -> float:
             return round((v[0] - 1) / (v[2] - v[1]), 1) if v[0] >= 2 and v[2] > v[1] else 0.0
 
-        m = self.cfg.mocap
-        connect = ",".join(self.mc.connect)
-        key_style = getattr(m, "key_style", "ros2dds")
+        mc = self.mc
+        connect, listen = ",".join(mc.connect), self.key_layout()
+        t_first = min((v[1] for v in posey.values()), default=now)
         bodies: dict[str, dict] = {}
         problems: list[str] = []
-        seen_names = sorted({_body_of(k, self.mc.namespace) for k in pose_keys})
-        for role, name, which in (("quad", self.mc.quad_body, "quad_body"), ("load", self.mc.load_body, "load_body")):
-            mine = [v for k, v in pose_keys.items() if _body_of(k, self.mc.namespace) == name]
+        for role, name, which in (("quad", mc.quad_body, "quad_body"), ("load", mc.load_body, "load_body")):
+            mine = [v for k, v in keys.items() if body_of(k, mc.key_style, mc.namespace, mc.domain_id) == name]
             last = self.input.last_seen(name)
-            acc = st["accepted"].get(name, 0)
-            bodies[name] = {"role": role, "rate_hz": rate(mine[0]) if mine else 0.0,
-                            "received": st["received"].get(name, 0), "accepted": acc,
+            got, acc = st["received"].get(name, 0), st["accepted"].get(name, 0)
+            span = now - t_first
+            hz = rate(mine[0]) if mine else (round(got / span, 1) if got and span > 0 else 0.0)
+            bodies[name] = {"role": role, "rate_hz": hz, "received": got, "accepted": acc,
                             "age_s": None if last is None else round(now - last, 4)}
-            if not pose_keys:
+            if not posey:
                 continue
-            if not mine:
-                problems.append(hint_text("wrong_body", body=name, which=which,
-                                          seen=", ".join(sorted(pose_keys)) or "none",
-                                          bodies=", ".join(n for n in seen_names if n) or "none"))
+            if got == 0:
+                elsewhere = sorted(k for k in posey if name in k.split("/"))
+                if elsewhere:
+                    problems.append(hint_text("wrong_key", body=name, keys=", ".join(elsewhere), listen=listen,
+                                              namespace=mc.namespace, key_style=mc.key_style))
+                else:
+                    names = sorted({b for k in posey if (b := body_of(k, mc.key_style, mc.namespace,
+                                                                        mc.domain_id))})
+                    problems.append(hint_text("wrong_body", body=name, which=which, seen=", ".join(sorted(posey)),
+                                              bodies=", ".join(names) or "see the mocap software's body list"))
             elif acc == 0:
                 reasons = ", ".join(f"{r} {n}" for r, n in st["rejected"].items() if n) or "none counted"
-                problems.append(hint_text("mocap_stale", body=name, reasons=reasons, max_age=self.mc.max_age_s,
-                                          frame=self.mc.frame))
-        if not pose_keys:
-            problems.append(hint_text("no_mocap", connect=connect, key=self.key_layout(), wait=round(now - self.t0, 1),
-                                      namespace=self.mc.namespace, key_style=key_style))
-        return {"connect": connect, "key": self.key_layout(), "listened_s": round(now - self.t0, 3),
+                problems.append(hint_text("mocap_stale", body=name, reasons=reasons, max_age=mc.max_age_s,
+                                          frame=mc.frame))
+        if not posey:
+            problems.append(hint_text("no_mocap", connect=connect, key=listen, wait=round(now - self.t0, 1),
+                                      namespace=mc.namespace, key_style=mc.key_style))
+        return {"connect": connect, "key": listen, "listened_s": round(now - self.t0, 3),
                 "bodies": bodies, "frames": st["frames"],
                 "keys_seen": {k: rate(v) for k, v in sorted(keys.items())},
                 "rejected": {r: n for r, n in st["rejected"].items() if n}, "problems": problems}
@@ -179,16 +187,6 @@ class MocapWatch:
             self._sub.undeclare()
         finally:
             self.session.close()
-
-
-def _body_of(key: str, namespace: str) -> str:
-    """The body chunk of a pose key (``<ns>/<body>/pose`` or rmw_zenoh's
-    ``<domain>/<ns>/<body>/pose/<type>/<hash>``); "" if there is none."""
-    parts = key.split("/")
-    if "pose" not in parts:
-        return ""
-    i = parts.index("pose")
-    return parts[i - 1] if i >= 1 else ""
 
 
 # ---------------------------------------------------------------------------- words

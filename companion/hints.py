@@ -98,6 +98,10 @@ HINTS: dict[str, Hint] = {h.key: h for h in (
          "mocap body {body!r} (mocap.{which}) never arrived; the keys seen were: {seen}",
          "set mocap.{which} to the rigid-body name the mocap system publishes (one of: {bodies}), or rename "
          "the body in the mocap software"),
+    Hint("wrong_key",
+         "mocap body {body!r} arrives as {keys}, outside the key the input listens on ({listen})",
+         "set mocap.namespace (now \"{namespace}\": the chunks before the body) and mocap.key_style (now "
+         "\"{key_style}\") to the publisher's layout"),
     Hint("mocap_stale",
          "mocap body {body!r} arrives but its samples are rejected ({reasons})",
          "check the mocap clock and mocap.max_age = {max_age:g} s (stale), the frame setting mocap.frame = "

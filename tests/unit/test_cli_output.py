@@ -292,7 +292,7 @@ def test_that_arm_and_disarm_answer_in_words_and_the_vehicle_did_it(px4):
 @pytest.mark.slow
 @pytest.mark.sitl
 @pytest.mark.timeout(120)
-def test_that_a_wrong_body_name_lists_the_bodies_seen_and_no_mocap_names_the_bridge(px4):
+def test_that_a_wrong_body_name_lists_the_bodies_seen_no_mocap_names_the_bridge_and_a_wrong_namespace_says_so(px4):
     r = _companion("status", "--config", px4.config("wrong.toml", quad_body="cf1"), "--json")
     d = json.loads(r.stdout)
     probs = d["mocap"]["problems"]
@@ -301,8 +301,12 @@ def test_that_a_wrong_body_name_lists_the_bodies_seen_and_no_mocap_names_the_bri
     r = _companion("status", "--config", px4.config("none.toml", connect="tcp/127.0.0.1:7639"))
     assert r.returncode == 0, r.stderr
     rows = _rows(r.stdout)
-    assert rows["mocap"].startswith("no mocap: nothing on tcp/127.0.0.1:7639 (key mocap/<body>/pose)"), r.stdout
+    assert rows["mocap"].startswith("no mocap: nothing on tcp/127.0.0.1:7639 (key mocap/*/pose)"), r.stdout
     assert "companion mocap-bridge" in rows["problem"] and 'mocap.connect = "tcp/127.0.0.1:7639"' in rows["problem"]
+    d = json.loads(_companion("status", "--config", px4.config("ns.toml", namespace="vicon"), "--json").stdout)
+    probs = d["mocap"]["problems"]
+    assert len(probs) == 2 and all("mocap.namespace" in p and "vicon/*/pose" in p for p in probs), probs
+    assert "arrives as mocap/quad/pose" in probs[0] and "arrives as mocap/load/pose" in probs[1]
 
 
 @pytest.mark.slow
