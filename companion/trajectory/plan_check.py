@@ -6,7 +6,7 @@ Nominal flight by differential flatness of the quadrotor–cable–load (DESIGN.
 gravity +g e3, q the cable direction from the vehicle to the load, x_Q = x_L − ℓ q), from the
 load reference and its derivatives a_L, j_L, s_L (rows 2..4 of ``p_ned_derivs``):
 
-  load (3):        m_L a_L = m_L g e3 − T q          ⇒  T q = m_L (g e3 − a_L) =: m_L n
+  load:            m_L a_L = m_L g e3 − T q          ⇒  T q = m_L (g e3 − a_L) =: m_L n
                    q = n / ‖n‖,  T = m_L ‖n‖  (tension [N]; the cable only pulls: T ≥ 0)
   cable (4):       with r = ‖n‖, ṅ = −j_L, n̈ = −s_L:
                    ṙ = q·ṅ,  q̇ = (ṅ − ṙ q)/r,  r̈ = q̇·ṅ + q·n̈,  q̈ = (n̈ − r̈ q − 2 ṙ q̇)/r
@@ -24,8 +24,11 @@ test_plan_check.py compares the two on a circle.
 
 The path is sampled every ``dt`` [s] (default 10 ms) from 0 to ``duration`` inclusive; each
 limit reports its worst sample, the first violating one and its margin. Vectorized over the
-samples (numpy): a 60 s Lissajous (6001 samples) checks in tens of milliseconds, most of it in
-``sample(t)``.
+samples (numpy): a 60 s Lissajous (6001 samples) checks in ~50 ms, ~95 % of it in ``sample(t)``.
+What it does not see: the transients of the controller (a start off the reference, an outage's
+re-join), the mission's own moves (to the trajectory's start and back, planned in flight from
+where the load is, at ``mission.move_speed``), and the plant's impairments (the model's masses
+and the configured limits only).
 """
 
 from __future__ import annotations
