@@ -31,3 +31,13 @@ def test_that_too_fast_waypoints_are_refused_by_companion_sim_with_the_thrust_na
     assert out["exit"].startswith("plan refused: t = ")
     assert "nominal thrust" in out["exit"] and "> safety.thrust_max_n 5.5 N" in out["exit"]
     assert out["trajectory"] == "waypoints"
+
+
+def test_that_a_refused_plan_with_out_writes_no_plots_and_exits_1(tmp_path, capsys):
+    fast = tmp_path / "fast.toml"
+    fast.write_text("[trajectory]\nomega = 6.0\n", encoding="utf-8")
+    code = main(["sim", "--profile", "ideal", "--trajectory", "circle", "--config", str(fast), "--json",
+                 "--out", str(tmp_path / "plots")])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 1 and out["exit"].startswith("plan refused: ") and "plots" not in out
+    assert not (tmp_path / "plots").exists()
