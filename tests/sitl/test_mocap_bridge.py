@@ -110,9 +110,12 @@ class Bridge:
         return dt
 
     def kill(self) -> None:
-        if self.proc.poll() is None:
+        """SIGKILL the bridge's whole process group (its worker too), if anything is left."""
+        try:
             os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait()
+        except ProcessLookupError:
+            pass
+        self.proc.wait()
 
 
 @pytest.fixture
@@ -255,3 +258,30 @@ def test_that_a_taken_listen_port_exits_2_naming_the_key(capsys) -> None:
     assert f"zenoh could not listen on {ep} (mocap_bridge.listen)" in err and "Address already in use" in err
     assert main(["mocap-bridge", "--system", "mock", "--listen", "tcp/10.0.0.1:7447"]) == 2
     assert "mocap_bridge.listen: endpoint expected a loopback address" in capsys.readouterr().err
+
+
+def test_that_the_worker_dies_with_a_killed_bridge(tmp_path, bridges) -> None:
+    """A worker blocked in VICON's connect never writes to its pipe, so only PR_SET_PDEATHSIG
+    can end it."""
+    b = Bridge(tmp_path, "--system", "vicon", "--host", "127.0.0.1")
+    bridges.append(b)
+    b.wait_line(r"system_latency", 10)
+    t_end = time.monotonic() + 5.0
+    while not b.children():
+        assert time.monotonic() < t_end, "no worker process"
+        time.sleep(0.02)
+    time.sleep(0.5)                                                 # in connect by now
+    worker, = b.children()
+    os.kill(b.proc.pid, signal.SIGKILL)          # the bridge alone (not its group): no clean-up of ours runs
+    b.proc.wait(timeout=5)
+    t_end = time.monotonic() + 3.0
+    while alive(worker):
+        assert time.monotonic() < t_end, "the libmotioncapture worker outlived its killed bridge"
+        time.sleep(0.02)
+
+
+def alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
