@@ -33,7 +33,7 @@ def test_that_the_package_data_covers_every_shipped_config():
 def test_that_the_loader_reads_the_configs_of_this_checkout():
     assert config.DEFAULT_CONFIG_PATH == REPO / "configs" / "default.toml"
     assert config.available_profiles() == ["ideal", "paper-lab", "theory"]
-    assert config.available_trajectories() == ["circle", "hover", "lissajous"]
+    assert config.available_trajectories() == ["circle", "csv", "hover", "lissajous", "square"]
     assert config.trajectory_path("circle") == REPO / "configs" / "trajectory" / "circle.toml"
 
 
