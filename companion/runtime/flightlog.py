@@ -311,6 +311,7 @@ class FlightLog:
                 self._counts["derived"] += 1
                 for sink in self._sinks:
                     sink(dtopic, t_ns, data)
+                time.sleep(0)  # release the GIL between messages (see _drain)
         except Exception:  # noqa: BLE001 - the scene must not cost the flight log; counted, said once
             self._counts["derive_errors"] += 1
             if self._counts["derive_errors"] == 1:

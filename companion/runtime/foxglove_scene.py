@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import collections
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -216,14 +217,18 @@ class SceneFeed:
     # --- the messages ----------------------------------------------------------------------
 
     def _emit(self, t: float) -> list[tuple[str, float, bytes]]:
+        # time.sleep(0) between the pieces releases the GIL: the control loop, if it waits for it,
+        # gets it after one piece (tens of µs), not after the whole batch
         out: list[tuple[str, float, bytes]] = []
         st = self._state
         if st is not None:
             scene, tf = self._scene(t, st)
+            time.sleep(0)
             if scene is not None:
                 out.append(("/scene", t, scene.encode()))
             if tf is not None:
                 out.append(("/tf", t, tf.encode()))
+            time.sleep(0)
         out.append(("/plots", t, encode_record(self._plots(t))))
         out.append(("/health", t, encode_record(self._health(t))))
         self.emitted += 1
@@ -266,6 +271,7 @@ class SceneFeed:
             ents.append(SceneEntity(timestamp=stamp, frame_id=WORLD, id="load_ref", spheres=[SpherePrimitive(
                 pose=Pose(position=Vector3(x=pr[0], y=pr[1], z=pr[2]), orientation=_Q_ID),
                 size=Vector3(x=s, y=s, z=s), color=_C_REF)]))
+        time.sleep(0)  # (the GIL: see _emit)
         if t >= self._next_track_send and len(self._track) >= 2:
             self._next_track_send = t + self.track_dt
             ents.append(SceneEntity(timestamp=stamp, frame_id=WORLD, id="track", lines=[LinePrimitive(
