@@ -20,7 +20,9 @@ from slungload_core.config import load_config, profile_path, trajectory_path
 
 
 def run_bench_sitl(progress: bool = False, *, duration_s: float = 30.0,
-                   cases=(("px4", "pymavlink"), ("px4", "mavsdk"), ("ardupilot", "pymavlink"))) -> dict:
+                   cases=(("px4", "pymavlink"), ("px4", "mavsdk"), ("ardupilot", "pymavlink")),
+                   live: bool = False) -> dict:
+    """``live``: each flight also serves the Foxglove live view (``--live``) on port 8790 + case."""
     from slungload_tools.bench import machine_info
     from slungload_tools.sitl import SitlOptions, run_sitl
 
@@ -38,11 +40,16 @@ def run_bench_sitl(progress: bool = False, *, duration_s: float = 30.0,
                                link_backend=link, speed=1.0, out_dir=Path(d) / "out",
                                mavlink_remote_port=14900 + 2 * i, mavlink_bind_port=14940 + 2 * i,
                                zenoh_port=7490 + i, bridge_params=("GUID_OPTIONS=8",) if autopilot == "ardupilot" else (),
-                               sim_clock=False)  # as in the arena: the companion on its own monotonic clock
-            m = run_sitl(cfg, opts)
+                               sim_clock=False,  # as in the arena: the companion on its own monotonic clock
+                               live_port=8790 + i if live else None)
+            from companion.cli_common import Progress
+
+            with Progress(f"bench --sitl {i + 1}/{len(cases)} {autopilot} via {link}", track_s=duration_s,
+                          quiet=True) as line:  # the progress line on stderr (never per step)
+                m = run_sitl(cfg, opts, say=line)
         t = m.get("timing", {})
         ls = m.get("link_stats", {})
-        row = {"autopilot": autopilot, "link": link, "exit": m["exit"], "load_rmse_m": m.get("load_rmse_m"),
+        row = {"autopilot": autopilot, "link": link, "live": live, "exit": m["exit"], "load_rmse_m": m.get("load_rmse_m"),
                "steps": t.get("steps"), "sent": t.get("sent"), "overruns": t.get("overruns")}
         for k in ("compute_s", "arrival_to_send_s", "setpoint_age_s", "period_s"):
             if k in t:

@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-from companion.cli_common import config_paths, exit_code
+from companion.cli_common import Progress, config_paths, exit_code
 from companion.cli_common import say as _say
 from sim_bridge.config_check import check_bridge
 from slungload_core.config import load_config
@@ -47,7 +47,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
             print("companion sim: quad-only baseline on the same flight", file=sys.stderr)
         base = run_sim(cfg, controller="quad-only", profile=profile, progress=None if quiet else _progress)
         metrics["baseline"] = {k: v for k, v in base.metrics.items() if k != "counters"}
-    if args.out:
+    if args.out and res.log:  # no log: the plan check refused the flight (exit 'plan refused: ...')
         from slungload_tools.plots import write_plots
 
         log = dict(res.log)
@@ -87,7 +87,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.sitl:
         from slungload_tools.bench_sitl import run_bench_sitl
 
-        res = run_bench_sitl(progress=not args.json, duration_s=args.sitl_duration)
+        res = run_bench_sitl(progress=not args.json, duration_s=args.sitl_duration, live=args.live)
         print(json.dumps(res) if args.json else json.dumps(res, indent=2))
         return 0 if all(f["exit"] == "completed" for f in res["sitl_flights"]) else 1
     res = run_bench(progress=not args.json)
@@ -109,6 +109,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_sitl(args) -> int:
+    from companion.runtime.live import live_port
     from slungload_tools.sitl import SitlOptions, run_sitl
 
     over: dict = {}
@@ -134,12 +135,13 @@ def cmd_sitl(args) -> int:
                        link_backend=args.link, faults=tuple(args.fault), speed=args.speed, out_dir=out,
                        mavlink_remote_port=args.mavlink_port, mavlink_bind_port=args.mavlink_port + 40,
                        zenoh_port=args.zenoh_port, seed=cfg.sim.seed, bridge_params=tuple(params),
-                       mocap_also=tuple(args.mocap_also))
+                       mocap_also=tuple(args.mocap_also), live_port=live_port(args, cfg))
     quiet = args.json
-    say = (lambda m: None) if quiet else _say
+    say = Progress("sitl", track_s=cfg.trajectory.duration, quiet=quiet)  # the progress line also with --json
     say(f"sitl: {args.profile} / {cfg.trajectory.kind} / {args.autopilot} via {args.link}, speed {args.speed:g}x; "
         f"output in {out}")
-    m = run_sitl(cfg, opts, say=say)
+    with say:
+        m = run_sitl(cfg, opts, say=say)
     if args.plots and (out / "flight.mcap").exists():
         try:
             from slungload_tools.logplot import plot_log

@@ -65,6 +65,7 @@ class SitlOptions:
     pin_cpus: bool = True  # bridge on one core, companion on the others (as two machines would be)
     mocap_also: tuple[str, ...] = ()  # further zenoh endpoints the companion connects to
     sim_clock: bool = True  # run the companion on the bridge's <ns>/sim/clock (as use_sim_time)
+    live_port: int | None = None  # --live: the Foxglove live view on 127.0.0.1:<port> (0: a free port)
 
 
 class BridgeProcess:
@@ -205,18 +206,26 @@ def outage_windows(outages, track_t0: float) -> tuple[list, list]:
 
 
 def carry_windows(events, t_end: float) -> list[tuple[float, float]]:
-    """[t_start, t_stop] companion-clock intervals [s] the director spent in ``CARRY_PHASES``,
-    from its ("phase", "a -> b") events; an interval still open at the end closes at ``t_end``."""
+    """[t_start, t_stop] companion-clock intervals [s] the director spent in ``CARRY_PHASES``
+    with the vehicle link up, from its ("phase", "a -> b") and "link_lost" / "link_back" events;
+    an interval still open at the end closes at ``t_end``. With the link lost the vehicle's own
+    failsafe flies it (a breach then is the director's ``failsafe_verdict``, reported after the
+    ``vehicle_failsafe`` exit), so the truth does not judge it as the companion's crash."""
     windows: list[tuple[float, float]] = []
     start = None
+    carried, link_up = False, True
     for t, kind, text in events:
-        if kind != "phase":
+        if kind == "phase":
+            carried = text.rpartition(" -> ")[2] in CARRY_PHASES
+        elif kind in ("link_lost", "link_back"):
+            link_up = kind == "link_back"
+        else:
             continue
-        new = text.rpartition(" -> ")[2]
-        if new in CARRY_PHASES and start is None:
+        if carried and link_up and start is None:
             start = float(t)
-        elif new not in CARRY_PHASES and start is not None:
-            windows.append((start, float(t)))
+        elif not (carried and link_up) and start is not None:
+            if float(t) > start:
+                windows.append((start, float(t)))
             start = None
     if start is not None:
         windows.append((start, float(t_end)))
@@ -263,6 +272,8 @@ def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
 
         clock_session = open_mocap_session(connect=(f"tcp/127.0.0.1:{opts.zenoh_port}",))
         clock = SimClock(clock_session, speed=opts.speed) if opts.sim_clock else ScaledClock(opts.speed)
+        if hasattr(say, "attach_clock"):  # a progress line (companion.cli_common.Progress) reads it
+            say.attach_clock(clock)
         port = opts.mavlink_remote_port
         url = f"udpin:127.0.0.1:{port}" if opts.link_backend == "pymavlink" else f"udpin://127.0.0.1:{port}"
         died = []
@@ -274,7 +285,8 @@ def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
             return f"sim-bridge exited with code {bridge.proc.returncode} mid-flight"
 
         app = fly(cfg, clock=clock, log_path=out / "flight.mcap", backend=opts.link_backend, url=url, profile=opts.profile,
-                  connect=(f"tcp/127.0.0.1:{opts.zenoh_port}", *opts.mocap_also), on_progress=say, abort=abort)
+                  connect=(f"tcp/127.0.0.1:{opts.zenoh_port}", *opts.mocap_also), on_progress=say, abort=abort,
+                  live_port=opts.live_port)
     finally:
         bridge_code = bridge.stop()
         if clock_session is not None:
