@@ -33,6 +33,19 @@ def test_that_the_carry_windows_run_from_goto_start_to_the_lowering():
     assert carry_windows(slack, 30.0) == [(9.0, 14.0), (17.0, 20.0)]
 
 
+
+def test_that_the_vehicle_link_lost_closes_the_carry_window_until_it_is_back():
+    """With the link lost the vehicle's own failsafe flies it: the truth does not judge that
+    stretch as the companion's crash (the director reports it after its vehicle_failsafe exit)."""
+    lost = EVENTS[:5] + [(19.0, "link_lost", ""), (22.0, "link_back", ""), (22.0, "phase", "track -> vehicle_failsafe")]
+    assert carry_windows(lost, 40.0) == [(9.0, 19.0)]
+    blip = EVENTS[:5] + [(19.0, "link_lost", ""), (19.5, "link_back", ""), (31.0, "phase", "track -> goto_land"),
+                         (34.0, "phase", "goto_land -> lower")]
+    assert carry_windows(blip, 40.0) == [(9.0, 19.0), (19.5, 34.0)]
+    tr = truth(lambda t: 0.0 if t >= 21.0 else -0.8)  # set down by the vehicle's failsafe landing
+    assert truth_verdict(tr, carry_windows(lost, 40.0), t_map_offset=0.0, ground_z_ned=0.0, landing_gear_m=0.05) is None
+
+
 def test_that_the_load_on_the_ground_mid_track_is_a_crash_at_the_first_truth_sample():
     tr = truth(lambda t: 0.0 if 20.0 <= t <= 22.0 else -0.8)  # the ground holds it at z = 0
     v = truth_verdict(tr, carry_windows(EVENTS, 40.0), t_map_offset=0.0, ground_z_ned=0.0, landing_gear_m=0.05)
