@@ -114,6 +114,24 @@ def encode_pose_stamped(stamp_s: float, frame_id: str, p_xyz, q_xyzw) -> bytes:
     return st.pack(b"\x00\x01\x00\x00", sec, nsec, len(fid), fid, x, y, z, qx, qy, qz, qw)
 
 
+def _cdr_le_header(payload: bytes | bytearray | memoryview) -> bytes:
+    """``payload`` as bytes, checked to be little-endian CDR with at least the 16 bytes of a
+    Header's encapsulation, stamp and frame_id length; MalformedPoseError "truncated" /
+    "encapsulation" otherwise."""
+    b = bytes(payload)
+    n = len(b)
+    if n < 4:
+        raise MalformedPoseError("truncated", f"{n} bytes, shorter than the 4-byte CDR header")
+    rep = b[:2]
+    if rep != CDR_LE:
+        what = "big-endian CDR (00 00) is not supported" if rep == CDR_BE else \
+            f"encapsulation {rep.hex(' ')} is not CDR_LE (00 01)"
+        raise MalformedPoseError("encapsulation", what)
+    if n < 16:
+        raise MalformedPoseError("truncated", f"{n} bytes, header needs at least 16")
+    return b
+
+
 def decode_pose_stamped(payload) -> tuple[float, str, tuple, tuple]:
     """Parse one PoseStamped CDR payload (bytes-like).
 
@@ -128,17 +146,8 @@ def decode_pose_stamped(payload) -> tuple[float, str, tuple, tuple]:
         "frame_id" (empty, too long, unterminated, with a NUL inside or not UTF-8), "stamp"
         (nanosec >= 1e9), "non_finite" (NaN or inf in the pose).
     """
-    b = bytes(payload)
+    b = _cdr_le_header(payload)
     n = len(b)
-    if n < 4:
-        raise MalformedPoseError("truncated", f"{n} bytes, shorter than the 4-byte CDR header")
-    rep = b[:2]
-    if rep != CDR_LE:
-        what = "big-endian CDR (00 00) is not supported" if rep == CDR_BE else \
-            f"encapsulation {rep.hex(' ')} is not CDR_LE (00 01)"
-        raise MalformedPoseError("encapsulation", what)
-    if n < 16:
-        raise MalformedPoseError("truncated", f"{n} bytes, header needs at least 16")
     slen = _U32.unpack_from(b, 12)[0]
     if not 1 <= slen <= MAX_FRAME_ID_BYTES + 1:
         raise MalformedPoseError("frame_id", f"frame_id length {slen} outside [1, "
@@ -250,17 +259,8 @@ def decode_named_pose_array(payload) -> tuple[float, str, list[tuple[str, tuple,
         "frame_id", "stamp", "non_finite" (a position NaN/inf, or an inf orientation)), plus
         "name" (a pose's name empty, too long, unterminated, with a NUL or not UTF-8).
     """
-    b = bytes(payload)
+    b = _cdr_le_header(payload)
     n = len(b)
-    if n < 4:
-        raise MalformedPoseError("truncated", f"{n} bytes, shorter than the 4-byte CDR header")
-    rep = b[:2]
-    if rep != CDR_LE:
-        what = "big-endian CDR (00 00) is not supported" if rep == CDR_BE else \
-            f"encapsulation {rep.hex(' ')} is not CDR_LE (00 01)"
-        raise MalformedPoseError("encapsulation", what)
-    if n < 16:
-        raise MalformedPoseError("truncated", f"{n} bytes, header needs at least 16")
     _, sec, nsec, slen = _NPA_HEADER.unpack_from(b, 0)
     if nsec >= 1_000_000_000:
         raise MalformedPoseError("stamp", f"nanosec {nsec} >= 1e9")
