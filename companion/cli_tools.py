@@ -24,8 +24,8 @@ def missing_tools() -> list[str]:
     return [m for m in SIM_EXTRA if importlib.util.find_spec(m) is None]
 
 
-def tool(name: str) -> Callable[[argparse.Namespace], int]:
-    """The handler ``slungload_tools.cli.<name>``, imported when the command runs."""
+def tool(name: str, module: str = TOOLS) -> Callable[[argparse.Namespace], int]:
+    """The handler ``<module>.<name>`` (default slungload_tools.cli), imported when the command runs."""
 
     def run(args: argparse.Namespace) -> int:
         missing = missing_tools()
@@ -33,7 +33,7 @@ def tool(name: str) -> Callable[[argparse.Namespace], int]:
             print(f"companion {args.cmd}: needs the simulator tools, missing {', '.join(missing)}; "
                   "install them with: pip install 'slungload-companion[sim]'", file=sys.stderr)
             return 2
-        return getattr(importlib.import_module(TOOLS), name)(args)
+        return getattr(importlib.import_module(module), name)(args)
 
     return run
 
@@ -51,6 +51,14 @@ def add_commands(sub) -> None:
     s.add_argument("--out", metavar="DIR", help="write PNG plots here")
     s.add_argument("--baseline", action="store_true", help="also fly the quad-only baseline and compare")
     s.set_defaults(func=tool("cmd_sim"))
+    w = sub.add_parser("sweep", help="many sim flights over config axes -> results.parquet, summary.json")
+    w.add_argument("spec", metavar="SPEC.toml", help="sweep spec (configs/sweeps/)")
+    w.add_argument("--out", metavar="DIR", help="results folder (default sweeps/<spec name>)")
+    w.add_argument("--workers", type=int, help="parallel flights (default: every core)")
+    w.add_argument("--dask", metavar="ADDRESS", help="a Dask scheduler (not yet: a later slice)")
+    w.add_argument("--resume", action="store_true", help="fly only the cases without a result in DIR")
+    w.add_argument("--json", action="store_true", help="print the summary as one JSON object only")
+    w.set_defaults(func=tool("cmd_sweep", "slungload_tools.sweep.cli"))
     b = sub.add_parser("bench", help="controller / plant step timings and sim real-time factor")
     b.add_argument("--json", action="store_true")
     b.add_argument("--sitl", action="store_true",

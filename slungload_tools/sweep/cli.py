@@ -1,0 +1,133 @@
+"""``companion sweep SPEC.toml [--out DIR] [--workers N] [--resume] [--json]`` (DESIGN.md §9).
+
+Writes ``DIR/cases/<id>.toml`` (each case's overlay: axis values and seed), ``DIR/parts/``
+(one Parquet row per finished case), ``DIR/results.parquet`` and ``DIR/summary.json``; a copy
+of the spec as ``DIR/spec.toml`` (``--resume`` refuses a different spec).  Exit 0 when every
+case completed, 1 when some did not, 2 for a bad spec or usage."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from slungload_tools.sweep import results
+from slungload_tools.sweep.engine import Job, Outcome, run_local
+from slungload_tools.sweep.spec import SpecError, load_spec, write_cases
+
+DEFAULT_TIMEOUT_FACTOR = 10.0  # per-case deadline: this many times the flight's duration ...
+MIN_TIMEOUT_S = 30.0           # ... but never under this [s] (process start on a loaded machine)
+
+
+def _say(msg: str) -> None:
+    print(f"companion sweep: {msg}", file=sys.stderr, flush=True)
+
+
+def _clean(v: Any) -> Any:
+    """NaN → None, so summary.json is standard JSON."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_clean(x) for x in v]
+    return v
+
+
+class _Progress:
+    """``sweep: 12 / 40 cases, 1.9 /s, ETA 15 s`` on stderr, at most every ``period_s`` [s]."""
+
+    def __init__(self, total: int, quiet: bool, period_s: float = 5.0) -> None:
+        self.total, self.quiet, self.period_s = total, quiet, period_s
+        self.done = 0
+        self.t0 = self.last = time.monotonic()
+
+    def step(self) -> None:
+        self.done += 1
+        now = time.monotonic()
+        if self.quiet or (now - self.last < self.period_s and self.done < self.total):
+            return
+        self.last = now
+        rate = self.done / max(now - self.t0, 1e-9)
+        eta = (self.total - self.done) / rate if rate > 0 else math.inf
+        print(f"  sweep: {self.done} / {self.total} cases, {rate:.2f} /s, ETA {eta:.0f} s", file=sys.stderr, flush=True)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    if getattr(args, "dask", None):
+        _say("--dask: not yet (the Dask engine is a later slice); use --workers N")
+        return 2
+    try:
+        spec = load_spec(args.spec)
+    except SpecError as exc:
+        _say(str(exc))
+        return 2
+    out = Path(args.out) if args.out else Path("sweeps") / spec.path.stem
+    parts_dir, cases_dir = out / "parts", out / "cases"
+    spec_copy = out / "spec.toml"
+    text = spec.path.read_text()
+    if args.resume:
+        if spec_copy.exists() and spec_copy.read_text() != text:
+            _say(f"--resume: {spec_copy} differs from {spec.path}; the case ids would not match (use another --out)")
+            return 2
+    elif results.done_ids(parts_dir):
+        _say(f"{out} already holds results; --resume to finish them, or another --out")
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
+    spec_copy.write_text(text)
+    try:
+        durations = write_cases(spec, cases_dir)
+    except SpecError as exc:
+        _say(str(exc))
+        return 2
+    sch = results.schema(spec)
+    done = results.done_ids(parts_dir) if args.resume else set()
+    todo = [c for c in spec.cases if c.case_id not in done]
+    by_id = {c.case_id: c for c in spec.cases}
+    jobs = [Job(c.case_id, [*spec.base_paths(), cases_dir / f"{c.case_id}.toml"], spec.overrides(),
+                spec.timeout_s or max(MIN_TIMEOUT_S, DEFAULT_TIMEOUT_FACTOR * durations[c.case_id]))
+            for c in todo]
+    workers = args.workers or os.cpu_count() or 1
+    if not args.json:
+        _say(f"{len(spec.cases)} cases ({len(done)} done before), {len(todo)} to fly on {workers} workers -> {out}")
+    prog = _Progress(len(todo), quiet=args.json)
+
+    def on_done(o: Outcome) -> None:
+        results.write_part(parts_dir, results.row(by_id[o.case_id], o, sch), sch)
+        prog.step()
+
+    try:
+        run_local(jobs, profile=spec.profile or "custom", workers=workers, on_done=on_done)
+    finally:
+        table = results.merge(parts_dir, out / "results.parquet", sch)
+    summ = _clean(results.summary(table, spec, cases_dir))
+    summ["results"] = str(out / "results.parquet")
+    (out / "summary.json").write_text(json.dumps(summ, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(summ))
+    else:
+        _print_summary(summ)
+    return 0 if summ["completed"] == summ["cases"] else 1
+
+
+def _cm(v: float | None) -> str:
+    return "-" if v is None else f"{v * 100:.2f} cm"
+
+
+def _print_summary(s: dict[str, Any]) -> None:
+    r = s["load_rmse_m"]
+    rate = s["completion_rate"]
+    print(f"cases                {s['cases']} ({s['finished']} finished, {s['completed']} completed, "
+          f"{'-' if rate is None else f'{rate * 100:.1f} %'})")
+    print(f"load RMSE            p50 {_cm(r['p50'])}, p90 {_cm(r['p90'])}, max {_cm(r['max'])} (completed cases)")
+    for why, n in sorted(s["not_completed"].items(), key=lambda kv: -kv[1]):
+        print(f"not completed        {n} x {why}")
+    for w in s["worst"]:
+        print(f"worst {w['case_id']}         {w['exit']}, load RMSE {_cm(w['load_rmse_m'])}, {w['values']}, seed {w['seed']}")
+        print(f"  {w['rerun']}")
+    print(f"results              {s['results']}")
