@@ -53,7 +53,7 @@ def add_commands(sub) -> None:
     s.set_defaults(func=tool("cmd_sim"))
     w = sub.add_parser("sweep", help="many sim flights over config axes -> results.parquet, summary.json")
     w.add_argument("spec", metavar="SPEC.toml", help="sweep spec (configs/sweeps/)")
-    w.add_argument("--out", metavar="DIR", help="results folder (default sweeps/<spec name>)")
+    w.add_argument("--out", metavar="DIR", help="results folder (default out/sweep/<spec name>)")
     w.add_argument("--workers", type=int, help="parallel flights (default: every core)")
     w.add_argument("--dask", metavar="ADDRESS", help="a Dask scheduler (not yet: a later slice)")
     w.add_argument("--resume", action="store_true", help="fly only the cases without a result in DIR")

@@ -2,7 +2,9 @@
 
 Writes ``DIR/cases/<id>.toml`` (each case's overlay: axis values and seed), ``DIR/parts/``
 (one Parquet row per finished case), ``DIR/results.parquet`` and ``DIR/summary.json``; a copy
-of the spec as ``DIR/spec.toml`` (``--resume`` refuses a different spec).  Exit 0 when every
+of the spec as ``DIR/spec.toml`` and its cases as ``DIR/plan.json`` (``--resume`` refuses a spec
+whose cases differ; ``timeout_s`` may change).  ``DIR``: ``--out``,
+default ``out/sweep/<spec name>``.  Exit 0 when every
 case completed, 1 when some did not, 2 for a bad spec or usage."""
 
 from __future__ import annotations
@@ -67,19 +69,23 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except SpecError as exc:
         _say(str(exc))
         return 2
-    out = Path(args.out) if args.out else Path("sweeps") / spec.path.stem
+    out = Path(args.out) if args.out else Path("out") / "sweep" / spec.path.stem
     parts_dir, cases_dir = out / "parts", out / "cases"
-    spec_copy = out / "spec.toml"
-    text = spec.path.read_text()
+    plan_path = out / "plan.json"
+    plan = json.dumps({"profile": spec.profile, "trajectory": spec.trajectory, "config": [str(p) for p in spec.config],
+                       "duration": spec.duration, "cases": [[c.case_id, c.values, c.seed] for c in spec.cases]},
+                      sort_keys=True)
     if args.resume:
-        if spec_copy.exists() and spec_copy.read_text() != text:
-            _say(f"--resume: {spec_copy} differs from {spec.path}; the case ids would not match (use another --out)")
+        if plan_path.exists() and plan_path.read_text() != plan:
+            _say(f"--resume: the cases of {spec.path} differ from those in {plan_path}; the case ids would not "
+                 "match (use another --out)")
             return 2
     elif results.done_ids(parts_dir):
         _say(f"{out} already holds results; --resume to finish them, or another --out")
         return 2
     out.mkdir(parents=True, exist_ok=True)
-    spec_copy.write_text(text)
+    (out / "spec.toml").write_text(spec.path.read_text())
+    plan_path.write_text(plan)
     try:
         durations = write_cases(spec, cases_dir)
     except SpecError as exc:

@@ -53,12 +53,16 @@ def _context():
     return ctx
 
 
-def run_case(ctx, case_id: str, paths: Sequence[Path], overrides: dict, profile: str, timeout_s: float) -> Outcome:
-    """Fly one case in a new process; kill it at ``timeout_s`` [s] of wall time."""
+def run_case(ctx, case_id: str, paths: Sequence[Path], overrides: dict, profile: str, timeout_s: float,
+             live: set | None = None) -> Outcome:
+    """Fly one case in a new process; kill it at ``timeout_s`` [s] of wall time.  ``live``: a set
+    the running process is kept in (so an interrupted sweep can kill it)."""
     t0 = time.perf_counter()
     recv, send = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_child, args=(send, [str(p) for p in paths], overrides, profile), daemon=True)
     proc.start()
+    if live is not None:
+        live.add(proc)
     send.close()
     try:
         if recv.poll(timeout_s):
@@ -75,6 +79,8 @@ def run_case(ctx, case_id: str, paths: Sequence[Path], overrides: dict, profile:
         if proc.is_alive():
             proc.kill()
         proc.join(5.0)
+        if live is not None:
+            live.discard(proc)
 
 
 @dataclass
@@ -90,16 +96,22 @@ class Job:
 def run_local(jobs: Sequence[Job], *, profile: str, workers: int,
               on_done: Callable[[Outcome], None]) -> None:
     """Fly ``jobs`` on ``workers`` processes at a time; ``on_done`` (in this process, one call at
-    a time) gets each outcome as it finishes."""
+    a time) gets each outcome as it finishes.  Interrupted (Ctrl-C), it cancels the cases not
+    started, kills the running ones (their outcomes are dropped: ``--resume`` flies them) and
+    re-raises."""
     if not jobs:
         return
     ctx = _context()
+    live: set = set()
     with ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="sweep") as pool:
-        futs = [pool.submit(run_case, ctx, j.case_id, j.paths, j.overrides, profile, j.timeout_s) for j in jobs]
+        futs = [pool.submit(run_case, ctx, j.case_id, j.paths, j.overrides, profile, j.timeout_s, live)
+                for j in jobs]
         try:
             for f in as_completed(futs):
                 on_done(f.result())
         except BaseException:
             for f in futs:
                 f.cancel()
+            for proc in list(live):
+                proc.kill()
             raise

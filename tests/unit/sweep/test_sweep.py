@@ -170,3 +170,38 @@ grid = [8.0, 3000.0]
     assert {w["case_id"] for w in summ["worst"][:3]} == {row["case_id"] for row in rows.values()
                                                           if row["exit"] != "completed"}
     assert wall < 30.0  # the hanging flight was killed at its deadline, not flown for minutes
+
+
+def test_that_an_interrupted_sweep_keeps_its_finished_cases_and_resume_completes_it(tmp_path):
+    spec_path = write(tmp_path / "long.toml", """
+timeout_s = 60.0
+[base]
+profile = "ideal"
+trajectory = "hover"
+[axes."trajectory.duration"]
+grid = [8.0, 3000.0, 8.5]
+""")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "companion.cli", "sweep", str(spec_path), "--out", str(out),
+                             "--workers", "2"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    while not (out / "parts" / "c00000.parquet").exists() and time.monotonic() - t0 < 30:
+        time.sleep(0.05)
+    time.sleep(1.0)  # c00001 (3000 s) is flying; c00002 finishes meanwhile
+    proc.send_signal(2)  # SIGINT: Ctrl-C
+    _, err = proc.communicate(timeout=20)
+    interrupted_s = time.monotonic() - t0
+    assert proc.returncode != 0 and interrupted_s < 15.0, err  # the 3000 s flight was killed, not waited for
+    kept = [row["case_id"] for row in pq.read_table(out / "results.parquet").to_pylist()]
+    assert kept == ["c00000", "c00002"]
+    # --resume with a shorter deadline (the cases are the same) flies c00001 alone, into a timeout
+    write(tmp_path / "long2.toml", spec_path.read_text().replace("60.0", "3.0"))
+    r = companion("sweep", str(tmp_path / "long2.toml"), "--out", str(out), "--resume", "--json")
+    assert r.returncode == 1, r.stderr
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    assert [(row["case_id"], row["exit"]) for row in rows] == [
+        ("c00000", "completed"), ("c00001", "timeout"), ("c00002", "completed")]
+    # a spec whose cases differ is refused
+    write(tmp_path / "long3.toml", spec_path.read_text().replace("8.5", "9.0"))
+    r = companion("sweep", str(tmp_path / "long3.toml"), "--out", str(out), "--resume")
+    assert r.returncode == 2 and "differ" in r.stderr
