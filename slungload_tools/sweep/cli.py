@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from slungload_tools.sweep import results
 from slungload_tools.sweep.engine import Job, Outcome, run_local
 from slungload_tools.sweep.spec import SpecError, load_spec, write_cases
 
@@ -63,6 +62,11 @@ class _Progress:
 def cmd_sweep(args: argparse.Namespace) -> int:
     if getattr(args, "dask", None):
         _say("--dask: not yet (the Dask engine is a later slice); use --workers N")
+        return 2
+    try:
+        from slungload_tools.sweep import results  # pyarrow, of the [sim] extra
+    except ImportError as exc:
+        _say(f"needs pyarrow ({exc}); install it with: pip install 'slungload-companion[sim]'")
         return 2
     try:
         spec = load_spec(args.spec)
