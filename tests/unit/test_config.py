@@ -95,10 +95,22 @@ def test_loading_never_writes_config_files():
 
 
 # ----------------------------------------------------------------------------- profiles
-@pytest.mark.parametrize("path", sorted(cfgmod.CONFIG_DIR.rglob("*.toml")),
+@pytest.mark.parametrize("path", sorted(p for p in cfgmod.CONFIG_DIR.rglob("*.toml")
+                                         if p.relative_to(cfgmod.CONFIG_DIR).parts[0] != "sweeps"),
                          ids=lambda p: str(p.relative_to(cfgmod.CONFIG_DIR)))
 def test_every_shipped_config_file_is_a_valid_overlay(path):
     load_config([path])
+
+
+@pytest.mark.parametrize("path", sorted((cfgmod.CONFIG_DIR / "sweeps").glob("*.toml")), ids=lambda p: p.name)
+def test_every_shipped_sweep_spec_expands_into_valid_cases(path, tmp_path):
+    """configs/sweeps/ holds `companion sweep` specs, not overlays: each expands, and every case's
+    overlay loads over its base."""
+    from slungload_tools.sweep.spec import load_spec, write_cases
+
+    spec = load_spec(path)
+    durations = write_cases(spec, tmp_path / "cases")
+    assert len(durations) == len(spec.cases) >= 2 and all(d > 0 for d in durations.values())
 
 
 def test_available_profiles():
