@@ -13,6 +13,9 @@ ground contact in the plant).
 from __future__ import annotations
 
 import math
+import os
+import signal
+import subprocess
 import threading
 import time
 
@@ -279,3 +282,14 @@ class Gcs:
         self._streamer.join(timeout=2.0)
         self._reader.join(timeout=2.0)
         self.m.close()
+
+
+def stop_process_group(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
+    """SIGINT the process group of ``proc`` (started with ``start_new_session=True``, e.g. a
+    sim-bridge); SIGKILL it if it has not ended within ``timeout_s``."""
+    os.killpg(proc.pid, signal.SIGINT)
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()

@@ -6,8 +6,6 @@ Real time (the companion on its own clock, as in an arena): about 55 s."""
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -17,6 +15,7 @@ import pytest
 
 from companion.runtime.flightlog_read import read_log
 from sim_bridge.truthlog import read_truth
+from tests.sitl._harness import stop_process_group
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
@@ -33,12 +32,7 @@ def test_plain_bridge_and_plain_companion_track_complete_the_circle(tmp_path):
                             "--log", str(tmp_path / "flight.mcap")],
                            cwd=tmp_path, capture_output=True, text=True, timeout=150)
     finally:
-        os.killpg(bridge.pid, signal.SIGINT)
-        try:
-            bridge.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.killpg(bridge.pid, signal.SIGKILL)
-            bridge.wait()
+        stop_process_group(bridge)
     assert p.returncode == 0, p.stderr[-3000:]
     assert "exit: completed" in p.stderr
     _, tr = read_truth(tmp_path / "truth" / "truth0.csv")

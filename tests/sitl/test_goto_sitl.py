@@ -6,7 +6,6 @@ and the vehicle is never armed for it. Real time (the companion on its own clock
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -17,6 +16,7 @@ import pytest
 
 from companion.runtime.flightlog_read import read_log
 from sim_bridge.truthlog import read_truth
+from tests.sitl._harness import stop_process_group
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
@@ -42,23 +42,13 @@ def _goto(tmp_path: Path, *args: str, timeout: float) -> subprocess.CompletedPro
                           cwd=tmp_path, capture_output=True, text=True, timeout=timeout)
 
 
-def _stop(bridge: subprocess.Popen) -> None:
-    """SIGINT the bridge's process group; SIGKILL it if it has not ended within 10 s."""
-    os.killpg(bridge.pid, signal.SIGINT)
-    try:
-        bridge.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        os.killpg(bridge.pid, signal.SIGKILL)
-        bridge.wait()
-
-
 def test_goto_takes_off_holds_the_load_at_the_point_lands_and_a_target_outside_the_fence_is_refused(tmp_path):
     bridge = _bridge(tmp_path)
     try:
         refused = _goto(tmp_path, "0", "3.5", "-1", "--hold", "1", timeout=30)
         p = _goto(tmp_path, *(f"{v:g}" for v in TARGET), "--hold", f"{HOLD_S:g}", timeout=150)
     finally:
-        _stop(bridge)
+        stop_process_group(bridge)
     # the refused target: exit 4, named, before anything connected
     assert refused.returncode == 4, refused.stderr[-2000:]
     assert "goto refused: target (0, 3.5, -1) NED: load at y = 3.50 m NED is outside the geofence" in refused.stderr
@@ -114,7 +104,7 @@ def test_goto_without_hold_holds_until_ctrl_c_then_lands_and_exits_0(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-        _stop(bridge)
+        stop_process_group(bridge)
     err = "".join(lines)
     assert code == 0, err[-3000:]
     assert "exit: landed early: interrupted (the normal end of a goto without --hold" in err
