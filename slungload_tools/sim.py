@@ -11,6 +11,9 @@ One stepped clock at the plant rate (≥ 1 kHz). Per plant step, in order:
      packet lost or delayed per the profile; the autopilot applies the newest that arrives;
   5. the plant steps with the held setpoint (rates + thrust through the emulated rate loop,
      or thrust + torque for the torque law).
+Between two such events (a capture, a delivery, a control step, a link slot) with numba
+(`slungload_core.jit.ENABLED`) the plant runs the quiet steps with the held setpoint in one
+compiled call (`Plant.step_rates_n`); the same steps, bit-identical results.
 The controller never sees the plant's internals in paper-lab: only stamped, noisy, late mocap.
 The parts: `MocapPath` (1, 2), `ControlStep` (3), `LinkScheduler` (4, `Setpoint`s), `Recorder`
 (the log's columns, truth at each control step); `_run_sim` steps them on the plant's clock.
@@ -56,6 +59,7 @@ from sim_bridge.impairments import DelayLine, MocapSampler
 from sim_bridge.plant.params import PlantParams
 from sim_bridge.plant.plant import Plant
 from sim_bridge.plant.state import PlantState
+from slungload_core import jit
 from slungload_core.config import Config
 
 
@@ -193,6 +197,10 @@ class LinkScheduler:
         if self._link_rate <= 0:
             self.link.send(t, sp)
 
+    def idle(self, i: int, t: float) -> bool:
+        """True if `step` (i, t) would neither transmit nor deliver (returns ``applied``)."""
+        return not (self._link_rate > 0 and i >= self._next_i) and not self.link.pending(t)
+
     def step(self, i: int, t: float) -> Setpoint:
         """Plant step i at t [s]: transmit if a slot is due, deliver what arrives; the setpoint
         the autopilot holds."""
@@ -232,6 +240,10 @@ class MocapPath:
     @property
     def have_state(self) -> bool:
         return self.est_state is not None or (self.observer is not None and self.observer.initialised)
+
+    def idle(self, t: float) -> bool:
+        """True if `step` at t [s] would do nothing (no capture due, no frame delivered)."""
+        return not (self.sampler.due(t) or self.sampler.pending(t))
 
     def step(self, t: float, plant: Plant) -> None:
         """Capture at t [s] if due; take in every frame delivered by t."""
@@ -395,7 +407,10 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
     exit_reason = "completed"
     next_progress = 0.0
     saturated_steps = 0
-    for i in range(n_steps):
+    batch = jit.ENABLED and step is None  # quiet steps in one compiled plant call (Plant.step_rates_n)
+    i = -1
+    while i + 1 < n_steps:
+        i += 1
         t = i * dt
         if mocap is not None:
             mocap.step(t, plant)
@@ -421,6 +436,15 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
             plant.step_rates(dt, sp.w, sp.u)
         if plant.saturated:
             saturated_steps += 1
+        if batch:  # the next steps on which nothing but the plant would run
+            j = i + 1
+            while (j < n_steps and link.idle(j, j * dt)
+                   and not (mocap.new_frame if triggered and mocap is not None else j % ctrl_every == 0)
+                   and (mocap is None or mocap.idle(j * dt))):
+                j += 1
+            if j > i + 1:
+                saturated_steps += plant.step_rates_n(dt, j - i - 1, sp.w, sp.u)
+                i = j - 1
     wall = time.perf_counter() - wall0
     cpu = time.process_time() - cpu0
     log = rec.log(window_start_for(tc.kind))

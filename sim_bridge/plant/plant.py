@@ -25,6 +25,9 @@ Hot path: in flight (no ground contact) a step is one integrator call plus two
 comparisons of the stage tensions and two of the heights; a taut step ends with the
 momentum-conserving projection onto the constraint (`dynamics.make_constraint`), a slack
 step with one gap evaluation. Any switch, or a body on the ground, takes `Hybrid.advance`.
+With numba (`slungload_core.jit.ENABLED`, the ``rk2`` integrator) the taut in-flight rate-loop
+step runs compiled (`kernels.step_rates_n`, bit-identical), and `step_rates_n` runs k steps
+with held inputs in one call; the Python code here stays the reference and the fallback.
 """
 
 from __future__ import annotations
@@ -39,9 +42,12 @@ from sim_bridge.plant.equilibrium import landed_state as _landed_state
 from sim_bridge.plant.events import CableEvent, GroundEvent
 from sim_bridge.plant.hybrid import BAND, Hybrid
 from sim_bridge.plant.integrators import INTEGRATORS
+from sim_bridge.plant.kernels import plant_vector
+from sim_bridge.plant.kernels import step_rates_n as _step_rates_n
 from sim_bridge.plant.params import PlantParams
 from sim_bridge.plant.rate_loop import Motors, RateLoop, XMixer
 from sim_bridge.plant.state import PlantState, quat_from_rotation, rotation_from_quat
+from slungload_core import jit
 
 DT_MAX = 0.05          # [s] largest accepted step; the plant is meant for <= 1 ms
 MOTOR_STOP_N = 1e-9    # [N] a stopped motor spinning down below this is at rest (0 N)
@@ -72,7 +78,7 @@ class Plant:
     __slots__ = ("_params", "_integrator", "_step", "_deriv", "_gap", "_project", "_s", "_t",
                  "_hy", "_u", "_rate", "_mixer", "_motors", "_torque_path", "_fmax_total",
                  "_quadratic", "_gain", "_sag_rate", "_thrust_applied", "_saturated", "_T_step", "_fault_scale",
-                 "_f_ext")
+                 "_f_ext", "_kvec")
 
     def __init__(self, params: PlantParams, state: PlantState, *, integrator: str = "rk4") -> None:
         if not isinstance(params, PlantParams) or not isinstance(state, PlantState):
@@ -119,6 +125,8 @@ class Plant:
         self._T_step = 0.0
         self._torque_path = False
         self._sync_rate_loop()
+        # the compiled step's parameters (kernels.py); None: the Python path only
+        self._kvec = plant_vector(params) if jit.ENABLED and integrator == "rk2" else None
 
     # ------------------------------------------------------------------ hot path (1 kHz)
 
@@ -146,6 +154,60 @@ class Plant:
     def step_rates(self, dt: float, omega_cmd_frd, thrust_norm: float) -> None:
         """Advance dt [s] with body-rate command [rad/s, FRD, 3 floats] and throttle [0..1]
         (clamped; `PlantParams.throttle_for` inverts the curve)."""
+        wcx, wcy, wcz, u = self._rate_inputs(dt, omega_cmd_frd, thrust_norm)
+        if self._kvec is not None and self._compiled_steps(dt, 1, wcx, wcy, wcz, u)[0]:
+            return
+        self._step_rates(dt, wcx, wcy, wcz, u)
+
+    def step_rates_n(self, dt: float, n: int, omega_cmd_frd, thrust_norm: float) -> int:
+        """n `step_rates` steps of dt [s] with the same inputs, in one compiled call where
+        the fast path allows (`kernels.step_rates_n`), the same results; returns how many of
+        the n steps the mixer saturated (`saturated` is the last one's)."""
+        wcx, wcy, wcz, u = self._rate_inputs(dt, omega_cmd_frd, thrust_norm)
+        sat = 0
+        while n > 0:
+            if self._kvec is not None:
+                k, ks = self._compiled_steps(dt, n, wcx, wcy, wcz, u)
+                n -= k
+                sat += ks
+                if n == 0:
+                    break
+            self._step_rates(dt, wcx, wcy, wcz, u)
+            sat += self._saturated
+            n -= 1
+        return sat
+
+    def _compiled_steps(self, dt: float, n: int, wcx: float, wcy: float, wcz: float,
+                        u: float) -> tuple[int, int]:
+        """Up to n steps by the compiled kernel; (steps made, saturated among them). 0 steps
+        when the fast path does not apply (torque path, slack cable, a body on the ground)
+        or the next step needs the slow path."""
+        hy = self._hy
+        if self._torque_path or not (hy.fast and hy.taut):
+            return 0, 0
+        mo = self._motors
+        rl = self._rate
+        x = np.array(self._s + [*rl.loop_state, mo.m1, mo.m2, mo.m3, mo.m4])
+        a, b = mo.lag(dt)
+        ext = self._f_ext
+        k, ks, sat, T, t, f, mx, my, mz = _step_rates_n(
+            x, self._kvec, n, dt, wcx, wcy, wcz, u, self._t, self._fault_scale,
+            ext[0], ext[1], ext[2], hy.z_quad_event, hy.z_load_event, a, b)
+        if k:
+            xs = x.tolist()
+            self._s = xs[:19]
+            rl.set_loop_state(*xs[19:25])
+            mo.m1, mo.m2, mo.m3, mo.m4 = xs[25:29]
+            self._t = t
+            self._T_step = T
+            self._u = (f, mx, my, mz)
+            self._thrust_applied = f
+            self._saturated = sat
+        return k, ks
+
+    def _rate_inputs(self, dt: float, omega_cmd_frd, thrust_norm: float
+                     ) -> tuple[float, float, float, float]:
+        """step_rates' inputs as floats, checked (dt in range, finite)."""
         try:
             wcx, wcy, wcz = omega_cmd_frd
             wcx = float(wcx)
@@ -159,6 +221,10 @@ class Plant:
         chk = u + wcx + wcy + wcz
         if not 0.0 < dt <= DT_MAX or chk - chk != 0.0:
             self._reject("step_rates", dt, thrust_norm=u, omega_cmd_frd=(wcx, wcy, wcz))
+        return wcx, wcy, wcz, u
+
+    def _step_rates(self, dt: float, wcx: float, wcy: float, wcz: float, u: float) -> None:
+        """The Python step (the reference for `kernels.py`)."""
         if self._torque_path:
             self._torque_path = False
             self._motors = Motors(self._params, self._mixer.unmix(*self._nominal_u()))

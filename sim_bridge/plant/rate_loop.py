@@ -85,6 +85,19 @@ class RateLoop:
         wx, wy, wz = omega_frd
         self._w_prev = (float(wx), float(wy), float(wz))
 
+    @property
+    def loop_state(self) -> tuple[float, float, float, float, float, float]:
+        """(integrator [rad/s^2], previous measured rate [rad/s]), FRD: the whole state."""
+        px, py, pz = self._w_prev
+        return self._ix, self._iy, self._iz, px, py, pz
+
+    def set_loop_state(self, ix: float, iy: float, iz: float,
+                       px: float, py: float, pz: float) -> None:
+        """Restore `loop_state` as is (no clamping: it came from this loop's own update,
+        e.g. run by the compiled plant step, `kernels.py`)."""
+        self._ix, self._iy, self._iz = ix, iy, iz
+        self._w_prev = (px, py, pz)
+
     def update(self, dt: float, wcx: float, wcy: float, wcz: float,
                wx: float, wy: float, wz: float, landed: bool = False
                ) -> tuple[float, float, float]:
@@ -211,9 +224,9 @@ class Motors:
         self._a = self._b = 1.0
         self.m1, self.m2, self.m3, self.m4 = (float(v) for v in thrust_n)
 
-    def update(self, dt: float, c1: float, c2: float, c3: float, c4: float
-               ) -> tuple[float, float, float, float]:
-        """Advance by dt [s] toward commands c1..c4 [N]; return the mean thrusts over the step."""
+    def lag(self, dt: float) -> tuple[float, float]:
+        """(a, b) for a step of dt [s]: m <- m + (c - m) a, the step's mean m + (c - m) b
+        (module docstring); computed once per dt."""
         if dt != self._dt:
             self._dt = dt
             if self._tau > 0.0:
@@ -221,8 +234,12 @@ class Motors:
                 self._b = 1.0 - self._a * self._tau / dt  # mean = m + (c - m) b
             else:
                 self._a = self._b = 1.0
-        a = self._a
-        b = self._b
+        return self._a, self._b
+
+    def update(self, dt: float, c1: float, c2: float, c3: float, c4: float
+               ) -> tuple[float, float, float, float]:
+        """Advance by dt [s] toward commands c1..c4 [N]; return the mean thrusts over the step."""
+        a, b = self.lag(dt)
         m1, m2, m3, m4 = self.m1, self.m2, self.m3, self.m4
         d1, d2, d3, d4 = c1 - m1, c2 - m2, c3 - m3, c4 - m4
         self.m1 = m1 + a * d1
