@@ -64,6 +64,10 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
+from companion.estimation import observer_kernel
+from slungload_core import jit
 from slungload_core.maths import (
     G,
     quat_angle,
@@ -144,6 +148,8 @@ class ModelObserver:
         self._k_load = self._k_pose = 0  # measurements since a re-acquisition (0: none running)
         self.frames = self.vehicle_frames = self.reacquired = 0
         self.last_reacquire: tuple | None = None
+        if jit.ENABLED:  # load (or compile) the kernel now, not in the control loop
+            observer_kernel.warm()
 
     @property
     def initialised(self) -> bool:
@@ -323,9 +329,13 @@ class ModelObserver:
         attitude stepped on SO(3) by the first-order quaternion update, renormalised.
 
         Semi-implicit (symplectic) Euler keeps the pendulum's energy bounded where explicit
-        Euler would pump it at these steps (ω h up to ~0.05 per step for the cable modes)."""
+        Euler would pump it at these steps (ω h up to ~0.05 per step for the cable modes).
+        With ``jit.ENABLED`` the compiled `observer_kernel.propagate` runs instead (the same
+        operations, bit-identical)."""
         p = self.p
         m_T, mql = p.m_Q + p.m_L, p.m_Q * p.cable_length
+        if jit.ENABLED:
+            return self._propagate_compiled(s, t_end, substep, m_T, mql)
         tau_f, tau_w = p.tau_f, p.tau_omega
         delta = self._delta
         x0, x1, x2, v0, v1, v2, q0, q1, q2, l0, l1, l2 = s[1:13]
@@ -369,6 +379,23 @@ class ModelObserver:
             quat = (qw * nn, qx * nn, qy * nn, qz * nn)
         return [t_end, x0, x1, x2, v0, v1, v2, q0, q1, q2, l0, l1, l2, *quat, w0, w1, w2, f,
                 b0, b1, b2, c0, c1, c2]
+
+
+    def _propagate_compiled(self, s: list, t_end: float, substep: float, m_T: float, mql: float) -> list:
+        """`_propagate` by `observer_kernel.propagate`, given the commands from the one in
+        force at s[0] on (those `_steps` reads)."""
+        c = self._cmds
+        i = len(c)
+        t_in = s[0] + 1e-12
+        while i > 0 and c[i - 1][0] > t_in:
+            i -= 1
+        rows = [c[j] for j in range(max(0, i - 1), len(c))]
+        x = np.array(s)
+        d = self._delta
+        p = self.p
+        observer_kernel.propagate(x, t_end, substep, np.array(rows) if rows else np.empty((0, 5)), m_T, mql,
+                                  p.tau_f, p.tau_omega, d[0], d[1], d[2], G)
+        return x.tolist()
 
 
 def _steps(t: float, t_end: float, substep: float, cmds) -> list:
