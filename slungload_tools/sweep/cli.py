@@ -1,7 +1,9 @@
 """``companion sweep SPEC.toml [--out DIR] [--workers N] [--resume] [--json]`` (DESIGN.md §9).
 
 Writes ``DIR/cases/<id>.toml`` (each case's overlay: axis values and seed), ``DIR/parts/``
-(one Parquet row per finished case), ``DIR/results.parquet`` and ``DIR/summary.json``; a copy
+(one Parquet row per finished case), ``DIR/results.parquet``, ``DIR/summary.json`` and
+``DIR/figures/`` (``slungload_tools.sweep.figures``; each axis's influence on the outcome,
+``slungload_tools.sweep.influence``, in summary.json); a copy
 of the spec as ``DIR/spec.toml`` and its cases as ``DIR/plan.json`` (``--resume`` refuses a spec
 whose cases differ; ``timeout_s`` may change).  ``DIR``: ``--out``,
 default ``out/sweep/<spec name>``.  Exit 0 when every
@@ -15,9 +17,12 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from companion.cli_common import Progress
+from slungload_tools.sweep import influence
 from slungload_tools.sweep.engine import Job, Outcome, run_local
 from slungload_tools.sweep.spec import SpecError, load_spec, write_cases
 
@@ -40,23 +45,42 @@ def _clean(v: Any) -> Any:
     return v
 
 
-class _Progress:
-    """``sweep: 12 / 40 cases, 1.9 /s, ETA 15 s`` on stderr, at most every ``period_s`` [s]."""
+class SweepProgress(Progress):
+    """The sweep's progress bar on stderr (``companion.cli_common.Progress`` draws it: redrawn
+    in place every 0.5 s on a TTY, else a plain line every 5 s; ``COMPANION_PROGRESS_S``
+    overrides the period)::
 
-    def __init__(self, total: int, quiet: bool, period_s: float = 5.0) -> None:
-        self.total, self.quiet, self.period_s = total, quiet, period_s
-        self.done = 0
-        self.t0 = self.last = time.monotonic()
+        sweep [#####.....] 12/40 cases  3 failed  1.9 case/s  ETA 0:15
 
-    def step(self) -> None:
+    ``failed``: finished cases whose exit is not ``completed``.  The rate is the observed one:
+    the cases finished in this run over the wall time since it started [case/s]; the ETA is
+    the cases left at that rate (``-`` before the first case finishes).  ``now``: the clock [s]."""
+
+    WIDTH = 10  # characters of the bar
+
+    def __init__(self, total: int, *, now: Callable[[], float] = time.monotonic, **kw: Any) -> None:
+        super().__init__("sweep", **kw)
+        self.total, self.done, self.failed, self._now = total, 0, 0, now
+        self._start = now()
+
+    def case_done(self, completed: bool) -> None:
         self.done += 1
-        now = time.monotonic()
-        if self.quiet or (now - self.last < self.period_s and self.done < self.total):
-            return
-        self.last = now
-        rate = self.done / max(now - self.t0, 1e-9)
-        eta = (self.total - self.done) / rate if rate > 0 else math.inf
-        print(f"  sweep: {self.done} / {self.total} cases, {rate:.2f} /s, ETA {eta:.0f} s", file=sys.stderr, flush=True)
+        self.failed += 0 if completed else 1
+
+    def line(self) -> str:
+        frac = self.done / self.total if self.total else 1.0
+        bar = "#" * int(frac * self.WIDTH + 1e-9)
+        elapsed = self._now() - self._start
+        rate = self.done / elapsed if elapsed > 0 and self.done else 0.0
+        if rate > 0:
+            left = int(round((self.total - self.done) / rate))
+            h, rem = divmod(left, 3600)
+            eta = f"{h}:{rem // 60:02d}:{rem % 60:02d}" if h else f"{rem // 60}:{rem % 60:02d}"
+            speed = f"{rate:.2f}" if rate < 1 else f"{rate:.1f}"
+        else:
+            eta, speed = "-", "-"
+        return (f"sweep [{bar:.<{self.WIDTH}}] {self.done}/{self.total} cases  {self.failed} failed  "
+                f"{speed} case/s  ETA {eta}")
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -105,24 +129,50 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     workers = args.workers or os.cpu_count() or 1
     if not args.json:
         _say(f"{len(spec.cases)} cases ({len(done)} done before), {len(todo)} to fly on {workers} workers -> {out}")
-    prog = _Progress(len(todo), quiet=args.json)
+    prog = SweepProgress(len(todo))
 
     def on_done(o: Outcome) -> None:
         results.write_part(parts_dir, results.row(by_id[o.case_id], o, sch), sch)
-        prog.step()
+        prog.case_done(o.exit == "completed")
 
+    if not args.json and todo:
+        prog.start()
     try:
         run_local(jobs, profile=spec.profile or "custom", workers=workers, on_done=on_done)
     finally:
+        prog.stop()
         table = results.merge(parts_dir, out / "results.parquet", sch)
-    summ = _clean(results.summary(table, spec, cases_dir))
+    if not args.json and todo:
+        print(prog.line(), file=sys.stderr, flush=True)
+    summ = results.summary(table, spec, cases_dir)
     summ["results"] = str(out / "results.parquet")
+    summ.update(_figures(table.to_pylist(), spec, out / "figures"))
+    summ = _clean(summ)
     (out / "summary.json").write_text(json.dumps(summ, indent=2) + "\n")
     if args.json:
         print(json.dumps(summ))
     else:
         _print_summary(summ)
     return 0 if summ["completed"] == summ["cases"] else 1
+
+
+def _figures(rows: list[dict[str, Any]], spec: Any, fig_dir: Path) -> dict[str, Any]:
+    """summary.json's ``influence`` (each axis's η², ``influence.influence``) and ``figures``
+    (the PNG paths, ``figures.write_figures``); a figure that cannot be drawn is reported
+    (``figures_error``), never loses the sweep's results."""
+    infl = influence.influence(rows, list(spec.axes))
+    try:
+        from slungload_tools.sweep import figures  # matplotlib, of the [sim] extra
+        paths = figures.write_figures(rows, {k: kind for k, (kind, _) in spec.axes.items()}, fig_dir,
+                                      infl["ranked"])
+    except Exception as exc:  # noqa: BLE001 - the table is written; say what the figures lack
+        _say(f"figures not written: {type(exc).__name__}: {exc}")
+        return {"influence": infl, "figures": [], "figures_error": f"{type(exc).__name__}: {exc}"}
+    return {"influence": infl, "figures": [str(p) for p in paths]}
+
+
+def _score(v: float | None) -> str:
+    return "-" if v is None else f"{v:.2f}"
 
 
 def _cm(v: float | None) -> str:
@@ -141,3 +191,10 @@ def _print_summary(s: dict[str, Any]) -> None:
         print(f"worst {w['case_id']}         {w['exit']}, load RMSE {_cm(w['load_rmse_m'])}, {w['values']}, seed {w['seed']}")
         print(f"  {w['rerun']}")
     print(f"results              {s['results']}")
+    infl = s.get("influence") or {}
+    sc = infl.get(infl.get("target") or "", None) or {}
+    if infl.get("ranked"):
+        ranked = ", ".join(f"{a} {_score(sc[a]['eta2_adj'])}" for a in infl["ranked"])
+        print(f"influence            {ranked} (adjusted eta^2 of {infl['target']})")
+    for f in s.get("figures", []):
+        print(f"figure               {f}")
