@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -97,9 +98,21 @@ def merge(parts_dir: Path, out_path: Path, sch: pa.Schema) -> pa.Table:
     return table
 
 
+def reason(exit_: str) -> str:
+    """An exit's kind, for counting: the text before ' at t=', and in a ``crashed:``,
+    ``diverged:`` or ``plan refused:`` exit every number as ``…`` (README's exit table), so
+    ``crashed: tilt 45.3 deg > safety.max_tilt_deg 45 deg`` counts as ``crashed: tilt … deg >
+    safety.max_tilt_deg … deg`` with every other tilt crash."""
+    why = exit_.split(" at t=")[0]
+    if why.startswith(("crashed: ", "diverged: ", "plan refused: ")):
+        why = re.sub(r"-?\d+(?:\.\d+)?", "…", why)
+        why = re.sub(r" \(by .*\)$", "", why.replace("plan refused: t = … s: ", "plan refused: "))
+    return why
+
+
 def summary(table: pa.Table, spec: Spec, cases_dir: Path, *, worst: int = 5) -> dict[str, Any]:
     """Cases, completion rate, load RMSE p50/p90/max [m] of the completed cases, the other
-    exits counted by reason (the text before ' at t='), the ``worst`` cases with rerun lines
+    exits counted by reason (`reason`), the ``worst`` cases with rerun lines
     (completed cases by load RMSE after the ones that did not complete)."""
     rows = table.to_pylist()
     done = [r for r in rows if r["exit"] == "completed"]
@@ -107,7 +120,7 @@ def summary(table: pa.Table, spec: Spec, cases_dir: Path, *, worst: int = 5) -> 
     reasons: dict[str, int] = {}
     for r in rows:
         if r["exit"] != "completed":
-            why = r["exit"].split(" at t=")[0]
+            why = reason(r["exit"])
             reasons[why] = reasons.get(why, 0) + 1
 
     def badness(r: dict[str, Any]) -> tuple[int, float]:

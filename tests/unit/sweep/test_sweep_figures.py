@@ -84,6 +84,18 @@ def test_that_the_axis_that_decides_completion_ranks_first_and_the_others_score_
     assert influence(flat[:2], list(AXES))["ranked"] == []
 
 
+def test_that_exits_of_one_kind_are_counted_together_whatever_their_numbers():
+    from slungload_tools.sweep.results import reason
+
+    tilts = [reason(f"crashed: tilt {d} deg > safety.max_tilt_deg 45 deg at t={t} s") for d, t in ((45.3, 1.2), (47.1, 56))]
+    assert tilts == ["crashed: tilt … deg > safety.max_tilt_deg … deg"] * 2
+    assert reason("crashed: vehicle left the geofence at [-1.41, -3.02, -1.93] m NED at t=3.1 s") == \
+        "crashed: vehicle left the geofence at […, …, …] m NED"
+    assert reason("plan refused: t = 1.41 s: nominal thrust 5.50 N > safety.thrust_max_n 5.5 N (by 0.000 N; "
+                  "peak 5.55 N at t = 3.39 s)") == "plan refused: nominal thrust … N > safety.thrust_max_n … N"
+    assert [reason(e) for e in ("timeout", "error: died with exit code 1")] == ["timeout", "error: died with exit code 1"]
+
+
 def _png_size(path: Path) -> tuple[int, int]:
     head = path.read_bytes()[:24]
     assert head[:8] == b"\x89PNG\r\n\x1a\n", f"{path} is not a PNG"
