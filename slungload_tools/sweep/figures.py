@@ -165,7 +165,8 @@ def completion_figure(rows: list[dict[str, Any]], axes: Sequence[str]) -> Figure
                 if n[j, i]:
                     txt = f"{c[j, i]}/{n[j, i]}" if p == 0 else ("-" if math.isnan(med[j, i])
                                                                 else f"{med[j, i]:.2g}{unit}")
-                    ax.text(i, j, txt, ha="center", va="center", fontsize=7)
+                    ax.text(i, j, txt, ha="center", va="center", fontsize=7,
+                            bbox={"facecolor": "white", "alpha": 0.6, "lw": 0, "pad": 1})
         ax.set_xticks(range(len(la)), la, rotation=25, fontsize=7)
         ax.set_yticks(range(len(lb)), lb, fontsize=7)
         ax.set_xlabel(a)
