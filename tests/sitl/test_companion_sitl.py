@@ -53,10 +53,13 @@ def landed_and_disarmed(m: dict) -> None:
 
 
 CASES = [("px4", "pymavlink"), ("px4", "mavsdk"), ("ardupilot", "pymavlink")]
+# the circle on every autopilot x link; the 40 s Lissajous (the main job's flight, `dev.py sitl`)
+# on PX4 + pymavlink only: its other two pairs cost 44 s of suite time and fly the same law
+# through the same links as their circles
+MISSIONS = [(*c, "circle") for c in CASES] + [("px4", "pymavlink", "lissajous")]
 
 
-@pytest.mark.parametrize("traj", ["circle", "lissajous"])
-@pytest.mark.parametrize("autopilot,link", CASES)
+@pytest.mark.parametrize("autopilot,link,traj", MISSIONS)
 def test_mission_from_the_ground_meets_the_accuracy_bar(tmp_path, autopilot, link, traj):
     i = CASES.index((autopilot, link)) * 2 + (traj == "lissajous")
     m, p = sitl(tmp_path, i, "--trajectory", traj, "--autopilot", autopilot, "--link", link,
