@@ -5,6 +5,7 @@
     python3 dev.py test [pytest args...]         # the test suite
     python3 dev.py sim [companion sim args...]   # the in-process paper-lab Lissajous -> out/
     python3 dev.py robustness [pytest args...]   # issue #9's model-error flights on every seed
+    python3 dev.py sweep [SPEC.toml] [companion sweep args...]  # a Monte Carlo sweep -> out/sweep/
 
 Creates .venv/ at the repo root if it is missing, (re)installs the project editable with its
 test extra (``pip install -e .[test]``) and MAVProxy for the conformance tests (``MAVPROXY``,
@@ -15,7 +16,8 @@ command's stdout (e.g. ``--json`` metrics) stays clean.
 
 ``sitl`` passes ``--trajectory lissajous --out out/sitl`` first, ``sim`` passes ``--profile
 paper-lab --trajectory lissajous --baseline --out out``; extra arguments follow, so ``python3
-dev.py sim --profile ideal --json`` overrides the profile.
+dev.py sim --profile ideal --json`` overrides the profile.  ``sweep`` flies
+``configs/sweeps/envelope.toml`` (200 cases on every core) unless the first argument is a spec.
 
 MAVProxy is installed with ``--no-deps``: its declared dependencies include vtk (566 MB) and
 opencv (290 MB) for map and camera modules the tests never load; what the tests use of it
@@ -36,11 +38,13 @@ STAMP = VENV / ".slungload-install-stamp"
 MAVPROXY = "MAVProxy==1.8.75"  # an independent MAVLink client for tests/sitl/test_mavlink_mavproxy.py
 SIM_DEFAULTS = ["--profile", "paper-lab", "--trajectory", "lissajous", "--baseline", "--out", "out"]
 SITL_DEFAULTS = ["--trajectory", "lissajous", "--out", "out/sitl"]
-USAGE = "usage: python3 dev.py {sitl,test,sim} [args...]\n" \
+SWEEP_DEFAULT = "configs/sweeps/envelope.toml"
+USAGE = "usage: python3 dev.py {sitl,test,sim,robustness,sweep} [args...]\n" \
         "  sitl  fly the whole mission through a sim-bridge process (companion sitl); args are passed on\n" \
         "  sim   run the in-process closed-loop flight (companion sim); args are passed on\n" \
         "  test  run the test suite (pytest); args are passed on\n" \
-        "  robustness  the drag and model-error flights of tests/closed_loop/test_robustness.py on seeds 0-2\n"
+        "  robustness  the drag and model-error flights of tests/closed_loop/test_robustness.py on seeds 0-2\n" \
+        "  sweep [SPEC.toml]  a Monte Carlo sweep (companion sweep; default " + SWEEP_DEFAULT + "); args are passed on\n"
 
 
 def say(message):
@@ -115,7 +119,7 @@ def main(argv):
         sys.stderr.write(USAGE)
         sys.exit(0 if argv else 2)
     command, args = argv[0], argv[1:]
-    if command not in ("sim", "sitl", "test", "robustness"):
+    if command not in ("sim", "sitl", "test", "robustness", "sweep"):
         sys.stderr.write(f"dev.py: unknown command {command!r}\n" + USAGE)
         sys.exit(2)
     ensure_installed(ensure_venv())
@@ -123,6 +127,9 @@ def main(argv):
         run([str(venv_bin("companion")), "sim"] + SIM_DEFAULTS + args)
     if command == "sitl":
         run([str(venv_bin("companion")), "sitl"] + SITL_DEFAULTS + args)
+    if command == "sweep":
+        spec = [] if args and args[0].endswith(".toml") else [SWEEP_DEFAULT]
+        run([str(venv_bin("companion")), "sweep"] + spec + args)
     if command == "robustness":  # CI flies the model errors on seed 0 only
         os.environ["ROBUSTNESS_SEEDS"] = "0,1,2"
         run([str(venv_bin("python")), "-m", "pytest", "-rP", "tests/closed_loop/test_robustness.py"] + args)
