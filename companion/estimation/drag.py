@@ -34,6 +34,8 @@ import numpy as np
 
 from companion.control.external import DRAG_EPS, DragModel, ExternalForces, clamp_norm, drag_force, load_force_across
 from companion.control.types import VehicleModel
+from companion.estimation import drag_kernel
+from slungload_core import jit
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,6 +76,9 @@ class DragIdentifier:
         self._r = p.force_sigma ** 2
         self.updates = 0
         self.rejected = 0
+        self._Q_arr = np.array(self._Q)
+        if jit.ENABLED:  # load (or compile) the kernel now, not in the control loop
+            drag_kernel.warm()
 
     @property
     def theta(self) -> np.ndarray:
@@ -95,7 +100,19 @@ class DragIdentifier:
     def update(self, dt: float, v_L_ned, q, f_load_across_ned) -> None:
         """One measurement, ``dt`` [s] after the last: the load's velocity v [m/s, NED], the unit
         cable direction q and the load's external force across the cable [N, NED]
-        (companion.control.external.load_force_across)."""
+        (companion.control.external.load_force_across). With ``jit.ENABLED`` the compiled
+        `drag_kernel.update` runs instead (the same operations, bit-identical)."""
+        if jit.ENABLED:
+            P_a, th_a = np.array(self._P), np.array(self._th)
+            p, f = self.p, f_load_across_ned
+            ok = drag_kernel.update(P_a, self._Q_arr, th_a, dt, v_L_ned[0], v_L_ned[1], v_L_ned[2], q[0], q[1], q[2],
+                                    f[0], f[1], f[2], self._r, DRAG_EPS, p.gate_nis, p.c_max, p.wind_max)
+            self._P, self._th = P_a.tolist(), th_a.tolist()
+            if ok:
+                self.updates += 1
+            else:
+                self.rejected += 1
+            return
         P, Q, th = self._P, self._Q, self._th
         for i in range(4):
             P[5 * i] += Q[i] * dt
