@@ -55,7 +55,9 @@ def add_commands(sub) -> None:
     w.add_argument("spec", metavar="SPEC.toml", help="sweep spec (configs/sweeps/)")
     w.add_argument("--out", metavar="DIR", help="results folder (default out/sweep/<spec name>)")
     w.add_argument("--workers", type=int, help="parallel flights (default: every core)")
-    w.add_argument("--dask", metavar="ADDRESS", help="a Dask scheduler (not yet: a later slice)")
+    w.add_argument("--dask", metavar="ADDRESS",
+                   help="fly the cases on the Dask cluster whose scheduler is at ADDRESS (tcp://HOST:PORT; "
+                        "the [cluster] extra) instead of local processes")
     w.add_argument("--resume", action="store_true", help="fly only the cases without a result in DIR")
     w.add_argument("--json", action="store_true", help="print the summary as one JSON object only")
     w.set_defaults(func=tool("cmd_sweep", "slungload_tools.sweep.cli"))

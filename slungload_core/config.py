@@ -363,12 +363,24 @@ def load_config(paths: Sequence[Path | str] = (),
     """
     if isinstance(paths, (str, Path)):
         raise ConfigError(f"paths: expected a sequence of paths, got a single {_got(paths)}")
+    return load_config_layers([(str(Path(p)), read_layer(p)) for p in paths], overrides)
+
+
+def read_layer(path: Path | str) -> dict[str, Any]:
+    """One config file's tables (ConfigError if it is missing or not TOML), for load_config_layers."""
+    return _read_toml(Path(path))
+
+
+def load_config_layers(layers: Sequence[tuple[str, Mapping[str, object]]],
+                       overrides: Mapping[str, Mapping[str, object]] | None = None) -> Config:
+    """``load_config`` from layers already read: ``(source, tables)`` pairs in order, the source
+    (a file's name) naming the layer in errors.  A process without the files (a Dask worker,
+    ``companion sweep --dask``) loads the same config from what ``read_layer`` read."""
     merged: _Merged = {}
     _overlay(merged, _read_toml(DEFAULT_CONFIG_PATH), str(DEFAULT_CONFIG_PATH), 0)
-    for layer, p in enumerate(paths, start=1):
-        path = Path(p)
-        _overlay(merged, _read_toml(path), str(path), layer)
+    for layer, (source, data) in enumerate(layers, start=1):
+        _overlay(merged, data, source, layer)
     if overrides:
-        _overlay(merged, overrides, _OVERRIDES, len(paths) + 1)
+        _overlay(merged, overrides, _OVERRIDES, len(layers) + 1)
     return _build(merged)
 

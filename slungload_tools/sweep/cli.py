@@ -23,6 +23,7 @@ from typing import Any
 
 from companion.cli_common import Progress
 from slungload_tools.sweep import influence
+from slungload_tools.sweep.dask_engine import DaskUnavailable, dask_missing, run_dask
 from slungload_tools.sweep.engine import Job, Outcome, run_local
 from slungload_tools.sweep.spec import SpecError, load_spec, write_cases
 
@@ -84,8 +85,8 @@ class SweepProgress(Progress):
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    if getattr(args, "dask", None):
-        _say("--dask: not yet (the Dask engine is a later slice); use --workers N")
+    if getattr(args, "dask", None) and (why := dask_missing()) is not None:
+        _say(why)  # before any file is written
         return 2
     try:
         from slungload_tools.sweep import results  # pyarrow, of the [sim] extra
@@ -128,7 +129,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             for c in todo]
     workers = args.workers or os.cpu_count() or 1
     if not args.json:
-        _say(f"{len(spec.cases)} cases ({len(done)} done before), {len(todo)} to fly on {workers} workers -> {out}")
+        where = f"the Dask cluster at {args.dask}" if getattr(args, "dask", None) else f"{workers} workers"
+        _say(f"{len(spec.cases)} cases ({len(done)} done before), {len(todo)} to fly on {where} -> {out}")
     prog = SweepProgress(len(todo))
 
     def on_done(o: Outcome) -> None:
@@ -138,7 +140,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if not args.json and todo:
         prog.start()
     try:
-        run_local(jobs, profile=spec.profile or "custom", workers=workers, on_done=on_done)
+        if getattr(args, "dask", None):
+            try:
+                run_dask(jobs, address=args.dask, profile=spec.profile or "custom", on_done=on_done)
+            except DaskUnavailable as exc:
+                _say(str(exc))
+                return 2
+        else:
+            run_local(jobs, profile=spec.profile or "custom", workers=workers, on_done=on_done)
     finally:
         prog.stop()
         table = results.merge(parts_dir, out / "results.parquet", sch)

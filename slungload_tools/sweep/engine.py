@@ -1,17 +1,24 @@
-"""The local engine: each case flown in its own process (forkserver, the simulator preloaded)
-with a wall deadline, at most ``workers`` at once.
+"""The local engine: ``workers`` reused processes (forkserver children, the simulator preloaded),
+each flying one case at a time with a deadline; and ``fly_case``, the one function that flies a
+case, in these processes and on a Dask worker alike (slungload_tools.sweep.dask_engine).
 
 A ``ThreadPoolExecutor`` of ``workers`` threads (the library's futures, no scheduler of ours)
-each starts one ``multiprocessing`` Process per case and waits for its answer until the
-deadline; a case over it is killed (SIGKILL) and recorded as ``timeout``, a case that raises
-as ``error: <Type>: <msg>``, and the sweep goes on.  A forked child of the preloaded
-forkserver starts in milliseconds, so the per-case process costs little."""
+gives each thread one process of its own; the thread sends it a case down a pipe and waits for
+the answer.  The case stops itself at its deadline (``fly_case``: a check in the sim loop) and is
+recorded as ``timeout``; a case that raises as ``error: <Type>: <msg>``; the process stays and
+flies the thread's next case.  Only a process that dies (a segfault, ``os._exit``, an OOM kill)
+or does not answer by the deadline plus a grace (``hard_deadline_s``: stuck outside the sim
+loop) is killed, its case recorded, and a new process started for the thread's next case; the
+other threads' cases never notice.  Reusing the processes saves, per case, the fork, the
+interpreter's start and exit and the first-call costs (≈ 100 ms a case on this machine)."""
 
 from __future__ import annotations
 
+import gc
 import multiprocessing as mp
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,11 +26,14 @@ from typing import Any
 
 _PRELOAD = ["slungload_core.config", "slungload_tools.sim"]
 
+Layers = list[tuple[str, dict[str, Any]]]  # (source, TOML tables): slungload_core.config.load_config_layers
+
 
 @dataclass
 class Outcome:
     """A finished case: ``exit`` (the flight's, or ``timeout`` / ``error: ...``), its §8
-    metrics (empty without a flight), ``wall_s`` [s] (process start to answer) and ``error``."""
+    metrics (empty without a flight), ``wall_s`` [s] (the case's start to its answer, in the
+    process that flew it) and ``error``."""
 
     case_id: str
     exit: str
@@ -32,19 +42,79 @@ class Outcome:
     error: str
 
 
-def _child(conn, paths: list[str], overrides: dict, profile: str) -> None:
-    """In the case's process: load the layered config, fly it, send back the metrics."""
+class CaseTimeout(Exception):
+    """Raised in the sim loop of a case past its deadline."""
+
+
+def fly_case(case_id: str, layers: Layers, overrides: Mapping[str, Mapping[str, object]], profile: str,
+             timeout_s: float) -> Outcome:
+    """Load the layered config from its contents, fly it with ``run_sim``, stop it at
+    ``timeout_s`` [s] of wall time (checked at each ``run_sim`` progress call: every 5 s of
+    simulated time); never raises: any failure of the case is its outcome."""
+    t0 = time.perf_counter()
+    deadline = t0 + timeout_s
+
+    def check(_t: float, _duration: float) -> None:
+        if time.perf_counter() > deadline:
+            raise CaseTimeout
+
     try:
-        from slungload_core.config import load_config
+        from slungload_core.config import load_config_layers
         from slungload_tools.sim import run_sim
 
-        cfg = load_config([Path(p) for p in paths], overrides)
-        res = run_sim(cfg, profile=profile)
-        conn.send(("ok", res.exit, dict(res.metrics)))
+        res = run_sim(load_config_layers(layers, overrides), profile=profile, progress=check)
+        return Outcome(case_id, res.exit, dict(res.metrics), time.perf_counter() - t0, "")
+    except CaseTimeout:
+        wall = time.perf_counter() - t0
+        return Outcome(case_id, "timeout", {}, wall, f"over its {timeout_s:g} s deadline; stopped at {wall:.1f} s")
     except BaseException as exc:  # noqa: BLE001 - any failure of the case is its result
-        conn.send(("error", f"error: {type(exc).__name__}: {exc}", {}))
-    finally:
-        conn.close()
+        msg = f"error: {type(exc).__name__}: {exc}"
+        return Outcome(case_id, msg, {}, time.perf_counter() - t0, msg)
+
+
+def read_layers(paths: Sequence[Path], cache: dict[Path, Any] | None = None) -> Layers:
+    """The files' contents for ``fly_case`` (``cache``: files already read, the sweep's shared
+    base configs).  A missing or broken file raises ConfigError naming it."""
+    from slungload_core.config import read_layer
+
+    out: Layers = []
+    for p in paths:
+        if cache is not None and p in cache:
+            data = cache[p]
+        else:
+            data = read_layer(p)
+            if cache is not None:
+                cache[p] = data
+        out.append((str(p), data))
+    return out
+
+
+def hard_deadline_s(timeout_s: float) -> float:
+    """When a case that did not stop itself is killed [s]: ``timeout_s`` plus a grace for the
+    sim loop's check (every 5 s of simulated time) and a loaded machine."""
+    return timeout_s + 2.0 + 0.1 * timeout_s
+
+
+FULL_GC_EVERY = 50  # cases between two full collections in a worker process
+
+
+def _serve(conn) -> None:
+    """A worker process: fly each case received until the pipe closes.
+
+    Before a case the worker freezes its heap (``gc.freeze``), so run_sim's ``gc.collect``
+    (companion.runtime.gcmode.loop_gc) scans nothing instead of the whole heap of the imported
+    modules (≈ 30-50 ms a case here); a finished case leaves no cyclic garbage (``gc.collect()``
+    after one finds 0 objects), and every ``FULL_GC_EVERY``-th case collects in full anyway."""
+    n = 0
+    while True:
+        try:
+            args = conn.recv()
+        except (EOFError, OSError):
+            return
+        if n % FULL_GC_EVERY:
+            gc.freeze()
+        n += 1
+        conn.send(fly_case(*args))
 
 
 def _context():
@@ -53,34 +123,46 @@ def _context():
     return ctx
 
 
-def run_case(ctx, case_id: str, paths: Sequence[Path], overrides: dict, profile: str, timeout_s: float,
-             live: set | None = None) -> Outcome:
-    """Fly one case in a new process; kill it at ``timeout_s`` [s] of wall time.  ``live``: a set
-    the running process is kept in (so an interrupted sweep can kill it)."""
-    t0 = time.perf_counter()
-    recv, send = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child, args=(send, [str(p) for p in paths], overrides, profile), daemon=True)
-    proc.start()
-    if live is not None:
-        live.add(proc)
-    send.close()
-    try:
-        if recv.poll(timeout_s):
-            try:
-                status, exit_, metrics = recv.recv()
-            except EOFError:  # the child died without an answer (a segfault, os._exit, OOM kill)
-                proc.join(5.0)
-                status, exit_, metrics = "error", f"error: died with exit code {proc.exitcode}", {}
-            err = exit_ if status == "error" else ""
-            return Outcome(case_id, exit_, metrics, time.perf_counter() - t0, err)
-        return Outcome(case_id, "timeout", {}, time.perf_counter() - t0, f"no answer within {timeout_s:g} s; killed")
-    finally:
-        recv.close()
+class _Worker:
+    """One reused process and its pipe; started on first use and after a kill."""
+
+    def __init__(self, ctx) -> None:
+        self.ctx = ctx
+        self.proc: Any = None
+        self.conn: Any = None
+
+    def _start(self) -> None:
+        self.conn, child = self.ctx.Pipe(duplex=True)
+        self.proc = self.ctx.Process(target=_serve, args=(child,), daemon=True)
+        self.proc.start()
+        child.close()
+
+    def run(self, case_id: str, layers: Layers, overrides: dict, profile: str, timeout_s: float) -> Outcome:
+        t0 = time.perf_counter()
+        if self.proc is None:
+            self._start()
+        try:
+            self.conn.send((case_id, layers, overrides, profile, timeout_s))
+            if self.conn.poll(hard_deadline_s(timeout_s)):
+                return self.conn.recv()
+            self.kill()
+            return Outcome(case_id, "timeout", {}, time.perf_counter() - t0,
+                           f"no answer within {hard_deadline_s(timeout_s):g} s; killed")
+        except (EOFError, OSError):  # the process died without an answer (or was killed: Ctrl-C)
+            code = self.kill()
+            return Outcome(case_id, f"error: died with exit code {code}", {}, time.perf_counter() - t0,
+                           f"error: died with exit code {code}")
+
+    def kill(self) -> int | None:
+        """Kill the process (if any); the next case starts a new one.  Returns its exit code."""
+        proc, conn, self.proc, self.conn = self.proc, self.conn, None, None
+        if proc is None:
+            return None
         if proc.is_alive():
             proc.kill()
         proc.join(5.0)
-        if live is not None:
-            live.discard(proc)
+        conn.close()
+        return proc.exitcode
 
 
 @dataclass
@@ -102,16 +184,40 @@ def run_local(jobs: Sequence[Job], *, profile: str, workers: int,
     if not jobs:
         return
     ctx = _context()
-    live: set = set()
-    with ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="sweep") as pool:
-        futs = [pool.submit(run_case, ctx, j.case_id, j.paths, j.overrides, profile, j.timeout_s, live)
-                for j in jobs]
+    local = threading.local()
+    made: list[_Worker] = []
+    lock = threading.Lock()
+    cache: dict[Path, Any] = {}
+
+    def run(job: Job) -> Outcome:
+        w = getattr(local, "worker", None)
+        if w is None:
+            w = local.worker = _Worker(ctx)
+            with lock:
+                made.append(w)
         try:
-            for f in as_completed(futs):
-                on_done(f.result())
-        except BaseException:
-            for f in futs:
-                f.cancel()
-            for proc in list(live):
-                proc.kill()
-            raise
+            with lock:
+                layers = read_layers(job.paths, cache)
+        except Exception as exc:  # noqa: BLE001 - a case file gone since the spec was checked
+            msg = f"error: {type(exc).__name__}: {exc}"
+            return Outcome(job.case_id, msg, {}, 0.0, msg)
+        return w.run(job.case_id, layers, job.overrides, profile, job.timeout_s)
+
+    try:
+        with ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="sweep") as pool:
+            futs = [pool.submit(run, j) for j in jobs]
+            try:
+                for f in as_completed(futs):
+                    on_done(f.result())
+            except BaseException:
+                for f in futs:
+                    f.cancel()
+                with lock:
+                    for w in made:
+                        proc = w.proc
+                        if proc is not None and proc.is_alive():
+                            proc.kill()
+                raise
+    finally:
+        for w in made:
+            w.kill()

@@ -134,12 +134,13 @@ grid = [0.03, 0.06]
     assert r.returncode == 2 and "--resume" in r.stderr
 
 
-def test_that_a_raising_and_a_hanging_case_are_recorded_without_stopping_the_others(tmp_path):
-    # kind "csv" with a file that is not there validates (the path is read at flight time) and
-    # raises in run_sim; a 3000 s hover cannot finish inside the 4 s deadline.
+def failing_spec(tmp_path: Path, timeout_s: float) -> Path:
+    """4 cases: an 8 s hover that completes, a 3000 s one that cannot finish inside ``timeout_s``
+    [s], and a "csv" trajectory whose file is not there at both durations (it validates: the path
+    is read at flight time, and raises in run_sim).  Also used by test_sweep_dask.py."""
     write(tmp_path / "base.toml", f'[trajectory]\ncsv_file = "{tmp_path / "missing.csv"}"\n')
-    spec_path = write(tmp_path / "bad.toml", """
-timeout_s = 4.0
+    return write(tmp_path / "bad.toml", f"""
+timeout_s = {timeout_s}
 [base]
 profile = "ideal"
 trajectory = "hover"
@@ -149,6 +150,10 @@ grid = ["hover", "csv"]
 [axes."trajectory.duration"]
 grid = [8.0, 3000.0]
 """)
+
+
+def test_that_a_raising_and_a_hanging_case_are_recorded_without_stopping_the_others(tmp_path):
+    spec_path = failing_spec(tmp_path, 4.0)
     out = tmp_path / "out"
     t0 = time.monotonic()
     r = companion("sweep", str(spec_path), "--out", str(out), "--workers", "2", "--json")
