@@ -91,8 +91,9 @@ def read_layers(paths: Sequence[Path], cache: dict[Path, Any] | None = None) -> 
 
 def hard_deadline_s(timeout_s: float) -> float:
     """When a case that did not stop itself is killed [s]: ``timeout_s`` plus a grace for the
-    sim loop's check (every 5 s of simulated time) and a loaded machine."""
-    return timeout_s + 2.0 + 0.1 * timeout_s
+    sim loop's check (every 5 s of simulated time, the first after run_sim's preflight of the
+    whole plan) and a loaded machine."""
+    return timeout_s + 5.0 + 0.1 * timeout_s
 
 
 FULL_GC_EVERY = 50  # cases between two full collections in a worker process

@@ -210,3 +210,35 @@ grid = [8.0, 3000.0, 8.5]
     write(tmp_path / "long3.toml", spec_path.read_text().replace("8.5", "9.0"))
     r = companion("sweep", str(tmp_path / "long3.toml"), "--out", str(out), "--resume")
     assert r.returncode == 2 and "differ" in r.stderr
+
+
+def test_that_a_reused_worker_survives_a_timeout_and_one_that_dies_mid_case_is_recorded_and_replaced(tmp_path):
+    import os
+    import signal
+    from concurrent.futures import ThreadPoolExecutor
+
+    from slungload_tools.sweep import engine
+
+    spec = load_spec(write(tmp_path / "s.toml", '[base]\nprofile = "ideal"\ntrajectory = "hover"\n'
+                                                '[axes."trajectory.duration"]\ngrid = [600.0, 8.0]\n'))
+    write_cases(spec, tmp_path / "cases")
+    long, short = (engine.read_layers([*spec.base_paths(), tmp_path / "cases" / f"{c.case_id}.toml"])
+                   for c in spec.cases)
+    w = engine._Worker(engine._context())
+    try:
+        late = w.run("c00000", long, spec.overrides(), "ideal", 1.0)  # stops itself at its deadline ...
+        pid = w.proc.pid
+        assert late.exit == "timeout" and 1.0 <= late.wall_s < engine.hard_deadline_s(1.0), late
+        ok = w.run("c00001", short, spec.overrides(), "ideal", 60.0)  # ... and the same process flies on
+        assert ok.exit == "completed" and w.proc.pid == pid and ok.metrics["load_rmse_m"] < 1.0
+        with ThreadPoolExecutor(1) as pool:  # killed mid-flight (as an OOM kill would): recorded, replaced
+            fut = pool.submit(w.run, "c00000", long, spec.overrides(), "ideal", 60.0)
+            time.sleep(1.0)
+            os.kill(pid, signal.SIGKILL)
+            died = fut.result(timeout=20)
+        assert died.exit == died.error == f"error: died with exit code {-signal.SIGKILL}" and died.wall_s < 10
+        again = w.run("c00001", short, spec.overrides(), "ideal", 60.0)
+        assert again.exit == "completed" and w.proc.pid != pid
+        assert again.metrics["load_rmse_m"] == ok.metrics["load_rmse_m"]
+    finally:
+        w.kill()

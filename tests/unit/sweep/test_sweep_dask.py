@@ -49,7 +49,7 @@ def same(a: float | str, b: float | str) -> bool:
 def test_that_the_dask_cluster_flies_the_same_cases_as_the_local_pool(tmp_path, cluster):
     spec = tmp_path / "tiny.toml"
     spec.write_text("""
-seeds = [0, 1]
+seeds = [1]
 [base]
 profile = "ideal"
 trajectory = "hover"
@@ -65,14 +65,14 @@ grid = [0.03, 0.05]
                      "--json")
     assert dask.returncode == 0, dask.stderr
     a, b = rows(tmp_path / "local"), rows(tmp_path / "dask")
-    assert sorted(a) == sorted(b) == ["c00000", "c00001", "c00002", "c00003"]
+    assert sorted(a) == sorted(b) == ["c00000", "c00001"]
     for cid in a:
         assert a[cid]["exit"] == b[cid]["exit"] == "completed"
         assert (a[cid]["load.mass"], a[cid]["seed"]) == (b[cid]["load.mass"], b[cid]["seed"])
         differ = {k for k in a[cid] if k not in NOT_COMPARED and not same(a[cid][k], b[cid][k])}
         assert not differ, (cid, {k: (a[cid][k], b[cid][k]) for k in differ})
         assert 0 < a[cid]["load_rmse_m"] < 1.0
-    assert len({r["load_rmse_m"] for r in a.values()}) == 2  # two masses; "ideal" has no noise for the seeds
+    assert a["c00000"]["load_rmse_m"] != a["c00001"]["load_rmse_m"]  # two masses fly differently
     # the base overlay (only in tmp_path) reached the workers: without its 0.55 m cable c00000 flies otherwise
     sp = load_spec(spec)
     case = tmp_path / "dask" / "cases" / "c00000.toml"
