@@ -105,7 +105,7 @@ class DragIdentifier:
         if jit.ENABLED:
             P_a, th_a = np.array(self._P), np.array(self._th)
             p, f = self.p, f_load_across_ned
-            ok = drag_kernel.update(P_a, self._Q_arr, th_a, dt, v_L_ned[0], v_L_ned[1], v_L_ned[2], q[0], q[1], q[2],
+            ok = drag_kernel.update(P_a, self._Q_arr, th_a, dt, v_L_ned[0], v_L_ned[1], v_L_ned[2], np.array(_across(q)),
                                     f[0], f[1], f[2], self._r, DRAG_EPS, p.gate_nis, p.c_max, p.wind_max)
             self._P, self._th = P_a.tolist(), th_a.tolist()
             if ok:

@@ -1,7 +1,8 @@
 """Compiled `drag.DragIdentifier.update` (numba through `slungload_core.jit`; bit-identical).
 
 `update` is the identifier's predict (random walk of θ = (c, w)) and its two sequential
-scalar measurement updates across the cable (`drag._across`), the NIS gate and the
+scalar measurement updates across the cable (along `drag._across`, which stays in Python:
+CPython's ``x ** 2`` is libm's pow, not always bit-equal to x·x), the NIS gate and the
 projection onto c ∈ [0, c_max], ‖w‖ ≤ w_max — the same operations in the same order as the
 Python method (tests/unit/test_jit_equivalence.py compares whole flights). `DragIdentifier`
 calls it when ``jit.ENABLED`` and warms it when constructed.
@@ -17,28 +18,17 @@ from slungload_core.jit import njit
 
 
 @njit
-def update(P, Q, th, dt, v0, v1, v2, q0, q1, q2, f0, f1, f2, r_var, eps, gate_nis, c_max, wind_max):
+def update(P, Q, th, dt, v0, v1, v2, B, f0, f1, f2, r_var, eps, gate_nis, c_max, wind_max):
     """One measurement into the 4 × 4 covariance P (16, row-major) and θ (4), in place:
-    v [m/s, NED] the load's velocity, q the unit cable direction, f [N, NED] the force
-    across the cable. Returns False if the NIS gate rejected it (P predicted, θ kept)."""
+    v [m/s, NED] the load's velocity, B (2, 3) the two unit vectors across the cable
+    (`drag._across`, computed by the caller: its ``x ** 2`` is libm's pow, which is not
+    always x·x, and numba would compile it to x·x), f [N, NED] the force across the cable.
+    Returns False if the NIS gate rejected it (P predicted, θ kept)."""
     for i in range(4):
         P[5 * i] += Q[i] * dt
     c = th[0]
     u0, u1, u2 = v0 - th[1], v1 - th[2], v2 - th[3]
     n = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2 + eps * eps)
-    # drag._across(q)
-    if abs(q0) < 0.9:
-        a0, a1, a2 = 1.0, 0.0, 0.0
-    else:
-        a0, a1, a2 = 0.0, 1.0, 0.0
-    d = a0 * q0 + a1 * q1 + a2 * q2
-    e0, e1, e2 = a0 - d * q0, a1 - d * q1, a2 - d * q2
-    nb = math.sqrt(e0 ** 2 + e1 ** 2 + e2 ** 2)
-    B = np.empty((2, 3))
-    B[0, 0], B[0, 1], B[0, 2] = e0 / nb, e1 / nb, e2 / nb
-    B[1, 0] = q1 * B[0, 2] - q2 * B[0, 1]
-    B[1, 1] = q2 * B[0, 0] - q0 * B[0, 2]
-    B[1, 2] = q0 * B[0, 1] - q1 * B[0, 0]
     H = np.empty((2, 4))
     R = np.empty(2)
     PH = np.empty(4)
@@ -85,5 +75,5 @@ def update(P, Q, th, dt, v0, v1, v2, q0, q1, q2, f0, f1, f2, r_var, eps, gate_ni
 def warm() -> None:
     """Load (or compile) `update` now."""
     P = np.eye(4).ravel()
-    update(P, np.zeros(4), np.zeros(4), 0.01, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0,
-           1e-4, 1e-3, 16.0, 0.2, 10.0)
+    update(P, np.zeros(4), np.zeros(4), 0.01, 1.0, 0.0, 0.0, np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
+           0.0, 0.0, 0.0, 1e-4, 1e-3, 16.0, 0.2, 10.0)
