@@ -29,6 +29,7 @@ Units are SI unless the key carries a suffix (``_deg``, ``_hz``).  Vectors are r
 ``disturbance_body`` and ``attachment_offset`` are FRD, ``wind`` is NED.
 """
 
+import copy
 import dataclasses
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -366,6 +367,22 @@ def load_config(paths: Sequence[Path | str] = (),
     return load_config_layers([(str(Path(p)), read_layer(p)) for p in paths], overrides)
 
 
+_DEFAULT_CACHE: dict[tuple[str, int, int], dict[str, Any]] = {}
+
+
+def _default_tables() -> dict[str, Any]:
+    """A copy of default.toml's tables, parsed once per process while the file stays the same
+    (path, mtime, size): a sweep's worker loads a config per case, and parsing it is ≈ 3 ms."""
+    st = DEFAULT_CONFIG_PATH.stat() if DEFAULT_CONFIG_PATH.is_file() else None
+    if st is None:
+        return _read_toml(DEFAULT_CONFIG_PATH)  # its ConfigError
+    key = (str(DEFAULT_CONFIG_PATH), st.st_mtime_ns, st.st_size)
+    if key not in _DEFAULT_CACHE:
+        _DEFAULT_CACHE.clear()
+        _DEFAULT_CACHE[key] = _read_toml(DEFAULT_CONFIG_PATH)
+    return copy.deepcopy(_DEFAULT_CACHE[key])
+
+
 def read_layer(path: Path | str) -> dict[str, Any]:
     """One config file's tables (ConfigError if it is missing or not TOML), for load_config_layers."""
     return _read_toml(Path(path))
@@ -377,7 +394,7 @@ def load_config_layers(layers: Sequence[tuple[str, Mapping[str, object]]],
     (a file's name) naming the layer in errors.  A process without the files (a Dask worker,
     ``companion sweep --dask``) loads the same config from what ``read_layer`` read."""
     merged: _Merged = {}
-    _overlay(merged, _read_toml(DEFAULT_CONFIG_PATH), str(DEFAULT_CONFIG_PATH), 0)
+    _overlay(merged, _default_tables(), str(DEFAULT_CONFIG_PATH), 0)
     for layer, (source, data) in enumerate(layers, start=1):
         _overlay(merged, data, source, layer)
     if overrides:
