@@ -1,9 +1,9 @@
 """The compiled paths (slungload_core.jit: sim_bridge/plant/kernels.py, the observer's
 kernel, run_sim's batched quiet steps) give exactly the Python reference's results.
 
-Each side runs in its own process (``SLUNGLOAD_NO_JIT`` is read at import): a 10 s
+Each side runs in its own process (``SLUNGLOAD_NO_JIT`` is read at import): the whole 60 s
 paper-lab Lissajous (the in-process sim starts airborne, taut, so the kernels carry almost
-every step) and a plant program that leaves the fast path mid-flight — drag and wind, an
+every step; a 10 s flight missed a 1-ulp difference that first showed at 45 s) and a plant program that leaves the fast path mid-flight — drag and wind, an
 external force, a throttle cut (the cable goes slack), full throttle (taut again), a thrust
 loss and a fall onto the ground — stepped by ``step_rates_n`` in uneven batches. Every
 metric except the timings, every log column, every state and every event must be equal
@@ -47,7 +47,6 @@ Plant._compiled_steps, Plant._step_rates = compiled, python
 
 out = sys.argv[1]
 cfg = load_config([profile_path("paper-lab"), trajectory_path("lissajous")])
-cfg = dataclasses.replace(cfg, trajectory=dataclasses.replace(cfg.trajectory, duration=10.0))
 r = S.run_sim(cfg)
 flight = dict(count)
 arrays = {"log_" + k: v for k, v in r.log.items() if k != "window_start"}
@@ -111,7 +110,7 @@ def test_that_the_compiled_paths_give_the_python_results_exactly(tmp_path):
     assert ref["jit"] is False and new["jit"] is True
     # the kernels did run: the flight almost entirely, the program on both paths
     assert ref["flight"]["kernel"] == 0 and ref["program"]["kernel"] == 0
-    assert new["flight"]["kernel"] > 0.95 * 10_000, new["flight"]
+    assert new["flight"]["kernel"] > 0.95 * 60_000, new["flight"]
     assert new["program"]["kernel"] > 1000 and new["program"]["python"] > 50, new["program"]
     assert "slack" in new["cable_kinds"] and "taut" in new["cable_kinds"], new["cable_kinds"]
     assert any(k.endswith("touchdown") for k in new["ground_kinds"]), new["ground_kinds"]
@@ -123,4 +122,4 @@ def test_that_the_compiled_paths_give_the_python_results_exactly(tmp_path):
     assert sorted(ref_arrays) == sorted(new_arrays)
     differ = [k for k in ref_arrays if not np.array_equal(ref_arrays[k], new_arrays[k])]
     assert differ == [], differ
-    assert len(ref_arrays["log_t"]) > 900 and len(ref_arrays["plant_rows"]) > 300
+    assert len(ref_arrays["log_t"]) > 5900 and len(ref_arrays["plant_rows"]) > 300
