@@ -430,21 +430,21 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
                 progress(t, tc.duration)
                 next_progress += 5.0
         sp = link.step(i, t)
+        if batch:  # this step and the next ones on which nothing but the plant would run
+            j = i + 1
+            while (j < n_steps and link.idle(j, j * dt)
+                   and not (mocap.new_frame if triggered and mocap is not None else j % ctrl_every == 0)
+                   and (mocap is None or mocap.idle(j * dt))):
+                j += 1
+            saturated_steps += plant.step_rates_n(dt, j - i, sp.w, sp.u)
+            i = j - 1
+            continue
         if step is not None:
             step(dt, sp.u, sp.w)
         else:
             plant.step_rates(dt, sp.w, sp.u)
         if plant.saturated:
             saturated_steps += 1
-        if batch:  # the next steps on which nothing but the plant would run
-            j = i + 1
-            while (j < n_steps and link.idle(j, j * dt)
-                   and not (mocap.new_frame if triggered and mocap is not None else j % ctrl_every == 0)
-                   and (mocap is None or mocap.idle(j * dt))):
-                j += 1
-            if j > i + 1:
-                saturated_steps += plant.step_rates_n(dt, j - i - 1, sp.w, sp.u)
-                i = j - 1
     wall = time.perf_counter() - wall0
     cpu = time.process_time() - cpu0
     log = rec.log(window_start_for(tc.kind))
