@@ -105,6 +105,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default="paper-lab")
     ap.add_argument("--trajectory", default="lissajous")
     ap.add_argument("--duration", type=float, default=60.0, help="[s] flight length (default 60)")
+    ap.add_argument("--with-no-jit", action="store_true",
+                    help="also time this tree with SLUNGLOAD_NO_JIT=1 in each round (base, NO_JIT, new)")
     ap.add_argument("--json", type=Path, help="also write the raw results here")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="bench_sim_"))
@@ -121,23 +123,30 @@ def main(argv: list[str] | None = None) -> int:
               f"process {cold['process_s']:.3f} s")
         d = _differences(ref, cold)
         print(f"JIT vs NO_JIT: {'identical (metrics but timings, every log column)' if not d else d}")
-        base_runs, new_runs = [], []
+        base_runs, new_runs, ref_runs = [], [], []
         for i in range(args.runs):
             base_runs.append(_flight(base_tree, tmp / f"base{i}.json", args))
+            if args.with_no_jit:
+                ref_runs.append(_flight(ROOT, tmp / f"nojit{i}.json", args, no_jit=True))
             new_runs.append(_flight(ROOT, tmp / f"new{i}.json", args))
         for key in ("wall_s", "cpu_s", "process_s"):
-            b = [r["metrics"][key] if key != "process_s" else r[key] for r in base_runs]
-            n = [r["metrics"][key] if key != "process_s" else r[key] for r in new_runs]
-            print(f"{key:10s} base {_stats(b)}")
-            print(f"{key:10s} new  {_stats(n)}")
-            print(f"{key:10s} ratio base/new of the medians: {statistics.median(b) / statistics.median(n):.3f}")
+            b, n, r = ([x["metrics"][key] if key != "process_s" else x[key] for x in runs]
+                       for runs in (base_runs, new_runs, ref_runs))
+            print(f"{key:10s} base   {_stats(b)}")
+            if r:
+                print(f"{key:10s} NO_JIT {_stats(r)}")
+            print(f"{key:10s} new    {_stats(n)}")
+            print(f"{key:10s} ratio base/new of the medians: {statistics.median(b) / statistics.median(n):.3f}"
+                  + (f"; NO_JIT/new {statistics.median(r) / statistics.median(n):.3f}, "
+                     f"base/NO_JIT {statistics.median(b) / statistics.median(r):.3f}" if r else ""))
         d = _differences(base_runs[0], new_runs[0])
         print(f"base vs new: {'identical (metrics but timings, every log column)' if not d else d}")
         d = _differences(base_runs[0], ref)
         print(f"base vs this tree's NO_JIT: {'identical' if not d else d}")
         print(f"load average after: {os.getloadavg()}")
         if args.json:
-            args.json.write_text(json.dumps({"reference": ref, "cold": cold, "base": base_runs, "new": new_runs},
+            args.json.write_text(json.dumps({"reference": ref, "cold": cold, "base": base_runs, "new": new_runs,
+                                             "no_jit": ref_runs},
                                             default=str, indent=1))
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(base_tree)], cwd=ROOT, check=False)
