@@ -134,10 +134,11 @@ grid = [0.03, 0.06]
     assert r.returncode == 2 and "--resume" in r.stderr
 
 
-def failing_spec(tmp_path: Path, timeout_s: float) -> Path:
-    """4 cases: an 8 s hover that completes, a 3000 s one that cannot finish inside ``timeout_s``
-    [s], and a "csv" trajectory whose file is not there at both durations (it validates: the path
-    is read at flight time, and raises in run_sim).  Also used by test_sweep_dask.py."""
+def failing_spec(tmp_path: Path, timeout_s: float, hang_s: float = 3000.0) -> Path:
+    """4 cases: an 8 s hover that completes, a ``hang_s`` [s] one that cannot finish inside
+    ``timeout_s`` [s], and a "csv" trajectory whose file is not there at both durations (it
+    validates: the path is read at flight time, and raises in run_sim).  Also used by
+    test_sweep_dask.py."""
     write(tmp_path / "base.toml", f'[trajectory]\ncsv_file = "{tmp_path / "missing.csv"}"\n')
     return write(tmp_path / "bad.toml", f"""
 timeout_s = {timeout_s}
@@ -148,7 +149,7 @@ config = ["base.toml"]
 [axes."trajectory.kind"]
 grid = ["hover", "csv"]
 [axes."trajectory.duration"]
-grid = [8.0, 3000.0]
+grid = [8.0, {hang_s}]
 """)
 
 
@@ -233,7 +234,7 @@ def test_that_a_reused_worker_survives_a_timeout_and_one_that_dies_mid_case_is_r
         assert ok.exit == "completed" and w.proc.pid == pid and ok.metrics["load_rmse_m"] < 1.0
         with ThreadPoolExecutor(1) as pool:  # killed mid-flight (as an OOM kill would): recorded, replaced
             fut = pool.submit(w.run, "c00000", long, spec.overrides(), "ideal", 60.0)
-            time.sleep(1.0)
+            time.sleep(0.5)
             os.kill(pid, signal.SIGKILL)
             died = fut.result(timeout=20)
         assert died.exit == died.error == f"error: died with exit code {-signal.SIGKILL}" and died.wall_s < 10

@@ -84,16 +84,16 @@ grid = [0.03, 0.05]
 
 @pytest.mark.slow
 def test_that_a_raising_and_a_hanging_case_on_dask_are_recorded_while_the_others_finish(tmp_path, cluster):
-    spec = failing_spec(tmp_path, 3.0)  # a raising, a hanging and a completing case
+    spec = failing_spec(tmp_path, 2.0, hang_s=600.0)  # a raising, a hanging and a completing case
     out = tmp_path / "out"
     r = companion("sweep", str(spec), "--out", str(out), "--dask", cluster.scheduler_address, "--json")
     assert r.returncode == 1, r.stderr
     got = {(x["trajectory.kind"], x["trajectory.duration"]): x for x in rows(out).values()}
     assert got[("hover", 8.0)]["exit"] == "completed" and got[("hover", 8.0)]["load_rmse_m"] < 1.0
-    hang = got[("hover", 3000.0)]
-    assert hang["exit"] == "timeout" and 3.0 <= hang["wall_s"] < 8.0 and math.isnan(hang["load_rmse_m"])
+    hang = got[("hover", 600.0)]
+    assert hang["exit"] == "timeout" and 2.0 <= hang["wall_s"] < 7.0 and math.isnan(hang["load_rmse_m"])
     assert "deadline" in hang["error"]
-    for d in (8.0, 3000.0):
+    for d in (8.0, 600.0):
         row = got[("csv", d)]
         assert row["exit"].startswith("error: ConfigError: trajectory.csv_file: cannot read"), row["exit"]
         assert row["error"] == row["exit"]
