@@ -10,8 +10,9 @@ with it: no ``fastmath`` (no reassociation, no contraction into fused multiply-a
 same operations in the same order as the Python code they replace, and only IEEE-exact
 functions (``math.sqrt``) or libm calls the Python path makes too (``math.exp``).
 ``cache=True`` stores the machine code next to the module (``__pycache__``), so only the
-first process after an install or an edit compiles; kernels must be top-level functions
-with scalar / array arguments (numba does not cache closures).
+first process after an install or an edit compiles (without a writable ``__pycache__`` numba
+uses ``~/.cache``/``NUMBA_CACHE_DIR``; with neither, each process compiles); kernels must be
+top-level functions with scalar / array arguments (numba does not cache closures).
 """
 
 from __future__ import annotations
@@ -38,5 +39,8 @@ def njit(fn: F) -> F:
     """Compile ``fn`` with numba (cached, nogil, no fastmath) if ``ENABLED``, else return it."""
     if _njit is None:
         return fn
-    out: F = _njit(cache=True, nogil=True)(fn)
+    try:
+        out: F = _njit(cache=True, nogil=True)(fn)
+    except RuntimeError:  # no writable cache location (numba: "cannot cache function"): compile per process
+        out = _njit(nogil=True)(fn)
     return out
