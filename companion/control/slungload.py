@@ -55,6 +55,17 @@ derivation, the estimate and the stability argument are in companion.control.ext
 Deviation (anti-windup bound): Δ̄ is projected onto a cylinder, ‖Δ̄_xy‖ ≤ delta_max and
 |Δ̄_z| ≤ delta_max_z, instead of a ball: a mass or thrust error lies along the thrust axis and
 exceeds a side force's bound (a 20 % heavier vehicle needs 0.8 N).
+Addition (rate feedforward gated by the attitude error, issue #13): ω_b^d and ω̇_b^d are the
+rates of R_d along the closed-loop model, which has the force F applied, i.e. R = R_d. With an
+attitude error the thrust acts along R e3, not F, the cable does not follow u, and R_d does not
+turn at ω_b^d; fed forward in full, that rate (its k_ω² e_ω part, several rad/s for a cable
+0.5 rad/s off) pushes R away from R_d and Ψ grows. So for Ψ > FF_GATE_PSI both are scaled by
+FF_GATE_PSI/Ψ (the feedback φ(e_R) then dominates until the attitude is back); below it (a
+tracking flight: Ψ < 0.01) the law is unchanged. Measured (paper-lab, in-process, the setpoint
+held 0.3 s mid-track as a stopped companion leaves it): circle at 6 hold times 6/6 crashed
+(tilt 45°, fence) without the gate, 6/6 completed with it (load RMSE 5.5–7.6 cm vs 4.96 cm
+undisturbed), Lissajous 5/6 crashed → 6/6 completed (5.1–5.4 cm vs 4.95 cm); holds of 0.2–0.5 s
+all completed; a gate at 0.01 still crashed 2/6, 0.03–0.05 completed with larger transients.
 
 Feedforward derivatives: the state is propagated as jets through the closed-loop model
 v̇_L = g e3 + q(q·F_c)/m_T (from (3)+(10)), q̇ = ω_L × q (4), ω̇_L = u (from (5)+(12)),
@@ -80,6 +91,7 @@ from companion.control.types import ControlOutput, ControlState, ReferenceJet, S
 
 _ZERO3 = np.zeros(3)
 _ZERO3T = (0.0, 0.0, 0.0)
+FF_GATE_PSI = 0.02  # [-] Ψ above which the rate feedforward ω_b^d, ω̇_b^d is scaled by FF_GATE_PSI/Ψ (module docstring)
 
 
 class SlungLoadController:
@@ -161,6 +173,10 @@ class SlungLoadController:
             floor_c = G.floor_c.engaged
             G.release()
         Re, e_R, psi_att = attitude.attitude_error(R, des.R_d, k.lam)
+        if psi_att > FF_GATE_PSI:  # the rate feedforward gated by the attitude error (module docstring)
+            g, w1, w2 = FF_GATE_PSI / psi_att, des.omega_d, des.omegadot_d
+            des = DesiredAttitude(des.R_d, (g * w1[0], g * w1[1], g * w1[2]), (g * w2[0], g * w2[1], g * w2[2]),
+                                  des.floor_active)
         if torque_law:
             M = attitude.torque_law(
                 Re, e_R, om, des.omega_d, des.omegadot_d, m.inertia_diag, k.lam, k.k_R, k.p, k.k_omega_b

@@ -23,7 +23,13 @@ setpoints sent (`ModelObserver.advance`); the drag fit and the law's Δ̄ are he
 return a copy of the observer re-acquires them while the law still flies the coasted one, and
 at the director's re-join (from the copy's load state) the copy takes over. Link actions (arm,
 offboard, disarm, autoland) block for acks, so they run on a worker thread (`_Actions`) and
-report back; the loop never waits on the radio. Ctrl-C (`request_land`) lands; the loop ends
+report back; the loop never waits on the radio. A loop held up itself (its process stopped or
+starved of CPU: no step for more than ``safety.mocap_timeout_s``) is reported to the director
+(`FlightDirector.loop_stall`): the vehicle held the last setpoint meanwhile, so the interval is
+recorded as an outage (left out of the figures, with the 2 s after it), and one longer than
+``safety.blackout_coast_s`` takes the failsafe; on return the observer re-acquires the frames
+(their gap is longer than its ``reacquire_after_s``) and the slung-load law flies on, its rate
+feedforward gated by the attitude error (companion.control.slungload, ``FF_GATE_PSI``). Ctrl-C (`request_land`) lands; the loop ends
 when the director exits, or with `VehicleLost` when neither link nor mocap has been heard of
 for ``safety.vehicle_lost_s``.
 """
@@ -173,6 +179,7 @@ class Flight:
         self.est: EstimatedState | None = None
         self._last_frame_t: float | None = None
         self._last_pose_t: float | None = None  # [s] capture time of the newest vehicle pose (any frame)
+        self._t_step: float | None = None  # [s] the previous control step
         self.rejoin_s = mission.rejoin_s
         self._adapt_hold_until = -math.inf  # [s] until then the law's Δ̄ (14) is held (an outage)
         self._last_thrust = self.model.m_T * G
@@ -314,6 +321,9 @@ class Flight:
         res = self.actions.poll()
         if res is not None:
             d.action_result(t, *res)
+        if self._t_step is not None and t - self._t_step > self.safety.mocap_timeout_s:
+            d.loop_stall(self._t_step, t)  # this loop was held up (stopped, starved): module docstring
+        self._t_step = t
         view = self._vehicle_view()
         age = self._mocap_age(t)
         est = self.est  # the director judges freshness from the age

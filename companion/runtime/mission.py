@@ -191,6 +191,10 @@ class FlightDirector:
     def event(self, t: float, kind: str, text: str) -> None:
         self._clock.event(t, kind, text)
 
+    def loop_stall(self, t0: float, t1: float) -> None:
+        """The runtime's loop made no step from ``t0`` to ``t1`` [s] (`Outages.stall`)."""
+        self._outages.stall(t0, t1)
+
     def action_result(self, t: float, action: Action, ok: bool, message: str = "") -> None:
         """The runtime reports how a requested action ended."""
         self._actions.result(t, action, ok)

@@ -80,6 +80,7 @@ from companion.runtime.mission_types import (
 from companion.trajectory.segment import Rejoin
 
 _NOT_WATCHED = (Phase.MOCAP_LOST, Phase.RECOVER) + OUTAGE_PHASES  # the outage's own phases
+_SELF_CLOSING = (Phase.COAST, Phase.COAST_LOAD, Phase.MOCAP_LOST)  # their handlers close the outage
 _MOVES = (Phase.GOTO_START, Phase.TRACK, Phase.GOTO_LAND)  # resumed after mocap_lost by the vehicle-only brake
 
 
@@ -105,6 +106,11 @@ class Outages:
         apart: a loop that was itself held up (the first frame it sees afterwards is the last one
         from before) catches up instead of failing safe."""
         ph, t = self.clock.phase, s.t
+        if s.fresh and ph not in _SELF_CLOSING and self.outages and self.outages[-1][1] is None:
+            # complete frames back in a phase that does not handle outages (e.g. vehicle_failsafe,
+            # entered meanwhile): the outage ends here all the same
+            self.clock.event(t, "mocap_back", f"after {self._outage_s(t):.2f} s (in {ph})")
+            self.close(s.state.t)
         stale = ph in AIRBORNE_PHASES and ph not in _NOT_WATCHED and not s.fresh
         if stale and (s.est is None or self.clock.held("stale", True, t, 0.005)):
             pose_fresh = s.pose_age_s <= self.safety.mocap_timeout_s
@@ -117,6 +123,28 @@ class Outages:
         elif not stale:
             self.clock.forget("stale")
         return None
+
+    def stall(self, t0: float, t1: float) -> None:
+        """The runtime's own loop was held up from ``t0`` to ``t1`` [s] (its process stopped or
+        starved of CPU): no setpoint went out meanwhile and the vehicle held the last one, open
+        loop. Recorded as an outage [t0, t1] (inside an open one it is part of that one), so that
+        the flight's figures leave its transient out as they do an outage's; held longer than
+        ``safety.blackout_coast_s`` (what a coast may last) in the air → ``mocap_lost``, the
+        failsafe path (level, recover, the vehicle-only brake and landing), not the law from
+        wherever the vehicle went meanwhile."""
+        ph, held = self.clock.phase, t1 - t0
+        if ph not in AIRBORNE_PHASES:
+            return
+        self.clock.event(t1, "loop_stall", f"no control step for {held * 1e3:.0f} ms: the vehicle held the last setpoint")
+        if self.outages and self.outages[-1][1] is None:
+            return
+        self.outages.append([float(t0), float(t1)])
+        if held > self.safety.blackout_coast_s and ph not in _NOT_WATCHED:
+            self.outages[-1][1] = None  # closed by mocap_lost when frames are (or are seen to be) back
+            self.clock.event(t1, "mocap_lost", f"control loop held up for {held:.2f} s > safety.blackout_coast_s "
+                                               f"{self.safety.blackout_coast_s:g} s")
+            self.before_lost = ph
+            self.clock.enter(t1, Phase.MOCAP_LOST)
 
     def close(self, t_end: float) -> None:
         """Close the open outage (if any) at ``t_end`` [s]."""
