@@ -4,7 +4,7 @@ when the case finishes, atomically), merged into ``DIR/results.parquet``; the su
 Columns: ``case_id``; each axis under its ``section.key`` name (float64, string, bool, or a
 list of float64 for vector keys); ``seed``; ``exit``; the §8 metrics (float64, NaN when the
 case did not fly; the body-frame vectors as ``disturbance_true_n_x`` .. ``_z``,
-``disturbance_est_n_x`` .. ``_z`` [N]); ``wall_s`` [s] (the case's process, start to answer);
+``disturbance_est_n_x`` .. ``_z`` [N]); ``wall_s`` [s] (the case's config load, flight and metrics, in the process that flew it);
 ``error`` ("" unless the case raised or timed out).  The parts are the record: ``--resume``
 runs the cases without one."""
 
