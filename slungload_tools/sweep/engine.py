@@ -10,7 +10,9 @@ flies the thread's next case.  Only a process that dies (a segfault, ``os._exit`
 or does not answer by the deadline plus a grace (``hard_deadline_s``: stuck outside the sim
 loop) is killed, its case recorded, and a new process started for the thread's next case; the
 other threads' cases never notice.  Reusing the processes saves, per case, the fork, the
-interpreter's start and exit and the first-call costs (≈ 100 ms a case on this machine)."""
+interpreter's start and exit and the first-call costs: 16 hovers of 12 s on 1 worker, the sweep's
+wall less the flights' (run_sim's own timer) fell from 157-175 ms a case to 12 ms, plus one start
+of ≈ 0.5 s per sweep (the forkserver's imports, each worker's first case)."""
 
 from __future__ import annotations
 
