@@ -26,7 +26,8 @@ offboard, disarm, autoland) block for acks, so they run on a worker thread (`_Ac
 report back; the loop never waits on the radio. A loop held up itself (its process stopped or
 starved of CPU: no step for more than ``safety.mocap_timeout_s``) is reported to the director
 (`FlightDirector.loop_stall`): the vehicle held the last setpoint meanwhile, so the interval is
-recorded as an outage (left out of the figures, with the 2 s after it), and one longer than
+recorded as an outage (left out of the figures, with the 2 s after it), the reference re-joins
+from the load's state and Δ̄ and the drag fit are held as after a coast, and one longer than
 ``safety.blackout_coast_s`` takes the failsafe; on return the observer re-acquires the frames
 (their gap is longer than its ``reacquire_after_s``) and the slung-load law flies on, its rate
 feedforward gated by the attitude error (companion.control.slungload, ``FF_GATE_PSI``). Ctrl-C (`request_land`) lands; the loop ends
@@ -323,6 +324,10 @@ class Flight:
             d.action_result(t, *res)
         if self._t_step is not None and t - self._t_step > self.safety.mocap_timeout_s:
             d.loop_stall(self._t_step, t)  # this loop was held up (stopped, starved): module docstring
+            if self.observer_on:  # as after a coast: the drag fit restarts, Δ̄ (14) held over the re-join
+                if self.load_ff is not None:
+                    self.load_ff.restart()
+                self._adapt_hold_until = t + self.rejoin_s
         self._t_step = t
         view = self._vehicle_view()
         age = self._mocap_age(t)

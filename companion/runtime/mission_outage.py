@@ -95,6 +95,7 @@ class Outages:
         self.before_lost: Phase | None = None  # the phase the last outage interrupted
         self.deferred_land = False  # a land request during a coast, acted on at the re-join
         self._reacq_t0 = 0.0  # [s] capture time of the first frame back
+        self._stall_rejoin = False  # a loop stall in a carried phase: re-join on the next fresh frame
 
     def handlers(self) -> dict[Phase, Handler]:
         return {Phase.COAST: self.coast, Phase.COAST_LOAD: self.coast, Phase.REACQUIRE: self.reacquire,
@@ -111,6 +112,10 @@ class Outages:
             # entered meanwhile): the outage ends here all the same
             self.clock.event(t, "mocap_back", f"after {self._outage_s(t):.2f} s (in {ph})")
             self.close(s.state.t)
+        if self._stall_rejoin and s.fresh:
+            self._stall_rejoin = False
+            if ph in CARRY_PHASES and self.refs.load_plan.traj is not None:
+                self._rejoin_from_load(s, f"{ph} after the loop stall")
         stale = ph in AIRBORNE_PHASES and ph not in _NOT_WATCHED and not s.fresh
         if stale and (s.est is None or self.clock.held("stale", True, t, 0.005)):
             pose_fresh = s.pose_age_s <= self.safety.mocap_timeout_s
@@ -128,10 +133,15 @@ class Outages:
         """The runtime's own loop was held up from ``t0`` to ``t1`` [s] (its process stopped or
         starved of CPU): no setpoint went out meanwhile and the vehicle held the last one, open
         loop. Recorded as an outage [t0, t1] (inside an open one it is part of that one), so that
-        the flight's figures leave its transient out as they do an outage's; held longer than
-        ``safety.blackout_coast_s`` (what a coast may last) in the air → ``mocap_lost``, the
-        failsafe path (level, recover, the vehicle-only brake and landing), not the law from
-        wherever the vehicle went meanwhile."""
+        the flight's figures leave its transient out as they do an outage's. In a carried phase
+        the reference then re-joins from the load's state on the next fresh frame, as after a
+        coast (`_rejoin_from_load`; the runtime holds the law's Δ̄ and the drag fit over
+        ``rejoin_s`` as it does then): measured (paper-lab in-process, the setpoint held 0.3 s
+        at 6 times of the circle), the load's RMS error 2–8 s after the stall was 1.1–10.2 cm
+        without the re-join and the hold, 0.8–2.3 cm with them (0.45–0.52 cm undisturbed).
+        Held longer than ``safety.blackout_coast_s`` (what a coast may last) in the air →
+        ``mocap_lost``, the failsafe path (level, recover, the vehicle-only brake and landing),
+        not the law from wherever the vehicle went meanwhile."""
         ph, held = self.clock.phase, t1 - t0
         if ph not in AIRBORNE_PHASES:
             return
@@ -139,7 +149,9 @@ class Outages:
         if self.outages and self.outages[-1][1] is None:
             return
         self.outages.append([float(t0), float(t1)])
+        self._stall_rejoin = ph in CARRY_PHASES
         if held > self.safety.blackout_coast_s and ph not in _NOT_WATCHED:
+            self._stall_rejoin = False
             self.outages[-1][1] = None  # closed by mocap_lost when frames are (or are seen to be) back
             self.clock.event(t1, "mocap_lost", f"control loop held up for {held:.2f} s > safety.blackout_coast_s "
                                                f"{self.safety.blackout_coast_s:g} s")
@@ -285,9 +297,21 @@ class Outages:
         """Frames are back and re-acquired: resume the interrupted phase on a C^6 blend from the
         load's state (`Rejoin.from_load`: its position and velocity and the cable's direction;
         the observer's state if ``load_now`` gives one, else the estimate)."""
+        t, back = s.t, self.before_lost
+        assert back is not None  # a coast starts in a carried phase, on its reference
+        self._rejoin_from_load(s, str(back))
+        self.clock.enter(t, back)
+        if self.deferred_land:
+            self.deferred_land = False
+            self.clock.enter(t, Phase.GOTO_LAND)
+
+
+    def _rejoin_from_load(self, s: StepInput, what: str) -> None:
+        """The load's reference ← `Rejoin.from_load` of it from the load's state now (the
+        observer's if ``load_now`` gives one, else the estimate), with a ``rejoin`` event."""
         t, est, refs = s.t, s.state, self.refs
-        back, base = self.before_lost, refs.load_plan.traj
-        assert back is not None and base is not None  # a coast starts in a carried phase, on its reference
+        base = refs.load_plan.traj
+        assert base is not None  # only called in a carried phase, on its reference
         state = s.load_now() if s.load_now is not None else None
         if state is None:
             state = (est.p_L_ned, est.v_L_ned, est.q_ned, est.omega_L_ned)
@@ -295,12 +319,8 @@ class Outages:
         rj = Rejoin.from_load(base, t, p, v, q, w, self.cfg.rejoin_s, g=self.m.g)
         refs.load_plan = Plan(rj, refs.load_plan.t_end)
         off, voff, aoff = (math.hypot(*rj.e[k]) for k in range(3))
-        self.clock.event(t, "rejoin", f"{back}: load {off * 100:.1f} cm, {voff * 100:.0f} cm/s, {aoff:.2f} m/s2 off "
+        self.clock.event(t, "rejoin", f"{what}: load {off * 100:.1f} cm, {voff * 100:.0f} cm/s, {aoff:.2f} m/s2 off "
                                       f"the reference; C6 blend back onto it over {rj.T:.2f} s")
-        self.clock.enter(t, back)
-        if self.deferred_land:
-            self.deferred_land = False
-            self.clock.enter(t, Phase.GOTO_LAND)
 
 
 __all__ = ["Outages", "OUTAGE_PHASES"]

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from companion.runtime.mission import SafetyConfig, VehicleView
+from companion.trajectory.segment import Rejoin
 from tests.unit.runtime.test_mission import DT, state
 from tests.unit.runtime.test_mission_outage import circle_run, kinds, lost, on_ref
 
@@ -41,8 +42,10 @@ def test_a_short_loop_stall_in_the_track_is_an_outage_and_the_track_flies_on():
     t0 = r.t - DT
     r.t = round(r.t + 0.3, 9)  # the loop made no step for 0.3 s; the frames are current again
     r.d.loop_stall(t0, r.t)
-    dem = on_ref(r)
+    base = r.d.load_plan.traj
+    dem = on_ref(r)  # the next fresh frame: the reference re-joins from the load's state, as after a coast
     assert r.d.phase == "track" and dem.mode == "slungload"
+    assert isinstance(dem.ref_load, Rejoin) and dem.ref_load is not base and kinds(r).count("rejoin") == 1
     assert r.d.outages == [[pytest.approx(t0), pytest.approx(t0 + 0.3 + DT)]]
     assert kinds(r).count("loop_stall") == 1 and "mocap_lost" not in kinds(r) and "coast" not in kinds(r)
     for _ in range(50):
