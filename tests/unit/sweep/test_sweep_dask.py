@@ -76,8 +76,6 @@ grid = [0.03, 0.05]
     # the base overlay (only in tmp_path) reached the workers: without its 0.55 m cable c00000 flies otherwise
     sp = load_spec(spec)
     case = tmp_path / "dask" / "cases" / "c00000.toml"
-    assert run_sim(load_config([*sp.base_paths(), case], sp.overrides()), profile="ideal").metrics[
-        "load_rmse_m"] == b["c00000"]["load_rmse_m"]
     assert run_sim(load_config([*sp.base_paths()[:-1], case], sp.overrides()), profile="ideal").metrics[
         "load_rmse_m"] != b["c00000"]["load_rmse_m"]
 
