@@ -36,10 +36,11 @@ import numpy as np
 
 from companion.control.external import DragModel, ExternalForces
 from companion.control.types import ControlState
+from companion.estimation import drag_kernel, observer_kernel
 from companion.estimation.drag import LoadForceFeedforward
 from companion.estimation.estimator import StateEstimator
 from companion.estimation.observer import ModelObserver, ObserverParams
-from companion.estimation.types import BadSampleError, EstimatedState, MocapFrame
+from companion.estimation.types import QUAT_NORM_TOL, BadSampleError, EstimatedState, MocapFrame
 from companion.runtime import plan
 from companion.runtime.controller_setup import (
     G,
@@ -55,12 +56,19 @@ from companion.runtime.gcmode import loop_gc
 from companion.runtime.metrics import compute_metrics, window_start_for
 from companion.runtime.trajectory_config import trajectory_from_config
 from sim_bridge.from_config import plant_params
-from sim_bridge.impairments import DelayLine, MocapSampler
+from sim_bridge.impairments import DelayLine, MocapSample, MocapSampler
 from sim_bridge.plant.params import PlantParams
 from sim_bridge.plant.plant import Plant
 from sim_bridge.plant.state import PlantState
 from slungload_core import jit
 from slungload_core.config import Config
+from slungload_tools import traj_kernel
+from slungload_tools.traj_kernel import compiled_trajectory
+
+if jit.ENABLED:  # numba's start-up and the kernels' cache loads: once per process, at import, not in a flight
+    observer_kernel.warm()
+    drag_kernel.warm()
+    traj_kernel.warm()
 
 
 @dataclass(frozen=True, slots=True)
@@ -216,6 +224,22 @@ class LinkScheduler:
         return self.applied
 
 
+def _frame_ok(smp: MocapSample) -> bool:
+    """True only if ``MocapFrame`` accepts the sample (a float stamp, the shapes, every value
+    finite, a unit quaternion within ``QUAT_NORM_TOL``, computed as it does); False also where
+    it might (an overflowing sum): the caller then builds the frame, which decides. The observer
+    takes the sample's arrays directly, so the frame's copies are not needed."""
+    t, pq, qq, pl = smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned
+    if type(t) is not float or pq.shape != (3,) or qq.shape != (4,) or pl.shape != (3,) or pq.dtype.kind != "f" \
+            or qq.dtype.kind != "f" or pl.dtype.kind != "f":
+        return False
+    a, b = pq.tolist(), pl.tolist()
+    w, x, y, z = qq.tolist()
+    if not math.isfinite(t + a[0] + a[1] + a[2] + b[0] + b[1] + b[2] + w + x + y + z):
+        return False
+    return abs(math.sqrt(w * w + x * x + y * y + z * z) - 1.0) <= QUAT_NORM_TOL
+
+
 class MocapPath:
     """Mocap capture when due (true pose + noise), delivered after its latency (may drop),
     into the estimator (``StateEstimator``) or, with prediction on, the ``ModelObserver``'s
@@ -252,11 +276,14 @@ class MocapPath:
             mocap.capture(t, *plant.pose())
         for smp in (mocap.deliver(t) if mocap.pending(t) else ()):
             try:
-                frame = MocapFrame(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned)
                 if observer is None and self.est is not None:  # (one of the two is set)
+                    frame = MocapFrame(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned)
                     self.est_state = self.est.update(frame)
-                elif frame.t_capture <= self._last_stamp:
-                    raise BadSampleError(f"stamp {frame.t_capture:.4f} s not after {self._last_stamp:.4f} s")
+                else:
+                    if not _frame_ok(smp):  # the frame's checks, for their errors
+                        MocapFrame(smp.t_capture, smp.p_quad_ned, smp.quat_ned_frd, smp.p_load_ned)
+                    if smp.t_capture <= self._last_stamp:
+                        raise BadSampleError(f"stamp {smp.t_capture:.4f} s not after {self._last_stamp:.4f} s")
             except BadSampleError:
                 self.bad += 1
                 continue
@@ -376,7 +403,7 @@ def _run_sim(cfg: Config, *, controller: str, profile: str, progress) -> SimResu
     cpu0 = time.process_time()
     tc, sc, imp, pc = cfg.trajectory, cfg.sim, cfg.impairments, cfg.prediction
     rng = np.random.default_rng(sc.seed)
-    traj = trajectory_from_config(cfg)  # every kind; the one Config -> Trajectory entry point
+    traj = compiled_trajectory(trajectory_from_config(cfg))  # every kind; the Lissajous sampled compiled (bit-identical)
     _, refused = plan.preflight(cfg, traj)  # geofence, thrust, tilt along the whole plan
     if refused is not None:
         return SimResult(metrics=plan.refused_metrics(cfg, controller=controller, profile=profile, reason=refused),

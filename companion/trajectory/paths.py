@@ -70,6 +70,13 @@ class LissajousPath:
         self._yaw = None if yaw0 is None else (yaw0,) + _ZEROS6
         self._positive_b = b > 0.0
 
+    def constants(self) -> dict[str, object]:
+        """What ``jet`` computes from (for a compiled copy of it, slungload_tools.traj_kernel):
+        ``b``, the coefficients ``ax``, ``ay`` (8 each), ``az`` (7), ``altitude``, ``yaw0`` (None:
+        tangent heading), ``positive_b``."""
+        return {"b": self._b, "ax": self._ax, "ay": self._ay, "az": self._az, "altitude": self._altitude,
+                "yaw0": None if self._yaw is None else self._yaw[0], "positive_b": self._positive_b}
+
     def jet(self, tau: float) -> tuple[tuple[float, ...], ...]:
         """Position N, E, D and heading jets w.r.t. tau at ``tau`` [s]."""
         theta = self._b * tau

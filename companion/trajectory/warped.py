@@ -48,6 +48,16 @@ class WarpedTrajectory:
         self._start = self._held(0.0)
         self._end = self._held(warp.tau_end)
 
+    @property
+    def path(self) -> PathJet:
+        """The path in tau (read-only)."""
+        return self._path
+
+    @property
+    def warp(self) -> TimeWarp:
+        """The time warp tau(t) (read-only)."""
+        return self._warp
+
     def _held(self, tau: float) -> tuple[np.ndarray, np.ndarray]:
         """Arrays of the hover at path parameter tau: value only, derivatives zero."""
         north, east, down, yaw = self._path.jet(tau)

@@ -1,5 +1,6 @@
 """The compiled paths (slungload_core.jit: sim_bridge/plant/kernels.py, the observer's
-kernel, run_sim's batched quiet steps) give exactly the Python reference's results.
+kernel, the drag fit's, the Lissajous reference's (slungload_tools/traj_kernel.py), run_sim's
+batched quiet steps) give exactly the Python reference's results.
 
 Each side runs in its own process (``SLUNGLOAD_NO_JIT`` is read at import): the whole 60 s
 paper-lab Lissajous (the in-process sim starts airborne, taut, so the kernels carry almost
@@ -34,7 +35,13 @@ from sim_bridge.from_config import plant_params
 from sim_bridge.plant.plant import Plant
 from slungload_core.config import load_config, profile_path, trajectory_path
 
-count = {"kernel": 0, "python": 0}
+count = {"kernel": 0, "python": 0, "traj": 0}
+from slungload_tools import traj_kernel
+_sample = traj_kernel.CompiledLissajous.sample
+def sample(self, t):
+    count["traj"] += 1
+    return _sample(self, t)
+traj_kernel.CompiledLissajous.sample = sample
 _compiled, _python = Plant._compiled_steps, Plant._step_rates
 def compiled(self, *a):
     r = _compiled(self, *a)
@@ -111,6 +118,8 @@ def test_that_the_compiled_paths_give_the_python_results_exactly(tmp_path):
     # the kernels did run: the flight almost entirely, the program on both paths
     assert ref["flight"]["kernel"] == 0 and ref["program"]["kernel"] == 0
     assert new["flight"]["kernel"] > 0.95 * 60_000, new["flight"]
+    # the reference sampled by slungload_tools.traj_kernel: the preflight's and two per control step
+    assert ref["flight"]["traj"] == 0 and new["flight"]["traj"] > 6000 + 2 * 5900, new["flight"]
     assert new["program"]["kernel"] > 1000 and new["program"]["python"] > 50, new["program"]
     assert "slack" in new["cable_kinds"] and "taut" in new["cable_kinds"], new["cable_kinds"]
     assert any(k.endswith("touchdown") for k in new["ground_kinds"]), new["ground_kinds"]
