@@ -284,6 +284,14 @@ class Outages:
             what = f"no mocap pose for {pose_age_s:.2f} s > safety.blackout_coast_s {sf.blackout_coast_s:g} s"
         elif mocap_age_s > max(sf.occlusion_coast_s, sf.blackout_coast_s) or (pose_fresh and sf.occlusion_coast_s <= 0.0):
             what = f"load marker not seen for {mocap_age_s:.2f} s > safety.occlusion_coast_s {sf.occlusion_coast_s:g} s"
+        if what is None:
+            self.clock.forget("coast_limit")
+        elif not self.clock.held("coast_limit", True, t, 0.005):
+            # beyond the limit on two steps >= 5 ms apart, as `watch` starts an outage: a loop
+            # that was itself held up (its first step back still has the frame from before) sees
+            # the frames that came meanwhile on its next step (measured: a 0.3 s loop stall at the
+            # end of a 2 s occlusion took mocap_lost at 2.18 s with frames back at 2.0 s)
+            what = None
         if what is not None:
             self.clock.event(t, "mocap_lost", what)
             self.clock.enter(t, Phase.MOCAP_LOST)

@@ -83,3 +83,18 @@ def test_a_loop_stall_on_the_ground_or_inside_an_open_outage_adds_none():
     g.d.loop_stall(0.0, 0.5)  # preflight
     assert g.d.outages == [] and "loop_stall" not in [k for _, k, _ in g.d.events]
     assert np.isfinite(r.d.outages[0][0])
+
+
+def test_a_loop_stall_at_the_end_of_an_occlusion_sees_the_frames_back_before_the_coast_limit():
+    r = circle_run()
+    t_last = r.t - DT
+    while r.t - t_last < 1.9:  # the load marker occluded, the vehicle's pose fresh
+        lost(r, t_last, pose_age=0.005)
+    assert r.d.phase == "coast_load"
+    r.t = round(r.t + 0.3, 9)  # the loop held up 0.3 s: its first step back has the old frame only
+    r.d.loop_stall(r.t - 0.3 - DT, r.t)
+    lost(r, t_last, pose_age=0.3)  # 2.2 s > occlusion_coast_s 2.1 s on this one step
+    assert r.d.phase in ("coast", "coast_load") and "mocap_lost" not in kinds(r)
+    on_ref(r)  # the next step has the frames that came meanwhile
+    assert r.d.phase == "reacquire" and "mocap_lost" not in kinds(r)
+    assert r.d.outages[0][1] is not None
