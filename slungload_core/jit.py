@@ -17,21 +17,27 @@ top-level functions with scalar / array arguments (numba does not cache closures
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
 import os
+import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 ENABLED = False
 _njit: Any = None
+_numba: Any = None
 if os.environ.get("SLUNGLOAD_NO_JIT", "") != "1":
     try:
-        import numba as _numba
+        import numba
     except ImportError:  # the companion runs without numba: pure Python, identical results
         pass
     else:
-        _njit = _numba.njit
+        _numba = numba
+        _njit = numba.njit
         ENABLED = True
 
 
@@ -44,3 +50,59 @@ def njit(fn: F) -> F:
     except RuntimeError:  # no writable cache location (numba: "cannot cache function"): compile per process
         out = _njit(nogil=True)(fn)
     return out
+
+
+# ------------------------------------------------------------- generated source (jetcode)
+
+_SOURCE_HEADER = "import math\n\n_sqrt = math.sqrt\n_sin = math.sin\n_cos = math.cos\n\n\n"
+
+
+def source_cache_dir() -> Path:
+    """Where `compile_source` writes generated sources (numba's cache goes beside them, in
+    ``__pycache__``): ``SLUNGLOAD_JIT_CACHE``, else ``$XDG_CACHE_HOME/slungload/jit``, else
+    ``~/.cache/slungload/jit``."""
+    env = os.environ.get("SLUNGLOAD_JIT_CACHE", "")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME", "") or str(Path.home() / ".cache")
+    return Path(base) / "slungload" / "jit"
+
+
+def compile_source(name: str, source: str, *, compile_missing: bool) -> tuple[Callable[..., Any] | None, str]:
+    """``def name(...)`` in ``source`` (plain Python using ``_sqrt``, ``_sin``, ``_cos``: what
+    companion.control.jetcode generates) compiled by numba through a file, so numba's cache
+    works: the source goes to ``source_cache_dir()/<name>_<sha256 of source>.py`` (written once,
+    never rewritten) and is imported from there. Returns (the dispatcher, "cached") when numba's
+    cache holds it, (dispatcher, "compile") when it does not and ``compile_missing`` (the first
+    call compiles, seconds for a control law), else (None, why); (None, why) also without
+    numba (`ENABLED` False) or a writable cache directory. The caller calls it once with
+    representative arguments (loads or compiles) before using it in a loop."""
+    if _njit is None:
+        return None, "jit off"
+    key = hashlib.sha256((_SOURCE_HEADER + source + str(getattr(_numba, "__version__", ""))).encode()).hexdigest()[:20]
+    folder = source_cache_dir()
+    path = folder / f"{name}_{key}.py"
+    if not compile_missing and not path.exists():
+        return None, "not cached"  # (no file written for a law that is not compiled)
+    try:
+        if not path.exists():
+            folder.mkdir(parents=True, exist_ok=True)
+            tmp = folder / f".{path.name}.{os.getpid()}.tmp"
+            tmp.write_text(_SOURCE_HEADER + source)
+            os.replace(tmp, path)
+    except OSError as exc:
+        return None, f"no writable cache directory ({exc})"
+    cached = any((folder / "__pycache__").glob(f"{path.stem}.{name}-*.nbi"))
+    if not cached and not compile_missing:
+        return None, "not cached"
+    spec = importlib.util.spec_from_file_location(f"_slungload_jit_{name}_{key}", path)
+    if spec is None or spec.loader is None:
+        return None, f"cannot import {path}"
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # numba's cache names the function's module: it must be importable
+    spec.loader.exec_module(module)
+    try:
+        fn = _njit(cache=True, nogil=True)(getattr(module, name))
+    except RuntimeError as exc:  # numba: "cannot cache function"
+        return None, f"numba cannot cache it ({exc})"
+    return fn, "cached" if cached else "compile"

@@ -7,7 +7,10 @@ worktree), then flies the 60 s paper-lab Lissajous (`--duration`) alternately on
 on this tree, each flight in a fresh process, ``--runs`` times each. Before the timed runs:
 one flight of this tree with ``SLUNGLOAD_NO_JIT=1`` (the pure-Python reference; it must give
 this tree's JIT results exactly) and one JIT flight after clearing numba's cache
-(``__pycache__/*.nbi|*.nbc`` under the tree: the cold compile, reported apart). Reports, per
+(``__pycache__/*.nbi|*.nbc`` under the tree and the generated law's in
+``slungload_core.jit.source_cache_dir()``: the cold compile, reported apart; that flight runs
+with ``SLUNGLOAD_JIT_LAW=compile`` so the law is compiled once and the timed flights load it
+from numba's cache, as every later flight of the same law does; slungload_tools.law_jit). Reports, per
 side, the median and p90 of the flight's own ``wall_s`` (what ``companion sim`` reports), of
 ``cpu_s`` and of the whole process (interpreter start, imports, the JIT's cache load), the
 ratios base/new, the load average before and after, and whether the metrics (all but the
@@ -27,6 +30,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from slungload_core import jit
 
 ROOT = Path(__file__).resolve().parents[1]
 TIMING = ("wall_s", "realtime_factor", "cpu_s")
@@ -60,11 +65,14 @@ json.dump({"metrics": r.metrics, "log": log, "jit": jit_on, "import_s": t_import
 '''
 
 
-def _flight(tree: Path, out: Path, args: argparse.Namespace, *, no_jit: bool = False) -> dict:
-    env = {k: v for k, v in os.environ.items() if k != "SLUNGLOAD_NO_JIT"}
+def _flight(tree: Path, out: Path, args: argparse.Namespace, *, no_jit: bool = False,
+            compile_law: bool = False) -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("SLUNGLOAD_NO_JIT", "SLUNGLOAD_JIT_LAW")}
     env["PYTHONPATH"] = str(tree)
     if no_jit:
         env["SLUNGLOAD_NO_JIT"] = "1"
+    if compile_law:  # slungload_tools.law_jit: compile the generated law if numba's cache lacks it
+        env["SLUNGLOAD_JIT_LAW"] = "compile"
     t0 = time.perf_counter()
     layout = "tools" if (tree / "slungload_tools" / "sim.py").exists() else "runtime"
     subprocess.run([sys.executable, "-c", DRIVER, str(out), args.profile, args.trajectory, str(args.duration),
@@ -90,6 +98,9 @@ def _clear_jit_cache(tree: Path) -> int:
             if ".venv" not in f.parts:
                 f.unlink()
                 n += 1
+        for f in (jit.source_cache_dir() / "__pycache__").glob(f"slungload_law_*{pattern[1:]}"):  # the law's
+            f.unlink()
+            n += 1
     return n
 
 
@@ -117,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"load average before: {os.getloadavg()}")
         ref = _flight(ROOT, tmp / "nojit.json", args, no_jit=True)
         cleared = _clear_jit_cache(ROOT)
-        cold = _flight(ROOT, tmp / "cold.json", args)
+        cold = _flight(ROOT, tmp / "cold.json", args, compile_law=True)
         print(f"NO_JIT reference flight: wall_s {ref['metrics']['wall_s']:.3f} s (jit {ref['jit']})")
         print(f"cold JIT flight ({cleared} cache files cleared first): wall_s {cold['metrics']['wall_s']:.3f} s, "
               f"process {cold['process_s']:.3f} s")

@@ -62,7 +62,7 @@ from sim_bridge.plant.plant import Plant
 from sim_bridge.plant.state import PlantState
 from slungload_core import jit
 from slungload_core.config import Config
-from slungload_tools import traj_kernel
+from slungload_tools import law_jit, traj_kernel
 from slungload_tools.traj_kernel import compiled_trajectory
 
 if jit.ENABLED:  # numba's start-up and the kernels' cache loads: once per process, at import, not in a flight
@@ -302,6 +302,7 @@ class ControlStep:
     def __init__(self, cfg: Config, controller: str, traj, mocap: MocapPath | None, observer,
                  link: LinkScheduler) -> None:
         self.ctrl = make_controller(cfg, controller)
+        self.law_jit = law_jit.compile_law(self.ctrl)  # the generated law compiled where cached (law_jit)
         self.traj, self.mocap, self.observer, self.link = traj, mocap, observer, link
         self.torque = cfg.sim.control_law == "torque"
         self.throttle = thrust_to_throttle(cfg)

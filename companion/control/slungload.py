@@ -119,6 +119,23 @@ class SlungLoadController:
     def delta_hat_frd(self) -> np.ndarray:
         return np.array(self._delta_hat)
 
+    @property
+    def law_source(self) -> str | None:
+        """The generated law's Python source (``compile_law``), None for the node graph."""
+        return None if self._fn is None else cast(str, getattr(self._fn, "source", None))
+
+    @property
+    def law_fn(self) -> Callable[..., Any] | None:
+        """The function `update` evaluates the law with (``compile_law``'s), None for the graph."""
+        return self._fn
+
+    def use_law(self, fn: Callable[..., Any]) -> None:
+        """Evaluate the law with ``fn``: the same function as ``law_fn`` compiled elsewhere (same
+        signature, same results; slungload_tools.law_jit). This module does no compiling."""
+        if self._fn is None:
+            raise ValueError("use_law: this controller evaluates the node graph (compiled=False)")
+        self._fn = fn
+
     def reset(self, delta_hat_frd: Iterable[float] = (0.0, 0.0, 0.0)) -> None:
         x, y, z = (float(v) for v in delta_hat_frd)
         self._delta_hat = (x, y, z)

@@ -1,5 +1,6 @@
 """The compiled paths (slungload_core.jit: sim_bridge/plant/kernels.py, the observer's
-kernel, the drag fit's, the Lissajous reference's (slungload_tools/traj_kernel.py), run_sim's
+kernel, the drag fit's, the Lissajous reference's (slungload_tools/traj_kernel.py), the
+generated control law (slungload_tools/law_jit.py, ``SLUNGLOAD_JIT_LAW=compile``), run_sim's
 batched quiet steps) give exactly the Python reference's results.
 
 Each side runs in its own process (``SLUNGLOAD_NO_JIT`` is read at import): the whole 60 s
@@ -42,6 +43,12 @@ def sample(self, t):
     count["traj"] += 1
     return _sample(self, t)
 traj_kernel.CompiledLissajous.sample = sample
+_init = S.ControlStep.__init__
+steps = []
+def init(self, *a, **k):
+    _init(self, *a, **k)
+    steps.append(self)
+S.ControlStep.__init__ = init
 _compiled, _python = Plant._compiled_steps, Plant._step_rates
 def compiled(self, *a):
     r = _compiled(self, *a)
@@ -56,6 +63,8 @@ out = sys.argv[1]
 cfg = load_config([profile_path("paper-lab"), trajectory_path("lissajous")])
 r = S.run_sim(cfg)
 flight = dict(count)
+law = steps[0].ctrl.law_fn
+flight.update(law_jit=steps[0].law_jit, law_calls=getattr(law, "calls", 0), law_fallbacks=getattr(law, "fallbacks", 0))
 arrays = {"log_" + k: v for k, v in r.log.items() if k != "window_start"}
 
 count["kernel"] = count["python"] = 0
@@ -101,6 +110,7 @@ json.dump({"jit": jit.ENABLED, "metrics": r.metrics, "flight": flight, "program"
 
 def _run(tmp_path: Path, no_jit: bool) -> tuple[dict, dict]:
     env = {k: v for k, v in os.environ.items() if k != "SLUNGLOAD_NO_JIT"}
+    env["SLUNGLOAD_JIT_LAW"] = "compile"  # the law too (compiled once per machine, then numba's cache)
     if no_jit:
         env["SLUNGLOAD_NO_JIT"] = "1"
     out = str(tmp_path / ("nojit" if no_jit else "jit"))
@@ -120,6 +130,11 @@ def test_that_the_compiled_paths_give_the_python_results_exactly(tmp_path):
     assert new["flight"]["kernel"] > 0.95 * 60_000, new["flight"]
     # the reference sampled by slungload_tools.traj_kernel: the preflight's and two per control step
     assert ref["flight"]["traj"] == 0 and new["flight"]["traj"] > 6000 + 2 * 5900, new["flight"]
+    # the generated law compiled (slungload_tools.law_jit) at every control step, never the fallback
+    assert ref["flight"]["law_jit"] == "off" and ref["flight"]["law_calls"] == 0
+    assert new["flight"]["law_jit"] in ("compiled", "cached"), new["flight"]
+    assert new["flight"]["law_calls"] == new["metrics"]["counters"]["control_steps"] > 5900
+    assert new["flight"]["law_fallbacks"] == 0
     assert new["program"]["kernel"] > 1000 and new["program"]["python"] > 50, new["program"]
     assert "slack" in new["cable_kinds"] and "taut" in new["cable_kinds"], new["cable_kinds"]
     assert any(k.endswith("touchdown") for k in new["ground_kinds"]), new["ground_kinds"]
