@@ -13,6 +13,15 @@ functions (``math.sqrt``) or libm calls the Python path makes too (``math.exp``)
 first process after an install or an edit compiles (without a writable ``__pycache__`` numba
 uses ``~/.cache``/``NUMBA_CACHE_DIR``; with neither, each process compiles); kernels must be
 top-level functions with scalar / array arguments (numba does not cache closures).
+
+``compile_source`` compiles a generated function (companion.control.jetcode's law, which is
+``exec``'d source with no file for numba's cache) through a file in ``source_cache_dir()``
+named by the source's hash; slungload_tools.law_jit decides when (``SLUNGLOAD_JIT_LAW``).
+Exact or not, kernel by kernel (tests/unit/test_jit_equivalence.py, the 60 s paper-lab
+Lissajous): every kernel so far is bit-identical — the plant step, the observer's propagation,
+the drag fit (its ``x ** 2`` kept in Python: numba makes ``x*x`` of it, CPython libm's pow),
+the Lissajous reference (slungload_tools.traj_kernel: the warp's ``r ** n`` kept in Python)
+and the law (its ``x ** ±0.5`` are libm's pow in both).
 """
 
 from __future__ import annotations
