@@ -186,6 +186,7 @@ class Flight:
         self._last_frame_t: float | None = None
         self._last_pose_t: float | None = None  # [s] capture time of the newest vehicle pose (any frame)
         self._t_step: float | None = None  # [s] the previous control step
+        self._stall_grace_until = -math.inf  # [s] no vehicle-lost verdict before (just after a loop stall)
         self.rejoin_s = mission.rejoin_s
         self._adapt_hold_until = -math.inf  # [s] until then the law's Δ̄ (14) is held (an outage)
         self._last_thrust = self.model.m_T * G
@@ -329,6 +330,7 @@ class Flight:
             d.action_result(t, *res)
         if self._t_step is not None and t - self._t_step > STALL_FACTOR * self.safety.mocap_timeout_s:
             d.loop_stall(self._t_step, t)  # this loop was held up (stopped, starved): module docstring
+            self._stall_grace_until = t + self.safety.mocap_timeout_s  # the receivers catch up first
             if self.observer_on:  # as after a coast: the drag fit restarts, Δ̄ (14) held over the re-join
                 if self.load_ff is not None:
                     self.load_ff.restart()
@@ -482,6 +484,8 @@ class Flight:
     def _check_vehicle_lost(self, t: float) -> None:
         st = self._st
         lost = self.safety.vehicle_lost_s
+        if t < self._stall_grace_until:  # this loop, not the vehicle, was gone: its ages are stale
+            return
         if self._pose_age(t) > lost and st.heartbeat_age_s > lost:
             self.director.event(t, "vehicle_lost", "no heartbeat and no mocap")
             raise VehicleLost(f"vehicle lost: no heartbeat for {st.heartbeat_age_s:.1f} s and no mocap for "
