@@ -13,7 +13,9 @@ One stepped clock at the plant rate (≥ 1 kHz). Per plant step, in order:
      or thrust + torque for the torque law).
 Between two such events (a capture, a delivery, a control step, a link slot) with numba
 (`slungload_core.jit.ENABLED`) the plant runs the quiet steps with the held setpoint in one
-compiled call (`Plant.step_rates_n`); the same steps, bit-identical results.
+compiled call (`Plant.step_rates_n`); the same steps, bit-identical results. Likewise the
+Lissajous reference (slungload_tools.traj_kernel) and, where numba's cache holds it, the
+generated control law (slungload_tools.law_jit, ``SLUNGLOAD_JIT_LAW``).
 The controller never sees the plant's internals in paper-lab: only stamped, noisy, late mocap.
 The parts: `MocapPath` (1, 2), `ControlStep` (3), `LinkScheduler` (4, `Setpoint`s), `Recorder`
 (the log's columns, truth at each control step); `_run_sim` steps them on the plant's clock.
