@@ -126,11 +126,17 @@ def _context():
     return ctx
 
 
-class _Worker:
-    """One reused process and its pipe; started on first use and after a kill."""
+POLL_S = 0.25  # [s] a waiting thread looks at the sweep's stop event this often
 
-    def __init__(self, ctx) -> None:
+
+class _Worker:
+    """One reused process and its pipe; started on first use and after a kill.  ``stop``: set
+    when the sweep is interrupted; a thread waiting for its case's answer then kills the
+    process and returns at once (it does not rely on the pipe's EOF reaching it)."""
+
+    def __init__(self, ctx, stop: threading.Event | None = None) -> None:
         self.ctx = ctx
+        self.stop = stop or threading.Event()
         self.proc: Any = None
         self.conn: Any = None
 
@@ -146,7 +152,14 @@ class _Worker:
             self._start()
         try:
             self.conn.send((case_id, layers, overrides, profile, timeout_s))
-            if self.conn.poll(hard_deadline_s(timeout_s)):
+            end = time.monotonic() + hard_deadline_s(timeout_s)
+            while not self.conn.poll(max(0.0, min(POLL_S, end - time.monotonic()))):
+                if self.stop.is_set():
+                    self.kill()
+                    return Outcome(case_id, "error: interrupted", {}, time.perf_counter() - t0, "error: interrupted")
+                if time.monotonic() >= end:
+                    break
+            else:
                 return self.conn.recv()
             self.kill()
             return Outcome(case_id, "timeout", {}, time.perf_counter() - t0,
@@ -190,12 +203,13 @@ def run_local(jobs: Sequence[Job], *, profile: str, workers: int,
     local = threading.local()
     made: list[_Worker] = []
     lock = threading.Lock()
+    stop = threading.Event()
     cache: dict[Path, Any] = {}
 
     def run(job: Job) -> Outcome:
         w = getattr(local, "worker", None)
         if w is None:
-            w = local.worker = _Worker(ctx)
+            w = local.worker = _Worker(ctx, stop)
             with lock:
                 made.append(w)
         try:
@@ -213,6 +227,7 @@ def run_local(jobs: Sequence[Job], *, profile: str, workers: int,
                 for f in as_completed(futs):
                     on_done(f.result())
             except BaseException:
+                stop.set()  # the waiting threads kill their processes and return within POLL_S
                 for f in futs:
                     f.cancel()
                 with lock:

@@ -110,7 +110,8 @@ json.dump({"jit": jit.ENABLED, "metrics": r.metrics, "flight": flight, "program"
 
 def _run(tmp_path: Path, no_jit: bool) -> tuple[dict, dict]:
     env = {k: v for k, v in os.environ.items() if k != "SLUNGLOAD_NO_JIT"}
-    env["SLUNGLOAD_JIT_LAW"] = "compile"  # the law too (compiled once per machine, then numba's cache)
+    env["SLUNGLOAD_JIT_LAW"] = "compile"  # the law too, compiled into this test's own cache
+    env["SLUNGLOAD_JIT_CACHE"] = str(tmp_path / "jit-cache")  # (never the user's ~/.cache)
     if no_jit:
         env["SLUNGLOAD_NO_JIT"] = "1"
     out = str(tmp_path / ("nojit" if no_jit else "jit"))

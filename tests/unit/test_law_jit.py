@@ -25,6 +25,7 @@ def _controller() -> SlungLoadController:
 def test_that_an_uncached_law_is_not_compiled_by_default(tmp_path, monkeypatch):
     monkeypatch.setenv("SLUNGLOAD_JIT_CACHE", str(tmp_path / "cache"))
     monkeypatch.delenv("SLUNGLOAD_JIT_LAW", raising=False)
+    monkeypatch.setattr(law_jit, "_LOADED", {})  # not the laws this process's earlier flights loaded
     ctrl = _controller()
     python = ctrl.law_fn
     got = law_jit.compile_law(ctrl)
