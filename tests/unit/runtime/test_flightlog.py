@@ -413,17 +413,23 @@ while True:
 """
 
 
+def _default_signals() -> None:
+    for sig in (signal.SIGINT, signal.SIGHUP, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
+
+
 def _run_child(path: Path, interval_s: float, mode: str, sig: int, after_lines: int,
                extra_s: float = 0.0) -> tuple[int, list[tuple[float, int]], float]:
     """Start the writer child, wait for ``after_lines`` records (+ ``extra_s``), send ``sig``.
     Returns (exit code, [(arrival time, index)], signal time)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    # SIG_DFL for SIGINT in the child: a suite started in the background by a non-interactive
-    # shell inherits SIGINT *ignored*, and the child would then never see the signal under test
+    # SIG_DFL for SIGINT and SIGHUP in the child: a suite started in the background by a
+    # non-interactive shell inherits SIGINT *ignored*, one under nohup SIGHUP, and the child would
+    # then never see the signal under test
     proc = subprocess.Popen([sys.executable, "-c", _CHILD, str(path), str(interval_s), mode],
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env,
                             cwd=ROOT, start_new_session=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                            preexec_fn=_default_signals)
     lines: list[tuple[float, int]] = []
     try:
         deadline = time.monotonic() + 30.0

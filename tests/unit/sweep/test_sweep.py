@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import subprocess
 import sys
 import time
@@ -188,8 +189,11 @@ trajectory = "hover"
 grid = [8.0, 3000.0, 8.5]
 """)
     out = tmp_path / "out"
+    # SIGINT at its default in the child: a suite started in the background by a non-interactive
+    # shell (or under nohup) passes SIGINT on *ignored*, and Ctrl-C would never reach the sweep
     proc = subprocess.Popen([sys.executable, "-m", "companion.cli", "sweep", str(spec_path), "--out", str(out),
-                             "--workers", "2"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             "--workers", "2"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.monotonic()
     while not (out / "parts" / "c00000.parquet").exists() and time.monotonic() - t0 < 30:
         time.sleep(0.05)
