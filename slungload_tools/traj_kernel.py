@@ -24,11 +24,14 @@ import math
 
 import numpy as np
 
+from companion.trajectory.jet import bell_table
 from companion.trajectory.paths import LissajousPath
 from companion.trajectory.reference import JET_ORDER, RefJet
 from companion.trajectory.warped import WarpedTrajectory
 from slungload_core import jit
 from slungload_core.jit import njit
+
+_bell_table = njit(bell_table)  # the jet module's own Faa di Bruno table, compiled (same ops)
 
 _FACT = np.array([float(math.factorial(k)) for k in range(JET_ORDER + 1)])
 
@@ -135,20 +138,7 @@ def lissajous_rows(tau, cruise, w, C, yaw_fixed, positive_b, out) -> bool:
             P[k, 2] = z[k]
             Y[k, 0] = yaw[k]
         return _finite(out)
-    d1, d2, d3, d4, d5, d6 = w[1], w[2], w[3], w[4], w[5], w[6]
-    d1_2 = d1 * d1  # companion.trajectory.jet.bell_table
-    d1_3 = d1_2 * d1
-    d1_4 = d1_3 * d1
-    d2_2 = d2 * d2
-    B = (d1,
-         d2, d1_2,
-         d3, 3.0 * d1 * d2, d1_3,
-         d4, 4.0 * d1 * d3 + 3.0 * d2_2, 6.0 * d1_2 * d2, d1_4,
-         d5, 5.0 * d1 * d4 + 10.0 * d2 * d3, 10.0 * d1_2 * d3 + 15.0 * d1 * d2_2,
-         10.0 * d1_3 * d2, d1_4 * d1,
-         d6, 6.0 * d1 * d5 + 15.0 * d2 * d4 + 10.0 * d3 * d3,
-         15.0 * d1_2 * d4 + 60.0 * d1 * d2 * d3 + 15.0 * d2_2 * d2,
-         20.0 * d1_3 * d3 + 45.0 * d1_2 * d2_2, 15.0 * d1_4 * d2, d1_4 * d1_2)
+    B = _bell_table(w[1], w[2], w[3], w[4], w[5], w[6])
     _compose(x[0], x[1], x[2], x[3], x[4], x[5], x[6], B, P, 0)
     _compose(y[0], y[1], y[2], y[3], y[4], y[5], y[6], B, P, 1)
     _compose(z[0], z[1], z[2], z[3], z[4], z[5], z[6], B, P, 2)
