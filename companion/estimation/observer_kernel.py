@@ -18,6 +18,9 @@ import math
 import numpy as np
 
 from slungload_core.jit import njit
+from slungload_core.maths import quat_to_R9
+
+_quat_to_R9 = njit(quat_to_R9)  # the one R(q) (slungload_core.maths), compiled
 
 
 @njit
@@ -70,13 +73,7 @@ def propagate(s, t_end, substep, cmds, m_T, mql, tau_f, tau_w, d0, d1, d2, g):
             w1 += (cmds[cur, 3] - w1) * aw
             w2 += (cmds[cur, 4] - w2) * aw
         # _taut_cable_rates
-        w, x, y, z = qa, qb, qc, qd
-        xx, yy, zz = x * x, y * y, z * z
-        xy, xz, yz = x * y, x * z, y * z
-        wx, wy, wz = w * x, w * y, w * z
-        r00, r01, r02 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
-        r10, r11, r12 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
-        r20, r21, r22 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _quat_to_R9((qa, qb, qc, qd))
         Fx = -f * r02 + r00 * d0 + r01 * d1 + r02 * d2
         Fy = -f * r12 + r10 * d0 + r11 * d1 + r12 * d2
         Fz = -f * r22 + r20 * d0 + r21 * d1 + r22 * d2

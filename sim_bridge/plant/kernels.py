@@ -29,6 +29,9 @@ import numpy as np
 
 from sim_bridge.plant.params import PlantParams
 from slungload_core.jit import njit
+from slungload_core.maths import quat_to_R9
+
+_quat_to_R9 = njit(quat_to_R9)  # the one R(q) (slungload_core.maths), compiled
 
 # x: the state vector
 X_RATE = 19        # ix, iy, iz [rad/s^2], then px, py, pz the previous measured rate [rad/s]
@@ -341,13 +344,7 @@ def _project(s, P):
     r11 = r12 = r13 = r21 = r22 = r23 = r31 = r32 = r33 = 0.0
     rx, ry, rz = P[P_R], P[P_R + 1], P[P_R + 2]
     if has_r:
-        w, x, y, z = s[6], s[7], s[8], s[9]
-        xx, yy, zz = x * x, y * y, z * z
-        xy, xz, yz = x * y, x * z, y * z
-        wx, wy, wz = w * x, w * y, w * z
-        r11, r12, r13 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
-        r21, r22, r23 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
-        r31, r32, r33 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+        r11, r12, r13, r21, r22, r23, r31, r32, r33 = _quat_to_R9((s[6], s[7], s[8], s[9]))
         ox, oy, oz = s[10], s[11], s[12]
         ux, uy, uz = oy * rz - oz * ry, oz * rx - ox * rz, ox * ry - oy * rx
         dx -= r11 * rx + r12 * ry + r13 * rz
