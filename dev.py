@@ -6,6 +6,8 @@
     python3 dev.py sim [companion sim args...]   # the in-process paper-lab Lissajous -> out/
     python3 dev.py robustness [pytest args...]   # issue #9's model-error flights on every seed
     python3 dev.py sweep [SPEC.toml] [companion sweep args...]  # a Monte Carlo sweep -> out/sweep/
+    python3 dev.py fuzz [--n N] [target ...]     # the fuzz targets, 10^5 inputs each (tests/fuzz/run.py)
+    python3 dev.py soak [--minutes M] [...]      # 1 h of SITL missions at 10x with random faults (slungload_tools.soak)
 
 Creates .venv/ at the repo root if it is missing, (re)installs the project editable with its
 test extra (``pip install -e .[test]``) and MAVProxy for the conformance tests (``MAVPROXY``,
@@ -39,12 +41,14 @@ MAVPROXY = "MAVProxy==1.8.75"  # an independent MAVLink client for tests/sitl/te
 SIM_DEFAULTS = ["--profile", "paper-lab", "--trajectory", "lissajous", "--baseline", "--out", "out"]
 SITL_DEFAULTS = ["--trajectory", "lissajous", "--out", "out/sitl"]
 SWEEP_DEFAULT = "configs/sweeps/envelope.toml"
-USAGE = "usage: python3 dev.py {sitl,test,sim,robustness,sweep} [args...]\n" \
+USAGE = "usage: python3 dev.py {sitl,test,sim,robustness,sweep,fuzz,soak} [args...]\n" \
         "  sitl  fly the whole mission through a sim-bridge process (companion sitl); args are passed on\n" \
         "  sim   run the in-process closed-loop flight (companion sim); args are passed on\n" \
         "  test  run the test suite (pytest); args are passed on\n" \
         "  robustness  the drag and model-error flights of tests/closed_loop/test_robustness.py on seeds 0-2\n" \
-        "  sweep [SPEC.toml]  a Monte Carlo sweep (companion sweep; default " + SWEEP_DEFAULT + "); args are passed on\n"
+        "  sweep [SPEC.toml]  a Monte Carlo sweep (companion sweep; default " + SWEEP_DEFAULT + "); args are passed on\n" \
+        "  fuzz  the fuzz targets of tests/fuzz/targets, 100000 inputs each unless --n N; args are passed on\n" \
+        "  soak  1 h of SITL missions at 10x speed with random faults (python -m slungload_tools.soak); args are passed on\n"
 
 
 def say(message):
@@ -119,7 +123,7 @@ def main(argv):
         sys.stderr.write(USAGE)
         sys.exit(0 if argv else 2)
     command, args = argv[0], argv[1:]
-    if command not in ("sim", "sitl", "test", "robustness", "sweep"):
+    if command not in ("sim", "sitl", "test", "robustness", "sweep", "fuzz", "soak"):
         sys.stderr.write(f"dev.py: unknown command {command!r}\n" + USAGE)
         sys.exit(2)
     ensure_installed(ensure_venv())
@@ -130,6 +134,10 @@ def main(argv):
     if command == "sweep":
         spec = [] if args and args[0].endswith(".toml") else [SWEEP_DEFAULT]
         run([str(venv_bin("companion")), "sweep"] + spec + args)
+    if command == "fuzz":
+        run([str(venv_bin("python")), str(ROOT / "tests" / "fuzz" / "run.py")] + args)
+    if command == "soak":
+        run([str(venv_bin("python")), "-m", "slungload_tools.soak"] + args)
     if command == "robustness":  # CI flies the model errors on seed 0 only
         os.environ["ROBUSTNESS_SEEDS"] = "0,1,2"
         run([str(venv_bin("python")), "-m", "pytest", "-rP", "tests/closed_loop/test_robustness.py"] + args)
