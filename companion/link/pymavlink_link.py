@@ -28,6 +28,7 @@ no token only checks its input and asks the bucket. Pack + sendto alone:
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import threading
@@ -49,6 +50,7 @@ TYPE_MASK = 128                       # ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
 TYPE_MASK_ATTITUDE = 7                # body rates ignored: attitude + thrust (failsafe "level")
 FORCE_DISARM = 21196
 GUID_THRUST_AS_THRUST = 8             # ArduPilot GUID_OPTIONS bit 3
+GUID_OPTIONS_MAX = 2**24              # a bitmask sent as float32 is exact up to here
 STREAM_MIN_S = 1.2                    # PX4 wants > 1 s of setpoints before OFFBOARD (+ margin)
 STREAM_GAP_S = 0.5                    # >= 2 Hz
 _RESULTS = {e: v.name for e, v in mav2.enums["MAV_RESULT"].items()}
@@ -280,9 +282,21 @@ class PymavlinkLink:
         return None
 
     def read_param(self, name: str) -> float:
-        """PARAM_REQUEST_READ `name` (retries as commands); the decoded value."""
+        """PARAM_REQUEST_READ `name` (retries as commands); the decoded value. A non-finite
+        value (a broken or hostile vehicle) is LinkError "<name> is nan: ..." and is not put
+        into `vehicle_params`."""
+        v = self._read_param_raw(name)
+        if not _finite(v):
+            raise LinkError(f"read_param: {name} is {v:g}: the vehicle sent a value that is not a "
+                            f"number; set {name} on the vehicle and read it again")
+        self.vehicle_params[name] = v
+        return v
+
+    def _read_param_raw(self, name: str) -> float:
+        """The value the vehicle sent for `name`, as sent (NaN / inf too)."""
         sysid, compid = self._target("read_param")
         st, cfg = self._state, self.cfg
+        st.wanted_params.add(name)
         with self._cmd_lock:
             for _ in range(cfg.command_retries + 1):
                 seq = st.param_seq
@@ -291,7 +305,6 @@ class PymavlinkLink:
                 got = st.wait(lambda: name in st.params and st.params[name][3] > seq,  # noqa: B023 - called at once
                               cfg.command_timeout_s)
                 if got:
-                    self.vehicle_params[name] = st.params[name][0]
                     return st.params[name][0]
         raise LinkError(f"read_param: no PARAM_VALUE for {name} after {cfg.command_retries + 1} "
                         f"tries of {cfg.command_timeout_s:g} s")
@@ -355,9 +368,16 @@ class PymavlinkLink:
 
     def _guid_options_problem(self) -> str:
         try:
-            v = int(self.read_param("GUID_OPTIONS"))
+            raw = self._read_param_raw("GUID_OPTIONS")
         except LinkError as e:
             return hint_text("guid_options_unread", "ardupilot", error=e)
+        if not (_finite(raw) and 0 <= raw <= GUID_OPTIONS_MAX and raw == int(raw)):
+            # NaN, inf, negative, huge or fractional: no bitmask ArduPilot could hold
+            return (f"GUID_OPTIONS is {raw:g}: set GUID_OPTIONS = {GUID_THRUST_AS_THRUST} (bit 3, "
+                    f"'SetAttitudeTarget interprets Thrust As Thrust'; the vehicle sent a value that "
+                    f"is not a bitmask) and reboot the autopilot")
+        v = int(raw)
+        self.vehicle_params["GUID_OPTIONS"] = float(v)
         if v & GUID_THRUST_AS_THRUST:
             return ""
         return hint_text("guid_options", "ardupilot", value=v, fixed=v | GUID_THRUST_AS_THRUST)
@@ -393,4 +413,6 @@ class PymavlinkLink:
         return self._state.status()
 
     def stats(self) -> LinkStats:
-        return self._acc.snapshot(self._clock())
+        st = self._state
+        return dataclasses.replace(self._acc.snapshot(self._clock()), rx_dropped=sum(st.dropped.values()),
+                                   peers_refused=getattr(self._tx.conn, "refused", 0))

@@ -9,6 +9,16 @@ decoding them would hold the GIL, time a submit() could have to wait for.
 It also sends the 1 Hz HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID,
 MAV_STATE_ACTIVE); over udpin only once a peer is known.
 
+udpin (`UdpServer`, not pymavlink's `mavudp`): the port is bound exclusively (no SO_REUSEADDR /
+SO_REUSEPORT: with pymavlink's SO_REUSEADDR a second process on the port, e.g. `companion
+status` during a flight, received the vehicle's datagrams instead of the flying companion);
+a port in use is `LinkError` "link.url <url>: port in use (another companion or GCS?)". The
+peers (the addresses frames are sent to) are bounded and expire: at most MAX_PEERS, a peer
+silent for PEER_EXPIRY_S [s, wall] is dropped, a new one beyond the bound is refused
+(counted in `UdpServer.refused`: its datagrams are still read, nothing is sent to it); the
+vehicle's address (the latest that sent the target's HEARTBEAT) is pinned: never expired,
+never refused, never displaced by strangers.
+
 Sending: `send(msg)` packs and writes with pymavlink's `MAVLink.send`; `send_setpoint(...)`
 has pymavlink pack (and sign) SET_ATTITUDE_TARGET (`pack_setpoint`: the same `MAVLink` object,
 so one seq and one signing timestamp for every frame the link sends) and, over UDP, writes
@@ -17,8 +27,10 @@ straight to the socket. Both hold the send lock and account every byte (`Account
 
 from __future__ import annotations
 
+import errno
 import logging
 import math
+import select as _select
 import socket
 import threading
 import time
@@ -38,6 +50,98 @@ log = logging.getLogger("companion.link")
 # STATUSTEXT
 WANTED = frozenset((0, 1, 22, 32, 33, 77, 147, 148, 245, 253))
 _SIGNING_EPOCH = 1420070400.0        # MAVLink signing time: 10 us units since 2015-01-01
+MAX_PEERS = 8                        # udpin peers frames are sent to (the vehicle included)
+PEER_EXPIRY_S = 5.0                  # [s, wall] a udpin peer silent this long is dropped
+_EXPIRE_EVERY_S = 0.25               # [s, wall] how often the receiver looks for silent peers
+_UDP_MAX = 65535
+
+
+class UdpServer:
+    """udpin endpoint bound exclusively, with bounded, expiring peers (module docstring).
+    Offers what `MavlinkTransport` and pymavlink's `MAVLink.send` use of a `mavudp`: ``port``
+    (the socket), ``udp_server``, ``clients``, ``select``, ``recv``, ``write``, ``close``.
+    Peer times are wall clock (`time.monotonic`) [s]."""
+
+    udp_server = True
+
+    def __init__(self, url: str, host: str, port: int) -> None:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:                                   # no SO_REUSEADDR / SO_REUSEPORT: exclusive
+            sock.bind((host, port))
+        except OSError as e:
+            sock.close()
+            if e.errno == errno.EADDRINUSE:
+                raise LinkError(f"link.url {url}: port in use (another companion or GCS?)") from None
+            raise LinkError(f"link.url {url}: cannot listen on {host or '*'}:{port}: {e.strerror or e}") from None
+        sock.setblocking(False)
+        self.port = sock
+        self.fd = sock.fileno()
+        self.expiry_s = PEER_EXPIRY_S
+        self.max_peers = MAX_PEERS
+        self.peers: dict[tuple[str, int], float] = {}     # address -> last datagram [s, wall]
+        self.vehicle: tuple[str, int] | None = None       # pinned
+        self.last_addr: tuple[str, int] | None = None     # sender of the last datagram
+        self.refused = 0                                  # datagrams of strangers beyond the bound
+        self.expired = 0                                  # peers dropped for silence
+        self.clients: tuple[tuple[str, int], ...] = ()    # the peers, for the send loops
+
+    def select(self, timeout: float) -> bool:
+        """Is a datagram waiting (within timeout [s])?"""
+        try:
+            r, _, _ = _select.select([self.fd], [], [], timeout)
+        except (OSError, ValueError):            # closed at shutdown
+            return False
+        return bool(r)
+
+    def recv(self, n: int = _UDP_MAX) -> bytes:
+        try:
+            data, addr = self.port.recvfrom(_UDP_MAX)
+        except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+            return b""
+        self.last_addr = addr
+        peers = self.peers
+        if addr in peers:
+            peers[addr] = time.monotonic()
+        elif len(peers) < self.max_peers or self._make_room(time.monotonic()):
+            peers[addr] = time.monotonic()
+            self.clients = tuple(peers)
+        else:
+            self.refused += 1
+        return data
+
+    def _make_room(self, now: float) -> bool:
+        self.expire(now)
+        return len(self.peers) < self.max_peers
+
+    def expire(self, now: float) -> None:
+        """Drop the peers (not the vehicle) silent for more than expiry_s at now [s, wall]."""
+        stale = [a for a, t in self.peers.items() if now - t > self.expiry_s and a != self.vehicle]
+        for a in stale:
+            del self.peers[a]
+        if stale:
+            self.expired += len(stale)
+            self.clients = tuple(self.peers)
+
+    def pin(self, addr: tuple[str, int]) -> None:
+        """The vehicle is at addr: keep it a peer (displacing the stalest stranger if full)."""
+        if addr == self.vehicle:
+            return
+        peers = self.peers
+        self.vehicle = addr                    # a former address is an ordinary peer now
+        if addr not in peers and len(peers) >= self.max_peers:
+            del peers[min(peers, key=peers.__getitem__)]
+        peers[addr] = time.monotonic()
+        self.clients = tuple(peers)
+
+    def write(self, buf: bytes) -> None:
+        for addr in self.clients:
+            try:
+                self.port.sendto(buf, addr)
+            except OSError as e:               # e.g. ECONNREFUSED from an earlier datagram
+                log.debug("link write %s: %r", addr, e)
+
+    def close(self) -> None:
+        self.port.close()
 
 
 def pack_setpoint(mav: mav2.MAVLink, time_boot_ms: int, target: tuple[int, int], type_mask: int,
@@ -72,14 +176,18 @@ class MavlinkTransport:
     def open(self) -> None:
         """Open the connection and start the receiver (LinkError if it cannot open)."""
         cfg = self.cfg
-        kind, host, _ = parse_url(cfg.url)
+        kind, host, port = parse_url(cfg.url)
         src = cfg.source_system or 255
-        try:
-            conn = mavutil.mavlink_connection(host if kind == "serial" else cfg.url,
-                                              baud=cfg.baud, source_system=src,
-                                              source_component=cfg.source_component, retries=0)
-        except Exception as e:  # noqa: BLE001 - any failure to open is a LinkError (OSError, SerialException, ...)
-            raise LinkError(f"cannot open {cfg.url!r}: {e}") from None
+        conn: Any
+        if kind == "udpin":
+            conn = UdpServer(cfg.url.strip(), host, port)
+        else:
+            try:
+                conn = mavutil.mavlink_connection(host if kind == "serial" else cfg.url,
+                                                  baud=cfg.baud, source_system=src,
+                                                  source_component=cfg.source_component, retries=0)
+            except Exception as e:  # noqa: BLE001 - any failure to open is a LinkError (OSError, SerialException, ...)
+                raise LinkError(f"cannot open {cfg.url!r}: {e}") from None
         mav = mav2.MAVLink(conn, srcSystem=src, srcComponent=cfg.source_component)
         mav.robust_parsing = True
         conn.mav, conn.first_byte, conn.WIRE_PROTOCOL_VERSION = mav, False, "2.0"
@@ -90,12 +198,13 @@ class MavlinkTransport:
             s.link_id = cfg.source_component & 0xFF
             s.timestamp = int((max(time.time(), _SIGNING_EPOCH) - _SIGNING_EPOCH) * 1e5)
         self.conn, self.mav = conn, mav
-        if isinstance(conn, mavutil.mavudp):
-            if not conn.udp_server:                 # resolve once, not per frame
-                h, p = conn.destination_addr
-                conn.destination_addr = (socket.gethostbyname(h), p)
-                conn.resolved_destination_addr = conn.destination_addr[0]
-            self._udp = (conn.port, conn.udp_server)
+        if isinstance(conn, UdpServer):
+            self._udp = (conn.port, True)
+        elif isinstance(conn, mavutil.mavudp):      # udpout: resolve once, not per frame
+            h, p = conn.destination_addr
+            conn.destination_addr = (socket.gethostbyname(h), p)
+            conn.resolved_destination_addr = conn.destination_addr[0]
+            self._udp = (conn.port, False)
         self._rx = threading.Thread(target=self._rx_loop, name="link-rx", daemon=True)
         self._rx.start()
 
@@ -121,12 +230,11 @@ class MavlinkTransport:
             self.conn.write(buf)
             return
         sock, server = self._udp
+        if server:
+            self.conn.write(buf)                    # every peer (bounded, expiring)
+            return
         try:
-            if server:
-                for addr in tuple(self.conn.clients):
-                    sock.sendto(buf, addr)
-            else:
-                sock.sendto(buf, self.conn.destination_addr)
+            sock.sendto(buf, self.conn.destination_addr)
         except OSError as e:                        # e.g. ECONNREFUSED: the frame is lost
             self.state.bad += 1
             log.debug("link write: %r", e)
@@ -165,13 +273,18 @@ class MavlinkTransport:
     def _rx_loop(self) -> None:
         conn, mav, st, acc, clock = self.conn, self.mav, self.state, self.acc, self.clock
         udp = self._udp is not None
+        server = conn if isinstance(conn, UdpServer) else None
         next_hb = -math.inf
+        next_expiry = time.monotonic()
         while not self._stop.is_set():
             try:
                 now = clock()
                 if now >= next_hb:
                     self._heartbeat(now)
                     next_hb = now + 1.0 if now - next_hb > 1.0 else next_hb + 1.0
+                if server is not None and time.monotonic() >= next_expiry:
+                    next_expiry = time.monotonic() + _EXPIRE_EVERY_S
+                    server.expire(next_expiry - _EXPIRE_EVERY_S)
                 if not conn.select(min(0.05, max(0.001, next_hb - now))):
                     continue
                 for _ in range(64):
@@ -184,8 +297,11 @@ class MavlinkTransport:
                             n == 12 + data[1] + (13 if data[2] & 1 else 0) and \
                             (data[7] | data[8] << 8 | data[9] << 16) not in WANTED:
                         continue                  # one frame, not needed: skip the decode
+                    n_hb = st.heartbeats
                     for m in mav.parse_buffer(data) or ():
                         st.on_message(m)
+                    if server is not None and st.heartbeats != n_hb and server.last_addr is not None:
+                        server.pin(server.last_addr)     # the target's heartbeat came from there
                     acc.heartbeats_received = st.heartbeats
             except Exception as e:  # noqa: BLE001 - the receiver must not die (socket closed at shutdown, a bad frame)
                 if self._stop.is_set():

@@ -92,7 +92,10 @@ class LinkStats:
     last setpoint sent (None before); setpoint_frame_bytes: size of the last setpoint frame;
     send_cost_p50_s / send_cost_p99_s: time spent inside submit() when it sent [s] (over the
     last 4096 sends; None before the first); estimated_bytes: True if byte counts are a model
-    (MAVSDK sends on its own) rather than counted on the wire.
+    (MAVSDK sends on its own) rather than counted on the wire; rx_dropped: messages of the
+    vehicle's system dropped as unusable (non-finite, out of range, ...: by reason in
+    `VehicleState.dropped`); peers_refused: udpin datagrams from strangers beyond the peer
+    bound (nothing is sent to them) (both 0 where not observable: MAVSDK).
     """
 
     sent: int
@@ -113,6 +116,8 @@ class LinkStats:
     send_cost_p50_s: float | None
     send_cost_p99_s: float | None
     estimated_bytes: bool
+    rx_dropped: int = 0
+    peers_refused: int = 0
 
 
 class Link(Protocol):

@@ -9,10 +9,19 @@ Before the vehicle is chosen (`target` None), only heartbeats are looked at: the
 an autopilot (MAV_AUTOPILOT_PX4 or _ARDUPILOTMEGA, optionally of a given sysid) becomes the
 target. After that only messages from the target's system are used (heartbeats only from
 its component), everything else is counted in `foreign`.
+
+Hostile or broken frames (CRC-valid, so pymavlink decodes them) never become the vehicle's
+state and never stop the receiver: a LOCAL_POSITION_NED with a non-finite field, a battery
+percentage outside [-1, 100], a landed state outside MAV_LANDED_STATE, a heartbeat of the
+target whose autopilot changed, a new parameter name beyond MAX_PARAMS, and anything a
+handler cannot take are dropped and counted by reason in `dropped`. A PARAM_VALUE is kept as
+sent (NaN too): the reader judges it (`PymavlinkLink.read_param`).
 """
 
 from __future__ import annotations
 
+import logging
+import math
 import struct
 import threading
 import time
@@ -22,7 +31,9 @@ from typing import Any, Callable
 from companion.link import modes
 from companion.link.types import StatusText, VehicleStatus
 
+log = logging.getLogger("companion.link")
 MAX_TEXTS = 32
+MAX_PARAMS = 4096                 # parameter names kept (a vehicle has ~1,000-1,500)
 _ARMED = 128                      # MAV_MODE_FLAG_SAFETY_ARMED
 _FAILSAFE_STATES = (5, 6)         # MAV_STATE_CRITICAL, MAV_STATE_EMERGENCY
 _INT_TYPES = {1: "<B", 2: "<b", 3: "<H", 4: "<h", 5: "<I", 6: "<i"}
@@ -60,6 +71,8 @@ class VehicleState:
         self.heartbeats = 0
         self.foreign = 0
         self.bad = 0
+        self.dropped: dict[str, int] = {}                      # reason -> messages dropped
+        self.wanted_params: set[str] = set()                   # kept even beyond MAX_PARAMS
         self.sys_status = None
         self.ext_state = None
         self.battery = None
@@ -75,8 +88,8 @@ class VehicleState:
         self._handlers = {
             "HEARTBEAT": self._on_heartbeat, "COMMAND_ACK": self._on_ack,
             "PARAM_VALUE": self._on_param, "STATUSTEXT": self._on_text,
-            "SYS_STATUS": self._set("sys_status"), "EXTENDED_SYS_STATE": self._set("ext_state"),
-            "BATTERY_STATUS": self._set("battery"), "LOCAL_POSITION_NED": self._set("lpos"),
+            "SYS_STATUS": self._on_sys_status, "EXTENDED_SYS_STATE": self._on_ext_state,
+            "BATTERY_STATUS": self._on_battery, "LOCAL_POSITION_NED": self._on_lpos,
             "GLOBAL_POSITION_INT": self._set("gpos"), "AUTOPILOT_VERSION": self._on_version,
         }
 
@@ -87,22 +100,57 @@ class VehicleState:
             setattr(self, attr, msg)
         return handler
 
-    def on_message(self, msg) -> None:
-        """Dispatch one decoded message (receiver thread)."""
+    def on_message(self, msg) -> str:
+        """Dispatch one decoded message (receiver thread). Returns "" if it was used or ignored
+        as intended, else why not: "bad data" (pymavlink's BAD_DATA, in `bad`), "foreign"
+        (another system, in `foreign`) or a reason counted in `dropped` (module docstring)."""
         typ = msg.get_type()
         if typ == "BAD_DATA":
             self.bad += 1
-            return
+            return "bad data"
         if self.target is None:
             if typ == "HEARTBEAT":
                 self._discover(msg)
-            return
+            return ""
         if msg.get_srcSystem() != self.target[0]:
             self.foreign += 1
-            return
+            return "foreign"
         h = self._handlers.get(typ)
-        if h is not None:
-            h(msg)
+        if h is None:
+            return ""
+        try:
+            why = h(msg)
+        except Exception as e:  # noqa: BLE001 - a field no handler expected: dropped, the receiver goes on
+            log.debug("link rx: %s dropped: %r", typ, e)
+            why = "handler error"
+        if why:
+            self.dropped[why] = self.dropped.get(why, 0) + 1
+            return why
+        return ""
+
+    def _on_lpos(self, msg) -> str | None:
+        if not all(math.isfinite(v) for v in (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)):
+            return "not finite"
+        self.lpos = msg
+        return None
+
+    def _on_sys_status(self, msg) -> str | None:
+        if not -1 <= msg.battery_remaining <= 100:
+            return "out of range"
+        self.sys_status = msg
+        return None
+
+    def _on_battery(self, msg) -> str | None:
+        if not -1 <= msg.battery_remaining <= 100:
+            return "out of range"
+        self.battery = msg
+        return None
+
+    def _on_ext_state(self, msg) -> str | None:
+        if msg.landed_state not in modes.LANDED_STATES:
+            return "bad enum"
+        self.ext_state = msg
+        return None
 
     def _discover(self, msg) -> None:
         ap = modes.AUTOPILOTS.get(msg.autopilot)
@@ -114,15 +162,18 @@ class VehicleState:
             self.mav_type = msg.type
         self._on_heartbeat(msg)
 
-    def _on_heartbeat(self, msg) -> None:
+    def _on_heartbeat(self, msg) -> str | None:
         target = self.target  # set: heartbeats are handled from the first (_discover) on
         if target is None or msg.get_srcComponent() != target[1]:
-            return
+            return None
+        if modes.AUTOPILOTS.get(msg.autopilot) != self.autopilot:
+            return "autopilot changed"
         with self.cond:
             self.hb = msg
             self.hb_t = self.clock()
             self.heartbeats += 1
             self.cond.notify_all()
+        return None
 
     def _on_ack(self, msg) -> None:
         with self.cond:
@@ -130,14 +181,17 @@ class VehicleState:
             self.acks.append((self.ack_seq, msg))
             self.cond.notify_all()
 
-    def _on_param(self, msg) -> None:
+    def _on_param(self, msg) -> str | None:
         name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
         name = name.rstrip("\x00")
+        if name not in self.params and len(self.params) >= MAX_PARAMS and name not in self.wanted_params:
+            return "too many parameters"
         with self.cond:
             self.param_seq += 1
             self.params[name] = (param_value(msg.param_value, msg.param_type, self.autopilot),
                                  msg.param_type, self.clock(), self.param_seq)
             self.cond.notify_all()
+        return None
 
     def _on_text(self, msg) -> None:
         text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
