@@ -58,6 +58,16 @@ def _bad(name: str, expected: str, got: object) -> ValueError:
     return ValueError(f"MocapInputConfig.{name}: expected {expected}, got {got!r}")
 
 
+def _finite_number(v: object) -> bool:
+    """An int or float (not a bool) that is finite as a float (a 400-digit int is not)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
 def _check_chunk(name: str, value: object, *, multi: bool = False) -> None:
     s = value if isinstance(value, str) else ""  # not a string: not ok, as an empty one
     ok = bool(s) and not set("*$?#") & set(s)
@@ -84,6 +94,11 @@ class MocapInputConfig:
     max_age_s [s]: older samples (companion clock) are stale.
     max_speed_m_s [m/s], jump_margin_m [m]: the plausible-jump bound.
     relocate_n [-]: consecutive consistent jumps accepted as a relocation (>= 2).
+    relocate_silence_s [s]: the least time the old track must have gone without an accepted
+        sample before a relocation or a clock reset takes over (companion clock; the window
+        is the larger of this and (n - 1/2) of the track's own sample intervals:
+        `companion.mocap.validate`, ``rival_track``).
+    max_position_m [m]: a coordinate beyond it is an ``implausible_position``.
     stamp_reset_n [-]: consecutive increasing backward stamps accepted as a clock reset (>= 2).
     quat_tol [-]: max |‖q‖ - 1| normalized away; more is rejected.
     stamp_match_tol_s [s]: vehicle/load stamps of one capture differ by at most this.
@@ -104,6 +119,8 @@ class MocapInputConfig:
     max_speed_m_s: float = 10.0
     jump_margin_m: float = 0.05
     relocate_n: int = 5
+    relocate_silence_s: float = 0.02
+    max_position_m: float = 1e4
     stamp_reset_n: int = 5
     quat_tol: float = 0.01
     stamp_match_tol_s: float = 0.002
@@ -142,13 +159,13 @@ class MocapInputConfig:
         for name, lo, incl in (("max_age_s", 0.0, False), ("max_speed_m_s", 0.0, False),
                                ("jump_margin_m", 0.0, True), ("stamp_match_tol_s", 0.0, True),
                                ("clock_window_s", 0.0, False), ("clock_min_latency_s", 0.0, True),
-                               ("clock_step_tol_s", 0.0, False)):
+                               ("clock_step_tol_s", 0.0, False),
+                               ("relocate_silence_s", 0.0, True), ("max_position_m", 0.0, False)):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or not (v >= lo if incl else v > lo):
+            if not _finite_number(v) or not (v >= lo if incl else v > lo):
                 raise _bad(name, f"a finite number {'>=' if incl else '>'} {lo:g}", v)
             object.__setattr__(self, name, float(v))
-        if not 0.0 < self.quat_tol < 1.0:
+        if not _finite_number(self.quat_tol) or not 0.0 < self.quat_tol < 1.0:
             raise _bad("quat_tol", "a number in (0, 1)", self.quat_tol)
         for name, lo in (("relocate_n", 2), ("stamp_reset_n", 2), ("clock_confirm_n", 1)):
             v = getattr(self, name)
@@ -226,7 +243,7 @@ class MocapInput:
         self.assembler = FrameAssembler(
             match_tol_s=cfg.stamp_match_tol_s, to_local=self.clock_sync.to_local,
             on_frame=self._deliver, on_vehicle_only=self._deliver_vehicle_only)
-        self.superseded = self.consumer_errors = 0
+        self.superseded = self.consumer_errors = self.internal_errors = 0
         self._proc = [0.0] * _TIMING_N         # [s] per-sample cost ring (perf_counter)
         self._lat = [0.0] * _TIMING_N          # [s] arrival -> on_frame, companion clock
         self._n_proc = self._n_lat = 0
@@ -260,9 +277,12 @@ class MocapInput:
         t0 = time.perf_counter()
         with self._lock:
             self._t_deliver = 0.0
-            v = self.validator.check(sample)
-            if v is not None:
-                self.assembler.add(v)
+            try:
+                v = self.validator.check(sample)
+                if v is not None:
+                    self.assembler.add(v)
+            except Exception:                              # noqa: BLE001 - never out of feed
+                self._internal_error(sample)
             t1 = self._t_deliver or time.perf_counter()
             i = self._n_proc
             self._proc[i % _TIMING_N] = t1 - t0
@@ -300,6 +320,15 @@ class MocapInput:
             self._on_vehicle_only(t, p, q)
         except Exception:                                  # noqa: BLE001 - consumer's bug
             self._consumer_error("on_vehicle_only")
+
+    def _internal_error(self, sample: object) -> None:
+        """An exception of our own validate -> assemble path on some input: a bug, counted
+        in ``internal_errors`` (0 in every test and fuzz run), logged once, the sample
+        dropped; the input goes on."""
+        self.internal_errors += 1
+        if self.internal_errors == 1:
+            log.exception("mocap input: processing a sample raised (logged once, counted in "
+                          "internal_errors; please report): %.200r", sample)
 
     def _consumer_error(self, what: str) -> None:
         self.consumer_errors += 1
@@ -362,7 +391,10 @@ class MocapInput:
         received / accepted: {quad body name: n, load body name: n}; rejected: {reason: n}
         with the keys of `companion.mocap.validate.REJECT_REASONS` ("malformed" and
         "non_finite" include the wire layer's counts); relocations, stamp_resets,
-        clock_steps (forward steps), frames, incomplete, vehicle_only, late, superseded, consumer_errors, callback_errors (the source's),
+        clock_steps (forward steps), frames, incomplete, vehicle_only, late, superseded,
+        consumer_errors, callback_errors (the source's), internal_errors (exceptions of the
+        decode -> validate -> assemble path itself, caught and counted: a bug if not 0; the
+        source's and `feed`'s),
         offset_s (companion - mocap clock, None before a sample), last_frame_age_s,
         proc_s and latency_s: {"n", "p50", "p99", "max"} over the last 4096 per-sample
         costs [s wall] / arrival->on_frame latencies [s companion clock].
@@ -385,6 +417,8 @@ class MocapInput:
                 "vehicle_only": asm.vehicle_only, "late": asm.late,
                 "superseded": self.superseded, "consumer_errors": self.consumer_errors,
                 "callback_errors": src.callback_errors if src is not None else 0,
+                "internal_errors": self.internal_errors
+                + (src.internal_errors if src is not None else 0),
                 "offset_s": cs.offset,
                 "last_frame_age_s": None if last is None else self._clock() - last[0].t_capture,
                 "proc_s": _summary(self._proc, self._n_proc),

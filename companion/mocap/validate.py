@@ -13,30 +13,61 @@ numpy functions costs more than the whole per-sample budget
 (tests/unit/mocap/test_validate.py checks both agree). The load is a point: its orientation is
 ignored (drivers send anything there).
 
-Checks, in this order (the first failing one is counted; each sample counts once):
+Checks, in this order (the first failing one is counted; each sample counts once). Every
+number is bounded before any arithmetic, so nothing here can overflow or raise on a sample
+that decodes (issue #13: positions >= 1e154 used to raise OverflowError from the squared
+distance):
 
+0. ``malformed``: not a sample at all (a position that is not 3 numbers, a quaternion that is
+   not 4, a stamp that is not a number, an unhashable body: a replayed or hand-made
+   `PoseSample`; the wire decoder never produces one).
 1. ``unknown_body``: not ``cfg.quad_body`` / ``cfg.load_body`` (e.g. another vehicle's).
-2. ``non_finite``: NaN/inf in stamp or pose (the decoder already drops those as malformed
-   ``non_finite``; `MocapInput.stats` adds both into this key).
-3. ``bad_quaternion`` (vehicle only): ``|‖q‖ - 1| > cfg.quat_tol``; smaller errors are
-   normalized away.
-4. ``non_monotonic_stamp``: stamp not after the body's last accepted stamp (duplicates too).
+2. ``non_finite``: NaN/inf in stamp, arrival time or pose (the decoder already drops those
+   as malformed ``non_finite``; `MocapInput.stats` adds both into this key).
+3. ``bad_stamp``: ``|stamp|`` or ``|t_arrival|`` beyond `MAX_ABS_STAMP_S` (2^31 s: the int32
+   seconds of a ROS stamp; nothing on the wire can be larger, and a monotonic companion clock
+   is far below it). Negative stamps inside the range are legal ROS times and pass.
+4. ``implausible_position``: a coordinate beyond ``cfg.max_position_m`` (default 1e4 m: no
+   arena is 10 km across).
+5. ``bad_quaternion`` (vehicle only): a component beyond 2 in magnitude (no unit quaternion
+   has one), or ``|‖q‖ - 1| > cfg.quat_tol``; smaller errors are normalized away.
+6. ``non_monotonic_stamp``: stamp not after the body's last accepted stamp (duplicates too).
    Clock-reset policy: ``cfg.stamp_reset_n`` consecutive non-monotonic samples of a body whose
    stamps increase among themselves are a new mocap timeline (the host's clock was stepped
    back): the last one is accepted, the clock sync is reset, ``stamp_resets`` counts. A lone
-   old stamp (a replayed or delayed packet) never is.
-5. ``jump``: ``‖p - p_last‖ > cfg.max_speed_m_s * (stamp - stamp_last) + cfg.jump_margin_m``
+   old stamp (a replayed or delayed packet) never is, and neither is a run while the old
+   track is alive (``rival_track``, below).
+7. ``jump``: ``‖p - p_last‖ > cfg.max_speed_m_s * (stamp - stamp_last) + cfg.jump_margin_m``
    against the body's last accepted position. Relocation policy: ``cfg.relocate_n``
    consecutive jumped samples that are consistent with EACH OTHER under the same speed rule
-   are a real relocation (a re-identified marker set, a tracking restart): the last one is
-   accepted and ``relocations`` counts, so a teleport costs ``relocate_n - 1`` samples instead
-   of locking the body out for good; isolated or scattered outliers never relocate.
-6. ``future_stamp``: the clock sync held the sample (its stamp is further ahead of the
+   are a real relocation (a re-identified marker set, a tracking restart, a mocap re-origin):
+   the last one is accepted and ``relocations`` counts, so a teleport costs ``relocate_n - 1``
+   samples (or the silence window, below) instead of locking the body out for good; isolated
+   or scattered outliers never relocate.
+
+   ``rival_track``: a relocation or clock-reset run that is complete while the old track is
+   still ALIVE. Both policies take over only once the old track has produced no accepted
+   sample for the silence window (arrival times, companion clock)
+
+       window = max(cfg.relocate_silence_s, (n - 1/2) * dt_track),
+
+   n = ``relocate_n`` (relocation) or ``stamp_reset_n`` (clock reset), dt_track = the body's
+   own interval between accepted samples (a moving average; a gap at most doubles it per
+   sample). A real relocation or re-origin stops the old track at once, so its n-th sample
+   arrives n intervals after the old track's last one and passes; a second, consistent stream
+   (a flood of fake poses on the body's key, a second publisher) interleaved with the real
+   body, which keeps being accepted, never does: its run goes on being refused as
+   ``rival_track`` and the real samples go on being accepted. (The limit: a rival that starts
+   while the real body is unseen for the window, e.g. occluded, takes over as a relocation
+   would. zenoh 1.x gives a subscriber no publisher identity unless the publisher sets
+   ``source_info``, which ROS bridges and this project's publishers do not: the validator
+   cannot tell two publishers apart otherwise.)
+8. ``future_stamp``: the clock sync held the sample (its stamp is further ahead of the
    companion clock than any delivery could explain: `ClockSync.observe`).
-7. ``stale``: age on the companion clock (`ClockSync.age` at arrival) beyond
+9. ``stale``: age on the companion clock (`ClockSync.age` at arrival) beyond
    ``cfg.max_age_s``.
 
-Samples passing 1-5 feed the clock sync (so stale-but-plausible samples let it recover from a
+Samples passing 0-7 feed the clock sync (so stale-but-plausible samples let it recover from a
 backward clock step); a rejected sample never changes a body's track.
 """
 
@@ -55,8 +86,11 @@ if TYPE_CHECKING:                                      # pragma: no cover
     from companion.mocap.input import MocapInputConfig
     from companion.mocap.zenoh_source import PoseSample
 
-REJECT_REASONS = ("unknown_body", "malformed", "non_finite", "bad_quaternion",
-                  "non_monotonic_stamp", "jump", "future_stamp", "stale")
+REJECT_REASONS = ("unknown_body", "malformed", "non_finite", "bad_stamp", "implausible_position",
+                  "bad_quaternion", "non_monotonic_stamp", "jump", "rival_track", "future_stamp",
+                  "stale")
+MAX_ABS_STAMP_S = 2.0 ** 31          # [s] |stamp| and |t_arrival| beyond: "bad_stamp"
+_DT_ALPHA = 0.2                      # [-] moving-average weight of a track's sample interval
 KINDS = ("quad", "load")
 _isfinite = math.isfinite
 _sqrt = math.sqrt
@@ -111,13 +145,17 @@ class ValidSample:
 
 
 class _Track:
-    """A body's last accepted sample and the runs of suspicious samples after it."""
+    """A body's last accepted sample, its sample interval and the runs of suspicious samples
+    after it."""
 
-    __slots__ = ("stamp", "p", "cand_p", "cand_stamp", "cand_n", "back_stamp", "back_n")
+    __slots__ = ("stamp", "p", "t_seen", "dt", "cand_p", "cand_stamp", "cand_n", "back_stamp",
+                 "back_n")
 
     def __init__(self) -> None:
         self.stamp: float | None = None
         self.p: tuple[float, float, float] | None = None
+        self.t_seen: float | None = None                       # arrival of the last accepted
+        self.dt: float | None = None                           # [s] accepted-sample interval
         self.cand_p: tuple[float, float, float] | None = None  # relocation candidate run
         self.cand_stamp = 0.0
         self.cand_n = 0
@@ -133,9 +171,9 @@ class SampleValidator:
         clock_sync: the shared `ClockSync` (fed here, used for ages).
 
     Counters: received / accepted ({kind: n}), rejected ({reason: n}, all `REJECT_REASONS`
-    keys; "malformed" stays 0 here: the wire layer counts those), relocations, stamp_resets,
-    last_seen ({kind: arrival [s] companion clock of the last accepted sample, or None}).
-    Not thread-safe: the caller serializes.
+    keys; "malformed" counts only samples that are not samples, the wire layer counts its
+    own), relocations, stamp_resets, last_seen ({kind: arrival [s] companion clock of the last
+    accepted sample, or None}). Not thread-safe: the caller serializes.
     """
 
     def __init__(self, cfg: "MocapInputConfig", clock_sync: ClockSync) -> None:
@@ -144,6 +182,8 @@ class SampleValidator:
         self._P, self._Q = _MAPS[cfg.frame]
         self._vmax, self._margin = float(cfg.max_speed_m_s), float(cfg.jump_margin_m)
         self._qtol, self._max_age = float(cfg.quat_tol), float(cfg.max_age_s)
+        self._pmax = float(cfg.max_position_m)
+        self._silence = float(cfg.relocate_silence_s)
         self._relocate_n, self._reset_n = cfg.relocate_n, cfg.stamp_reset_n
         self.clock_sync = clock_sync
         self._tracks = {k: _Track() for k in KINDS}
@@ -154,25 +194,48 @@ class SampleValidator:
         self.relocations = self.stamp_resets = 0
 
     def check(self, s: "PoseSample") -> ValidSample | None:
-        """The converted sample, or None (rejection counted)."""
-        kind = self._kinds.get(s.body)
+        """The converted sample, or None (rejection counted). Never raises on any object with
+        a `PoseSample`'s attributes (a missing attribute is the caller's bug)."""
+        try:
+            kind = self._kinds.get(s.body)
+        except TypeError:                                  # an unhashable body
+            self._reject("malformed")
+            return None
         if kind is None:
             self._reject("unknown_body")
             return None
         self.received[kind] += 1
-        stamp = s.stamp_s
-        x, y, z = s.p_enu                   # the wire position (ENU unless cfg.frame == "ned")
-        if not (_isfinite(stamp) and _isfinite(x) and _isfinite(y) and _isfinite(z)):
+        try:
+            stamp, t_arr = s.stamp_s, s.t_arrival
+            x, y, z = s.p_enu               # the wire position (ENU unless cfg.frame == "ned")
+            a = b = c = d = 0.0
+            if kind == "quad":
+                a, b, c, d = s.q_enu_flu_xyzw
+            finite = (_isfinite(stamp) and _isfinite(t_arr) and _isfinite(x) and _isfinite(y)
+                      and _isfinite(z) and _isfinite(a) and _isfinite(b) and _isfinite(c)
+                      and _isfinite(d))
+        except (TypeError, ValueError, OverflowError):     # not numbers / wrong arity
+            self._reject("malformed")
+            return None
+        if not finite:
             self._reject("non_finite")
+            return None
+        if not (-MAX_ABS_STAMP_S <= stamp <= MAX_ABS_STAMP_S
+                and -MAX_ABS_STAMP_S <= t_arr <= MAX_ABS_STAMP_S):
+            self._reject("bad_stamp")
+            return None
+        pm = self._pmax
+        if not (-pm <= x <= pm and -pm <= y <= pm and -pm <= z <= pm):
+            self._reject("implausible_position")
             return None
         q = None
         if kind == "quad":
-            a, b, c, d = s.q_enu_flu_xyzw
-            if not (_isfinite(a) and _isfinite(b) and _isfinite(c) and _isfinite(d)):
-                self._reject("non_finite")
+            if not (-2.0 <= a <= 2.0 and -2.0 <= b <= 2.0 and -2.0 <= c <= 2.0
+                    and -2.0 <= d <= 2.0):
+                self._reject("bad_quaternion")
                 return None
             n = _sqrt(a * a + b * b + c * c + d * d)
-            if not abs(n - 1.0) <= self._qtol:
+            if not abs(n - 1.0) <= self._qtol:             # also n == 0 (qtol < 1)
                 self._reject("bad_quaternion")
                 return None
             r0, r1, r2, r3 = self._Q
@@ -181,9 +244,10 @@ class SampleValidator:
                  (r1[0] * a + r1[1] * b + r1[2] * c + r1[3] * d) * k,
                  (r2[0] * a + r2[1] * b + r2[2] * c + r2[3] * d) * k,
                  (r3[0] * a + r3[1] * b + r3[2] * c + r3[3] * d) * k)
+        stamp, t_arr = float(stamp), float(t_arr)
         (p00, p01, p02), (p10, p11, p12), (p20, p21, p22) = self._P
-        p = (p00 * x + p01 * y + p02 * z, p10 * x + p11 * y + p12 * z,
-             p20 * x + p21 * y + p22 * z)
+        p = (float(p00 * x + p01 * y + p02 * z), float(p10 * x + p11 * y + p12 * z),
+             float(p20 * x + p21 * y + p22 * z))
 
         tr = self._tracks[kind]
         clock_reset = relocated = False
@@ -197,18 +261,24 @@ class SampleValidator:
             if tr.back_n < self._reset_n:
                 self._reject("non_monotonic_stamp")
                 return None
+            if not self._silent(tr, t_arr, self._reset_n):
+                self._reject("rival_track")
+                return None
             clock_reset = True
         elif tr.back_n:
             tr.back_n = 0
         if not clock_reset and tr.p is not None and last is not None:
+            # all terms bounded (|p| <= max_position_m, |stamp| <= 2^31): no overflow; lim may
+            # be inf for an absurd max_speed_m_s, which compares fine
             lim = self._vmax * (stamp - last) + self._margin
             lx, ly, lz = tr.p
-            if (p[0] - lx) ** 2 + (p[1] - ly) ** 2 + (p[2] - lz) ** 2 > lim * lim:
+            ex, ey, ez = p[0] - lx, p[1] - ly, p[2] - lz
+            if ex * ex + ey * ey + ez * ez > lim * lim:
                 cp = tr.cand_p
                 if cp is not None and stamp > tr.cand_stamp:
                     lim_c = self._vmax * (stamp - tr.cand_stamp) + self._margin
-                    near = (p[0] - cp[0]) ** 2 + (p[1] - cp[1]) ** 2 + (p[2] - cp[2]) ** 2 \
-                        <= lim_c * lim_c
+                    fx, fy, fz = p[0] - cp[0], p[1] - cp[1], p[2] - cp[2]
+                    near = fx * fx + fy * fy + fz * fz <= lim_c * lim_c
                 else:
                     near = False
                 tr.cand_n = tr.cand_n + 1 if near else 1
@@ -216,27 +286,48 @@ class SampleValidator:
                 if tr.cand_n < self._relocate_n:
                     self._reject("jump")
                     return None
+                if not self._silent(tr, t_arr, self._relocate_n):
+                    self._reject("rival_track")
+                    return None
                 relocated = True
 
         cs = self.clock_sync
         if clock_reset:
             cs.reset()
-        if not cs.observe(stamp, s.t_arrival):
+        if not cs.observe(stamp, t_arr):
             self._reject("future_stamp")
             return None
-        if cs.age(stamp, s.t_arrival) > self._max_age:
+        if cs.age(stamp, t_arr) > self._max_age:
             self._reject("stale")
             return None
 
-        tr.stamp, tr.p = stamp, p
+        seen = tr.t_seen
+        if seen is not None and t_arr > seen:
+            gap, dt = t_arr - seen, tr.dt
+            if dt is None:
+                tr.dt = gap
+            else:                                          # a gap at most doubles it
+                tr.dt = dt + _DT_ALPHA * (min(gap, 2.0 * dt) - dt)
+        tr.stamp, tr.p, tr.t_seen = stamp, p, t_arr
         tr.cand_p, tr.cand_n, tr.back_n = None, 0, 0
         if relocated:
             self.relocations += 1
         if clock_reset:
             self.stamp_resets += 1
         self.accepted[kind] += 1
-        self.last_seen[kind] = s.t_arrival
-        return ValidSample(kind, stamp, p, q, s.t_arrival)
+        self.last_seen[kind] = t_arr
+        return ValidSample(kind, stamp, p, q, t_arr)
+
+    def _silent(self, tr: _Track, t_arr: float, n: int) -> bool:
+        """Has the old track gone without an accepted sample for the silence window (module
+        docstring, ``rival_track``) at arrival ``t_arr``?"""
+        seen = tr.t_seen
+        if seen is None:
+            return True
+        w = self._silence
+        if tr.dt is not None:
+            w = max(w, (n - 0.5) * tr.dt)
+        return t_arr - seen >= w
 
     def _reject(self, reason: str) -> None:
         self.rejected[reason] += 1

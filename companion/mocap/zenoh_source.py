@@ -219,7 +219,9 @@ class ZenohMocapSource:
 
     Counters (read any time): received (payloads seen), delivered (samples: a NamedPoseArray
     payload yields one per pose), overflowed, callback_errors, malformed ({reason: count}, per
-    payload), last_error (message of the last drop).
+    payload), internal_errors (an exception other than `MalformedPoseError` while decoding:
+    a bug, counted and dropped, never raised into zenoh), last_error (message of the last
+    drop).
     """
 
     def __init__(self, session: zenoh.Session, *, namespace: str = NAMESPACE,
@@ -244,6 +246,7 @@ class ZenohMocapSource:
         self._q: queue.Queue[PoseSample] = queue.Queue(maxsize=maxsize)
         self._lock = threading.Lock()
         self.received = self.delivered = self.overflowed = self.callback_errors = 0
+        self.internal_errors = 0
         self._malformed = {r: 0 for r in MALFORMED_REASONS}
         self.last_error: str | None = None
         self._own_session: zenoh.Session | None = None
@@ -301,6 +304,16 @@ class ZenohMocapSource:
         self.close()
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
+        """zenoh's callback (also called directly by the fuzz target with a stand-in sample:
+        anything with ``key_expr`` and ``payload.to_bytes()``). Never raises."""
+        try:
+            self._on_sample_(sample)
+        except Exception as exc:  # noqa: BLE001 - never raise into zenoh's thread
+            with self._lock:
+                self.internal_errors += 1
+                self.last_error = f"internal error: {exc!r}"
+
+    def _on_sample_(self, sample: zenoh.Sample) -> None:
         t = self._clock()
         key = str(sample.key_expr)
         with self._lock:
