@@ -22,6 +22,13 @@ is modelled: every set and every 50 ms resend is one 51-byte frame, a heartbeat 
 a second, a command 45 bytes; parameter and version requests MAVSDK makes on its own are
 not counted. bytes_in is 0 (not observable).
 
+Port (udpin): MAVSDK binds its UDP server with SO_REUSEADDR, so a second MAVSDK or a pymavlink
+GCS on the same port would share it, and the last one bound receives the vehicle's datagrams
+(the first loses its telemetry). So before MAVSDK binds, the port is probed with an exclusive
+bind (in use: `LinkError` "link.url <url>: port in use (another companion or GCS?)"), and
+once it is bound, SO_REUSEADDR is cleared on MAVSDK's socket (found in /proc/self/fd; Linux),
+which makes later binds of the port fail (`_make_exclusive`; a warning if it cannot).
+
 Not supported (clear errors): ArduPilot (preflight and start_offboard name the pymavlink
 backend), MAVLink signing (refused by `LinkConfig`), modes other than hold / land /
 offboard (use the pymavlink backend). Retries and ack timeouts are MAVSDK's own.
@@ -29,8 +36,11 @@ offboard (use the pymavlink backend). Retries and ack timeouts are MAVSDK's own.
 
 from __future__ import annotations
 
+import errno
 import logging
 import math
+import os
+import socket
 import threading
 import time
 from collections import deque
@@ -76,6 +86,60 @@ def _hook_mavsdk_log() -> None:
 
 def _finite(*xs: float) -> bool:
     return all(x - x == 0.0 for x in xs)
+
+
+def _udp_server(url: str) -> tuple[str, int] | None:
+    """(host, port) MAVSDK's UDP server of a MAVSDK URL binds, or None (not a UDP server)."""
+    scheme, _, rest = url.partition("://")
+    host, sep, port = rest.rpartition(":")
+    if scheme not in ("udpin", "udp") or not sep or not port.isdigit():
+        return None
+    return host or "0.0.0.0", int(port)
+
+
+def _port_in_use(config_url: str) -> LinkError:
+    return LinkError(f"link.url {config_url}: port in use (another companion or GCS?)")
+
+
+def _refuse_if_in_use(config_url: str, host: str, port: int) -> None:
+    """LinkError if host:port cannot be bound exclusively now (another socket has it)."""
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        probe.bind((host, port))
+    except OSError as e:
+        if e.errno == errno.EADDRINUSE:
+            raise _port_in_use(config_url) from None
+        raise LinkError(f"link.url {config_url}: cannot listen on {host}:{port}: {e.strerror or e}") from None
+    finally:
+        probe.close()
+
+
+def _make_exclusive(host: str, port: int) -> int:
+    """Clear SO_REUSEADDR / SO_REUSEPORT on this process's UDP sockets bound to host:port
+    (MAVSDK's): a later bind of the port by anyone then fails. Returns how many were found."""
+    found = 0
+    try:
+        fds = [int(n) for n in os.listdir("/proc/self/fd")]
+    except OSError:
+        return 0
+    for fd in fds:
+        try:
+            if not os.readlink(f"/proc/self/fd/{fd}").startswith("socket:"):
+                continue
+            s = socket.socket(fileno=os.dup(fd))
+        except OSError:
+            continue
+        try:
+            if s.family == socket.AF_INET and s.type == socket.SOCK_DGRAM and s.getsockname() == (host, port):
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 0)
+                if hasattr(socket, "SO_REUSEPORT"):
+                    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 0)
+                found += 1
+        except OSError:
+            pass
+        finally:
+            s.close()                  # the duplicate only; MAVSDK's descriptor stays open
+    return found
 
 
 class MavsdkLink:
@@ -133,10 +197,22 @@ class MavsdkLink:
         src = cfg.source_system or 1
         self._mavsdk = Mavsdk(Configuration.create_manual(src, cfg.source_component, True))
         url = mavsdk_url(cfg.url, cfg.baud)
+        server = _udp_server(url)
+        if server is not None:
+            try:
+                _refuse_if_in_use(cfg.url, *server)
+            except LinkError:
+                self.close()
+                raise
         res = self._mavsdk.add_any_connection(url)
         if res != ConnectionResult.SUCCESS:
             self.close()
+            if server is not None and res == ConnectionResult.BIND_ERROR:
+                raise _port_in_use(cfg.url)
             raise LinkError(f"connect: MAVSDK cannot open {url!r}: {ConnectionResult(res).name}")
+        if server is not None and not _make_exclusive(*server):
+            log.warning("link (mavsdk): MAVSDK's socket on %s:%d not found: another process could "
+                        "bind the port too and take the vehicle's datagrams", *server)
         system = self._find_system(timeout_s)
         if system is None:
             self.close()

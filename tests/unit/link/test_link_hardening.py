@@ -307,3 +307,36 @@ def test_that_hostile_frames_from_the_vehicles_sysid_are_counted_and_dropped():
     finally:
         veh.close()
         tr.close()
+
+
+# ---------------------------------------------------------------------- MAVSDK backend
+
+def test_that_the_mavsdk_backend_refuses_a_port_in_use_and_holds_its_own_exclusively():
+    """MAVSDK binds with SO_REUSEADDR (a second MAVSDK or a pymavlink GCS would share the port
+    and take the datagrams): the link probes first and then clears the option on its socket."""
+    pytest.importorskip("mavsdk")
+    from companion.link.mavsdk_link import MavsdkLink
+
+    port = _free_port()
+    url = f"udpin:127.0.0.1:{port}"
+    gcs = mavutil.mavlink_connection(url)                  # SO_REUSEADDR: MAVSDK alone would share it
+    try:
+        with pytest.raises(LinkError) as exc:
+            MavsdkLink(LinkConfig(backend="mavsdk", url=url)).connect(0.3)
+        assert str(exc.value) == f"link.url {url}: port in use (another companion or GCS?)"
+    finally:
+        gcs.close()
+    link = MavsdkLink(LinkConfig(backend="mavsdk", url=url))
+    veh = FakeVehicle(port, PX4, period_s=0.05)
+    try:
+        link.connect(3.0)
+        with pytest.raises(OSError):                       # a GCS cannot take the port now
+            mavutil.mavlink_connection(url).close()
+        with pytest.raises(LinkError) as exc:              # nor another companion
+            MavsdkLink(LinkConfig(backend="mavsdk", url=url)).connect(0.3)
+        assert str(exc.value) == f"link.url {url}: port in use (another companion or GCS?)"
+        n0 = link._hb_count
+        assert _wait(lambda: link._hb_count >= n0 + 5, 2.0)   # still hearing the vehicle
+    finally:
+        link.close()
+        veh.close()
