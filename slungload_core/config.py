@@ -75,6 +75,7 @@ from slungload_core.config_spec import (
     _suggest,
     _to_plain,
 )
+from slungload_core.endpoints import is_loopback_host, mavlink_url_host, parse_port, parse_zenoh_endpoint
 from slungload_core.maths import G as _G  # [m/s^2] for the hover-feasibility check
 
 
@@ -127,9 +128,10 @@ class Config:
     plant: PlantConfig = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        _check_consistency(self.vehicle, self.load, self.sim, None, self.trajectory)
+        sections = {name: getattr(self, name) for name in SECTIONS}
+        _check_consistency(sections, None)
         plant = plant_config({s: getattr(self, s) for s in PLANT_SECTIONS}, self.plant_overrides)
-        _check_plant(plant, None)
+        _check_plant(plant, sections, None)
         object.__setattr__(self, "plant_overrides", plant.overrides)
         object.__setattr__(self, "plant", plant)
 
@@ -165,21 +167,95 @@ SECTIONS: dict[str, type[_Section]] = {f.name: f.type for f in dataclasses.field
                                         if isinstance(f.type, type) and issubclass(f.type, _Section)}
 
 
-def _check_consistency(vehicle: VehicleConfig, load: LoadConfig, sim: SimConfig,
-                       merged: "_Merged | None", trajectory: "TrajectoryConfig | None" = None) -> None:
-    """Cross-key checks.  With merged (the loader's layers) the error names the file of the
-    latest layer that set any of the keys involved."""
+def _check_consistency(sections: Mapping[str, Any], merged: "_Merged | None") -> None:
+    """Cross-key checks: whatever would otherwise fail (or mean nothing) at run time.  With
+    merged (the loader's layers) the error names the file of the latest layer that set any of
+    the keys involved."""
+    vehicle, sim, trajectory = sections["vehicle"], sections["sim"], sections["trajectory"]
     problems = [
-        _hover_problem(vehicle, load, ""),
+        _hover_problem(vehicle, sections["load"], ""),
         (("sim", "plant_rate"), sim.plant_rate < sim.control_rate,
          f">= sim.control_rate = {sim.control_rate:g} Hz", sim.plant_rate,
          [("sim", "control_rate")]),
+        (("trajectory", "duration"), trajectory.duration < 2.0 * trajectory.blend_time,
+         f">= 2 * trajectory.blend_time = {2.0 * trajectory.blend_time:g} s (start and stop blends)",
+         trajectory.duration, [("trajectory", "blend_time")]),
     ]
-    if trajectory is not None:
-        problems.append((("trajectory", "duration"), trajectory.duration < 2.0 * trajectory.blend_time,
-                         f">= 2 * trajectory.blend_time = {2.0 * trajectory.blend_time:g} s (start and stop blends)",
-                         trajectory.duration, [("trajectory", "blend_time")]))
+    problems += _link_problems(sections["link"]) + _mocap_problems(sections["mocap"], sections["mocap_bridge"])
+    problems += _safety_problems(sections["safety"]) + _bridge_problems(sections["bridge"], sections["world"])
     _raise_first(problems, merged)
+
+
+def _link_problems(link: LinkSection) -> list:
+    """link.url against link.allow_remote and link.backend, the key file against the backend
+    (companion.link.LinkConfig refuses the same at run time)."""
+    host = mavlink_url_host(link.url)  # parses: checked per key
+    mavsdk_form = "://" in link.url
+    return [
+        (("link", "url"), host is not None and not link.allow_remote and not is_loopback_host(host),
+         "a loopback host (127.0.0.1, localhost) unless link.allow_remote = true (a radio bridge on "
+         "the LAN; an empty host or 0.0.0.0 listens on every interface)", link.url, [("link", "allow_remote")]),
+        (("link", "url"), mavsdk_form and link.backend == "pymavlink",
+         "a pymavlink URL (udpin:HOST:PORT, udpout:, tcp:, a serial device) with link.backend = "
+         "'pymavlink' (MAVSDK URLs need link.backend = 'mavsdk')", link.url, [("link", "backend")]),
+        (("link", "signing_key_file"), bool(link.signing_key_file) and link.backend == "mavsdk",
+         "'' with link.backend = 'mavsdk' (MAVLink 2 signing is pymavlink only)", link.signing_key_file,
+         [("link", "backend")]),
+    ]
+
+
+def _mocap_problems(mocap: MocapSection, bridge: MocapBridgeSection) -> list:
+    """The mocap input's own consistency (companion.mocap.input.MocapInputConfig)."""
+    def remote(text: str) -> bool:
+        return any(not _zenoh_loopback(e) for e in text.split(","))
+    return [
+        (("mocap", "connect"), not mocap.allow_remote and remote(mocap.connect),
+         "loopback endpoints (127.0.0.0/8, [::1]) unless mocap.allow_remote = true", mocap.connect,
+         [("mocap", "allow_remote")]),
+        (("mocap_bridge", "listen"), not mocap.allow_remote and remote(bridge.listen),
+         "a loopback locator (127.0.0.0/8, [::1]) unless mocap.allow_remote = true", bridge.listen,
+         [("mocap", "allow_remote")]),
+        (("mocap", "load_body"), mocap.load_body == mocap.quad_body,
+         f"a body name other than mocap.quad_body = {mocap.quad_body!r}", mocap.load_body,
+         [("mocap", "quad_body")]),
+        (("mocap", "latency_min"), mocap.latency_min >= mocap.max_age,
+         f"< mocap.max_age = {mocap.max_age:g} s (every sample would be stale)", mocap.latency_min,
+         [("mocap", "max_age")]),
+    ]
+
+
+def _zenoh_loopback(endpoint: str) -> bool:
+    try:
+        parse_zenoh_endpoint(endpoint, allow_remote=False)
+        return True
+    except ValueError:
+        return False
+
+
+def _safety_problems(safety: SafetySection) -> list:
+    lo, hi = safety.fence_min_ned, safety.fence_max_ned
+    problems: list[tuple] = [(("safety", "fence_min_ned"), lo[i] >= hi[i],
+                 f"element [{i}] < safety.fence_max_ned[{i}] = {hi[i]:g} m (a fence box of positive size)",
+                 [float(v) for v in lo], [("safety", "fence_max_ned")]) for i in range(3)]
+    problems.append((("safety", "thrust_min_n"), safety.thrust_min_n >= safety.thrust_max_n,
+                     f"< safety.thrust_max_n = {safety.thrust_max_n:g} N", safety.thrust_min_n,
+                     [("safety", "thrust_max_n")]))
+    return problems
+
+
+def _bridge_problems(bridge: BridgeConfig, world: WorldConfig) -> list:
+    """sim-bridge: vehicle i uses port + i of each address; a landed start needs a ground."""
+    problems: list[tuple] = []
+    for key in ("mavlink_bind", "mavlink_remote", "zenoh_listen"):
+        address = getattr(bridge, key)
+        port = parse_port(address.rpartition(":")[2], min_port=0) if address else 0
+        problems.append((("bridge", "vehicles"), port + bridge.vehicles - 1 > 65535,
+                         f"at most {65536 - port} (vehicle i uses bridge.{key} port {port} + i <= 65535)",
+                         bridge.vehicles, [("bridge", key)]))
+    problems.append((("bridge", "start"), bridge.start == "landed" and not world.ground,
+                     "'hover' with world.ground = false (a landed start stands on the ground)", bridge.start,
+                     [("world", "ground")]))
+    return problems
 
 
 def _hover_problem(vehicle: VehicleConfig, load: LoadConfig, prefix: str) -> tuple:
@@ -190,9 +266,22 @@ def _hover_problem(vehicle: VehicleConfig, load: LoadConfig, prefix: str) -> tup
             vehicle.max_thrust, [(f"{prefix}vehicle", "mass"), (f"{prefix}load", "mass")])
 
 
-def _check_plant(plant: PlantConfig, merged: "_Merged | None") -> None:
-    """The plant's own cross-key checks: it must be able to hover (as the model must)."""
-    _raise_first([_hover_problem(plant.vehicle, plant.load, "plant.")], merged)
+def _check_plant(plant: PlantConfig, sections: Mapping[str, Any], merged: "_Merged | None") -> None:
+    """The plant's own cross-key checks: it must be able to hover (as the model must); a landed
+    start (bridge.start) puts the attachment point 0 < h < cable length above the ground
+    (sim_bridge.plant.equilibrium.landed_state; h = landing_gear_height - attachment_offset z,
+    FRD, level)."""
+    world, offset = sections["world"], sections["impairments"].attachment_offset
+    h = world.landing_gear_height - float(offset[2])
+    _raise_first([
+        _hover_problem(plant.vehicle, plant.load, "plant."),
+        (("world", "landing_gear_height"),
+         sections["bridge"].start == "landed" and world.ground and not 0.0 < h < plant.cable.length,
+         f"with bridge.start = 'landed', 0 < landing_gear_height - impairments.attachment_offset[2] "
+         f"< plant.cable.length = {plant.cable.length:g} m (the attachment point above the ground, "
+         f"the cable slack), got h = {h:.4g} m", world.landing_gear_height,
+         [("impairments", "attachment_offset"), ("plant.cable", "length"), ("bridge", "start")]),
+    ], merged)
 
 
 def _raise_first(problems: list, merged: "_Merged | None") -> None:
@@ -257,9 +346,30 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"config file not found: {path}")
     try:
         with path.open("rb") as fh:
-            return tomllib.load(fh)
+            raw = fh.read()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the config file: {exc.strerror or exc}") from None
+    return parse_toml(raw, str(path))
+
+
+def parse_toml(raw: bytes, source: str) -> dict[str, Any]:
+    """The tables of one TOML document (UTF-8 bytes); ConfigError naming source for anything
+    that is not TOML: bad UTF-8, bad syntax, nesting too deep for the parser, an integer
+    literal over Python's 4300-digit limit."""
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{source}: not UTF-8 text (TOML files are UTF-8): byte "
+                          f"0x{raw[exc.start]:02x} at offset {exc.start}") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+        raise ConfigError(f"{source}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{source}: invalid TOML: arrays or tables nested too deeply "
+                          f"for the parser (a config nests at most 2 levels)") from None
+    except ValueError as exc:  # tomllib's int(): literals over sys.get_int_max_str_digits()
+        raise ConfigError(f"{source}: invalid TOML: {str(exc).split(';')[0]}") from None
 
 
 _Merged = dict[str, dict[str, tuple[object, str, int]]]  # section -> key -> (value, source, layer)
@@ -338,11 +448,11 @@ def _build(merged: _Merged) -> Config:
                 raise ConfigError(_fmt(source, section, _entry_key(key, exc), spec.expected(),
                                        str(exc))) from None
         sections[section] = cls(**kwargs)
-    _check_consistency(sections["vehicle"], sections["load"], sections["sim"], merged, sections["trajectory"])
+    _check_consistency(sections, merged)
     tables = {name: merged.get(f"plant.{name}", {}) for name in PLANT_SECTIONS}
     plant = plant_config(sections, {n: {k: e[0] for k, e in t.items()} for n, t in tables.items()},
                          sources={n: {k: e[1] for k, e in t.items()} for n, t in tables.items()})
-    _check_plant(plant, merged)
+    _check_plant(plant, sections, merged)
     overrides = plant.overrides
     sources: dict[tuple[str, ...], tuple[str, int]] = {}
     for section, table in merged.items():

@@ -5,6 +5,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from slungload_core import endpoints
 from slungload_core.config_spec import (
     _FRAC,
     _NONNEG,
@@ -192,6 +193,27 @@ _LOOPBACK = r"(127\.0\.0\.1|localhost|\[::1\])"
 _HOSTPORT = r"(udp://)?([A-Za-z0-9.\-]+|\[[0-9A-Fa-f:]+\]):[0-9]{1,5}"
 
 
+def _port_of(address: str) -> None:
+    """The port after the last ':' is in [1, 65535] (ValueError), '' allowed."""
+    if address:
+        endpoints.parse_port(address.rpartition(":")[2])
+
+
+def _zenoh_endpoints(text: str) -> None:
+    """Comma-separated zenoh connect endpoints (syntax and port; loopback: a cross-key check)."""
+    for e in text.split(","):
+        endpoints.parse_zenoh_endpoint(e, allow_remote=True, min_port=1)
+
+
+def _zenoh_listen(text: str) -> None:
+    endpoints.parse_zenoh_endpoint(text, allow_remote=True, min_port=0)
+
+
+def _signing_key_file(text: str) -> None:
+    if text:
+        endpoints.read_signing_key(text)
+
+
 @_section("bridge")
 class BridgeConfig(_Section):
     """`sim-bridge run`: the emulated autopilot, its MAVLink endpoint and the zenoh session
@@ -203,9 +225,9 @@ class BridgeConfig(_Section):
     namespace: str = _str(r"[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*",
                           "key-expression chunks of [A-Za-z0-9_-] joined by '/'")
     zenoh_listen: str = _str(r"(tcp|udp)/" + _LOOPBACK + r":[0-9]{1,5}",
-                             "a loopback zenoh locator 'tcp/127.0.0.1:PORT'")
-    mavlink_bind: str = _str(_HOSTPORT, "a UDP address 'host:port'")
-    mavlink_remote: str = _str(f"({_HOSTPORT})?", "a UDP address 'host:port' or ''")
+                             "a loopback zenoh locator 'tcp/127.0.0.1:PORT'", _zenoh_listen)
+    mavlink_bind: str = _str(_HOSTPORT, "a UDP address 'host:port'", _port_of)
+    mavlink_remote: str = _str(f"({_HOSTPORT})?", "a UDP address 'host:port' or ''", _port_of)
     link_scope: str = _enum("setpoints", "all")
     params: Mapping[str, float] = _table("", "(-inf, inf)", r"[A-Z][A-Z0-9_]{0,15}",
                                          "autopilot parameters NAME")
@@ -213,19 +235,22 @@ class BridgeConfig(_Section):
                                                   "MAVLink stream names MESSAGE")
 
 
-_URL = r"(udpin|udpout|udp|tcp|tcpin):[^\s]+|serial:[^\s]+|/dev/[^\s]+|(udpin|udp|tcpout|tcp|serial)://[^\s]+"
 
 
 @_section("link")
 class LinkSection(_Section):
     """The companion's MAVLink link (companion.link.LinkConfig; DESIGN.md §6)."""
     backend: str = _enum("pymavlink", "mavsdk")
-    url: str = _str(_URL, "a MAVLink URL like 'udpin:127.0.0.1:14540', 'tcp:127.0.0.1:5760' or '/dev/ttyUSB0'")
+    url: str = _str(r"\S+", "a MAVLink URL like 'udpin:127.0.0.1:14540', 'tcp:127.0.0.1:5760' or '/dev/ttyUSB0' "
+                    "(slungload_core.endpoints; a host other than loopback needs link.allow_remote)",
+                    endpoints.parse_mavlink_url)
+    allow_remote: bool = _spec("bool")  # a non-loopback link.url: a radio bridge on the LAN
     baud: int = _spec("int", rng="[1, 10000000]")
     rate_hz: float = _num("Hz", "(0, 500]")
     latency: float = _num("s", "[0, 1]")
     budget_bytes_s: float = _num("B/s", "(0, inf)")
-    signing_key_file: str = _str(r".*", "a path to a file of 64 hex digits, or '' (no signing)")
+    signing_key_file: str = _str(r".*", "a path to an existing file of 64 hex digits, or '' (no signing)",
+                                 _signing_key_file)
     command_timeout: float = _num("s", "(0, 60]")
     command_retries: int = _spec("int", rng="[0, 20]")
     source_system: int = _spec("int", rng="[0, 255]")
@@ -240,7 +265,8 @@ class MocapSection(_Section):
     load_body: str = _str(r"[A-Za-z0-9_\-]+", "a body name of [A-Za-z0-9_-]")
     namespace: str = _str(r"[A-Za-z0-9_\-]+(/[A-Za-z0-9_\-]+)*", "key-expression chunks joined by '/'")
     connect: str = _str(r"(tcp|udp)/[^\s,]+:[0-9]{1,5}(,(tcp|udp)/[^\s,]+:[0-9]{1,5})*",
-                        "zenoh endpoints 'tcp/HOST:PORT', comma-separated")
+                        "zenoh endpoints 'tcp/IP:PORT' (an IP address, port 1..65535; loopback unless "
+                        "mocap.allow_remote), comma-separated", _zenoh_endpoints)
     mode: str = _enum("peer", "client", "router")
     allow_remote: bool = _spec("bool")
     max_age: float = _num("s", "(0, 1]")
@@ -259,7 +285,8 @@ class MocapBridgeSection(_Section):
     host: str = _str(r"[^\s]*", "a host name or address of the mocap server, or '' (give --host)")
     quad_name: str = _str(r"[^\s]*", "the vehicle's rigid-body name in the mocap system, or '' (= mocap.quad_body)")
     load_name: str = _str(r"[^\s]*", "the load's rigid-body name in the mocap system, or '' (= mocap.load_body)")
-    listen: str = _str(r"(tcp|udp)/[^\s,]+:[0-9]{1,5}", "a zenoh locator 'tcp/127.0.0.1:PORT'")
+    listen: str = _str(r"(tcp|udp)/[^\s,]+:[0-9]{1,5}", "a zenoh locator 'tcp/IP:PORT' (loopback unless "
+                       "mocap.allow_remote)", _zenoh_listen)
     report_s: float = _num("s", "(0, 60]")
     reconnect_s: float = _num("s", "(0, 60]")
     stall_s: float = _num("s", "(0, 60]")

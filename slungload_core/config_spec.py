@@ -8,6 +8,7 @@ import difflib
 import math
 import numbers
 import re
+import reprlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -37,7 +38,9 @@ class Spec:
     stored as a read-only mapping, merged per entry across layers. "rows": a list (may be
     empty) of rows of ``length`` to ``max_length`` finite numbers each (e.g. waypoints
     ``[x, y, z]`` or ``[x, y, z, yaw, dwell]``); stored as a tuple of tuples of floats, a
-    later layer replaces the whole list.
+    later layer replaces the whole list. check ("str" only): a parser of the string from
+    slungload_core.endpoints (a URL, endpoints, a key file), whose ValueError refuses it (the
+    runtime calls the same parser on the same value).
     """
 
     kind: str
@@ -53,6 +56,7 @@ class Spec:
     pattern: str = ""
     what: str = ""
     max_length: int = 0
+    check: Callable[[str], object] | None = None
 
     def interval(self) -> str:
         lo = "-inf" if self.lo is None else f"{self.lo:g}"
@@ -100,8 +104,8 @@ def _enum(*choices: str) -> Any:
     return _spec("enum", choices=choices)
 
 
-def _str(pattern: str, what: str) -> Any:
-    return _spec("str", pattern=pattern, what=what)
+def _str(pattern: str, what: str, check: Callable[[str], object] | None = None) -> Any:
+    return _spec("str", pattern=pattern, what=what, check=check)
 
 
 def _table(unit: str, rng: str, pattern: str, what: str) -> Any:
@@ -128,14 +132,30 @@ def _is_real(x: object) -> TypeGuard[numbers.Real]:
     return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
 
 
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict = 3, 8, 8, 8
+_REPR.maxstring, _REPR.maxother, _REPR.maxlong = 120, 120, 40
+
+
+def _short(x: object) -> str:
+    """repr(x) bounded in length and depth (a value can be a 900-deep TOML array or a
+    400-digit integer: the message stays one short line)."""
+    return _REPR.repr(x)
+
+
 def _got(x: object) -> str:
-    return f"{x!r} ({type(x).__name__})"
+    return f"{_short(x)} ({type(x).__name__})"
 
 
 def _check_number(spec: Spec, x: object, what: str = "") -> float:
     if not _is_real(x):
         raise _Invalid(f"{what}{_got(x)}")
-    v = float(x)
+    try:
+        v = float(x)
+    except OverflowError:  # an integer beyond float range (about 1.8e308)
+        # str() of it may be refused (over 4300 digits): its size from the bit length
+        size = f" of about {int(x.bit_length() * 0.30103) + 1} digits" if isinstance(x, int) else ""
+        raise _Invalid(f"{what}a number{size}, beyond any float (1.8e308)") from None
     if (not math.isfinite(v)
             or (spec.lo is not None and (v < spec.lo or (spec.lo_open and v == spec.lo)))
             or (spec.hi is not None and (v > spec.hi or (spec.hi_open and v == spec.hi)))):
@@ -168,6 +188,11 @@ def _coerce(spec: Spec, x: object) -> object:
     if kind == "str":
         if not isinstance(x, str) or not re.fullmatch(spec.pattern, x):
             raise _Invalid(_got(x))
+        if spec.check is not None:
+            try:
+                spec.check(x)
+            except ValueError as exc:
+                raise _Invalid(f"{_got(x)}: {exc}") from None
         return x
     if kind == "table":
         if not isinstance(x, Mapping):
@@ -189,10 +214,10 @@ def _coerce(spec: Spec, x: object) -> object:
         raise _Invalid(_got(x))
     items = x.tolist() if isinstance(x, np.ndarray) else list(x)
     if len(items) != spec.length:
-        raise _Invalid(f"a list of length {len(items)}: {items!r}")
+        raise _Invalid(f"a list of length {len(items)}: {_short(items)}")
     values = [_check_number(spec, v, f"element [{i}] = ") for i, v in enumerate(items)]
     if spec.distinct and len(set(values)) != len(values):
-        raise _Invalid(f"repeated elements {values!r}")
+        raise _Invalid(f"repeated elements {_short(values)}")
     arr = np.array(values, dtype=float)
     arr.flags.writeable = False
     return arr

@@ -21,13 +21,13 @@ is reported (`LinkStats.over_budget_s`, a warning at most every 5 s), never hidd
 
 from __future__ import annotations
 
-import ipaddress
 import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable
 
 from companion.link.thrust import ThrustCurve
+from slungload_core.endpoints import is_loopback_host, mavlink_url_host, parse_mavlink_url
 
 BACKENDS = ("pymavlink", "mavsdk")
 
@@ -42,46 +42,30 @@ def _num(name: str, x, lo: float, hi: float, *, integer: bool = False, lo_open: 
 
 
 def _host_ok(host: str, allow_remote: bool) -> bool:
-    if allow_remote or host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
+    return allow_remote or is_loopback_host(host)
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
     """(kind, host_or_device, port) of a pymavlink-style URL; kind is "udpin", "udpout",
-    "tcp" or "serial" (port 0). ValueError names `url`."""
-    if not isinstance(url, str) or not url.strip():
-        raise ValueError(f"LinkConfig.url: expected a MAVLink URL, got {url!r}")
-    u = url.strip()
-    for kind in ("udpin", "udpout", "tcp"):
-        if u.startswith(kind + ":") and not u.startswith(kind + "://"):
-            host, sep, port = u[len(kind) + 1:].rpartition(":")
-            if not sep or not port.isdigit() or not 0 < int(port) < 65536:
-                raise ValueError(f"LinkConfig.url: expected '{kind}:HOST:PORT', got {url!r}")
-            return kind, host, int(port)
-    if u.startswith(("/dev/", "COM")) or u.startswith("/"):
-        return "serial", u, 0
-    raise ValueError(f"LinkConfig.url: expected udpin:HOST:PORT, udpout:HOST:PORT, "
-                     f"tcp:HOST:PORT or a serial device path, got {url!r}")
+    "tcp" or "serial" (port 0). ValueError names `url`. The parser is the config loader's
+    (slungload_core.endpoints.parse_mavlink_url), so a loaded config's URL always parses."""
+    try:
+        kind, host, port, mavsdk_form = parse_mavlink_url(url)
+    except ValueError as exc:
+        raise ValueError(f"LinkConfig.url: {exc}") from None
+    if mavsdk_form:
+        raise ValueError(f"LinkConfig.url: expected udpin:HOST:PORT, udpout:HOST:PORT, "
+                         f"tcp:HOST:PORT or a serial device path (a MAVSDK URL needs the mavsdk "
+                         f"backend), got {url!r}")
+    return kind, host, port
 
 
 def _url_host(url: str) -> str | None:
     """Host of a pymavlink- or MAVSDK-style URL (None for serial)."""
-    if "://" not in str(url):
-        kind, host, _ = parse_url(url)
-        return None if kind == "serial" else host
-    scheme, _, rest = url.partition("://")
-    if scheme == "serial":
-        return None
-    host, sep, port = rest.rpartition(":")
-    if scheme not in ("udpin", "udpout", "tcpin", "tcpout", "udp", "tcp") or not sep \
-            or not port.isdigit():
-        raise ValueError(f"LinkConfig.url: expected a MAVSDK URL such as "
-                         f"'udpin://127.0.0.1:14540', got {url!r}")
-    return host
+    try:
+        return mavlink_url_host(url)
+    except ValueError as exc:
+        raise ValueError(f"LinkConfig.url: {exc}") from None
 
 
 def mavsdk_url(url: str, baud: int) -> str:

@@ -57,7 +57,6 @@ zenoh). Without, samples go to a queue of ``maxsize`` that drops the OLDEST samp
 
 from __future__ import annotations
 
-import ipaddress
 import json
 import queue
 import struct
@@ -69,6 +68,7 @@ from typing import Callable
 import zenoh
 
 from slungload_core.cdr import MALFORMED_REASONS, MalformedPoseError, decode_named_pose_array, decode_pose_stamped
+from slungload_core.endpoints import parse_zenoh_endpoint
 
 DEFAULT_CONNECT = ("tcp/127.0.0.1:7447",)
 NAMESPACE = "mocap"
@@ -166,19 +166,8 @@ class PoseSample:
 
 
 def _check_endpoint(endpoint: str, allow_remote: bool) -> str:
-    proto, sep, addr = str(endpoint).partition("/")
-    host, sep2, port = addr.rpartition(":")
-    host = host[1:-1] if host.startswith("[") and host.endswith("]") else host
-    try:
-        ip = ipaddress.ip_address(host)
-    except ValueError:
-        ip = None
-    if (not sep or proto not in ("tcp", "udp") or not sep2 or not port.isdigit()
-            or int(port) > 65535 or ip is None):
-        raise ValueError(f"endpoint expected '<tcp|udp>/<ip>:<port>', got {endpoint!r}")
-    if not allow_remote and not ip.is_loopback:
-        raise ValueError(f"endpoint expected a loopback address (127.0.0.0/8 or [::1]; "
-                         f"allow_remote=True for an arena host), got {endpoint!r}")
+    """endpoint, checked by the config loader's parser (slungload_core.endpoints)."""
+    parse_zenoh_endpoint(endpoint, allow_remote=allow_remote)
     return endpoint
 
 

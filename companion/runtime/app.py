@@ -20,7 +20,8 @@ from companion.runtime.clock import ScaledClock, SimClock
 from companion.runtime.flight import Flight, FlightResult, VehicleLost
 from companion.runtime.mission import MissionConfig, SafetyConfig
 from companion.runtime.trajectory_config import trajectory_from_config
-from slungload_core.config import Config
+from slungload_core.config import Config, ConfigError
+from slungload_core.endpoints import read_signing_key
 
 if TYPE_CHECKING:  # fly imports the link itself, when it flies
     from companion.link import LinkStats
@@ -46,17 +47,15 @@ def safety_config(cfg: Config) -> SafetyConfig:
 
 
 def signing_key(cfg: Config) -> bytes | None:
+    """The link's signing key, read with the loader's parser (slungload_core.endpoints), which
+    checked the file at load; ConfigError naming the key if it changed since."""
     path = cfg.link.signing_key_file
     if not path:
         return None
-    text = Path(path).expanduser().read_text(encoding="utf-8").strip()
     try:
-        key = bytes.fromhex(text)
-    except ValueError:
-        key = b""
-    if len(key) != 32:
-        raise ValueError(f"link.signing_key_file {path}: expected 64 hex digits (a 32-byte key)")
-    return key
+        return read_signing_key(path)
+    except ValueError as exc:
+        raise ConfigError(f"link.signing_key_file: {exc}") from None
 
 
 def link_config(cfg: Config, clock, *, backend: str | None = None, url: str | None = None):
@@ -67,7 +66,8 @@ def link_config(cfg: Config, clock, *, backend: str | None = None, url: str | No
                       budget_bytes_s=lc.budget_bytes_s, signing_key=signing_key(cfg),
                       thrust_curve=ThrustCurve.from_config(cfg), command_timeout_s=lc.command_timeout,
                       command_retries=lc.command_retries, heartbeat_timeout_s=cfg.safety.link_timeout_s,
-                      source_system=lc.source_system, target_system=lc.target_system, clock=clock)
+                      source_system=lc.source_system, target_system=lc.target_system,
+                      allow_remote=lc.allow_remote, clock=clock)
 
 
 def mocap_config(cfg: Config, *, connect: tuple[str, ...] | None = None):
