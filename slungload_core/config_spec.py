@@ -129,6 +129,8 @@ class _Invalid(Exception):
 
 
 def _is_real(x: object) -> TypeGuard[numbers.Real]:
+    if type(x) is float or type(x) is int:  # the common case, without the ABC check
+        return True
     return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
 
 
