@@ -14,9 +14,22 @@ Writing. ``FlightLog.write(topic, t, record)`` appends ``(topic, t, record)`` to
 and returns; a writer thread encodes, chunks (zstd) and writes. A full queue never
 blocks the caller: the record is dropped and counted in ``dropped``. The record is taken by
 reference: do not mutate it after ``write`` (pass a fresh dict, tuples for vectors). The writer
-thread finalises the current chunk and flushes (and fsyncs) the file every ``flush_interval_s``,
-so a process that dies without closing (SIGKILL, power cut) keeps every record up to the last
-periodic flush: ``read_log`` reads such an unfinished file up to its last complete chunk.
+thread finalises the current chunk and commits it to the file (and fsyncs) every
+``flush_interval_s``, so a process that dies without closing (SIGKILL, power cut) keeps every
+record up to the last periodic flush.
+
+A killed run's file is a valid MCAP file (``McapFile``). The mcap ``Writer`` writes into memory;
+each commit puts the new bytes in the file so that the file always ends on a Data End, a Footer
+with ``summary_start = 0`` ("no summary") and the magic, which is what the standard readers need
+to read a file without a summary: ``mcap.reader.make_reader`` (it reads the footer, then falls
+back to a linear scan), ``NonSeekingReader``/``StreamReader`` (they stop at the footer) and
+Foxglove (unindexed read). It does so even when the kill lands in the middle of a write: the new
+bytes go in behind the old end, which masks them until a last small write turns the old end into
+a private padding record (MCAP opcodes 0x80-0xFF, skipped by every reader); every prefix of every
+write leaves a file the readers read, with the messages of the last or of the new commit
+(tests/unit/runtime/test_flightlog_kill.py cuts each write at every byte). A clean close writes
+the summary and index the same way. ``read_log`` also reads a file cut short (a copy interrupted,
+a disk full) up to its last complete chunk.
 
 Closing. ``close()`` (idempotent) drains the queue and writes the MCAP summary and index. It runs
 on ``with FlightLog(...)`` exit and from ``atexit``, which covers a normal exit, an uncaught
@@ -44,26 +57,36 @@ from __future__ import annotations
 
 import atexit
 import collections
+import copy
 import json
 import logging
 import math
 import os
 import signal
+import struct
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, cast
 
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
-from companion.runtime.flightlog_read import LIBRARY, FlightLogData, NotAnMcapError, append_records, load_log, read_log
+from companion.runtime.flightlog_read import (
+    LIBRARY,
+    MCAP_MAGIC,
+    FlightLogData,
+    NotAnMcapError,
+    append_records,
+    load_log,
+    read_log,
+)
 from companion.runtime.flightlog_topics import TOPICS, check_record, encode_record, time_ns, topic_schema
 
 __all__ = [
-    "TOPICS", "FlightLog", "FlightLogData", "FlightLogStats", "NotAnMcapError", "append_records",
+    "TOPICS", "FlightLog", "FlightLogData", "FlightLogStats", "McapFile", "NotAnMcapError", "append_records",
     "load_log", "read_log",
 ]
 
@@ -90,6 +113,119 @@ class FlightLogStats:
     derive_errors: int = 0
 
 
+# --- the file: always a valid MCAP file, also after a kill mid-write ---------------------------
+
+_OP_FOOTER, _OP_DATA_END, _OP_PAD = 0x02, 0x0F, 0x80  # MCAP opcodes; 0x80-0xFF: private records
+_FOOTER_NO_SUMMARY = struct.pack("<BQQQI", _OP_FOOTER, 20, 0, 0, 0) + MCAP_MAGIC  # 37 B
+_END = struct.pack("<BQI", _OP_DATA_END, 4, 0) + _FOOTER_NO_SUMMARY  # Data End + footer + magic, 50 B
+_PAGE = 4096  # a write within one page is not cut by a kill (the kernel copies page by page)
+
+
+def _pad(n: int) -> bytes:
+    """A private record of ``n`` >= 9 bytes in all (opcode, length, zeros): readers skip it."""
+    return struct.pack("<BQ", _OP_PAD, n - 9) + bytes(n - 9)
+
+
+class McapFile:
+    """The output stream of an ``mcap.writer.Writer`` that keeps the file a valid MCAP file
+    between and during writes (module docstring). The Writer writes into memory; ``commit()``
+    puts what it wrote in the file and returns the writes it made, ``[(offset, bytes)]``.
+
+    Layout: ``[written][END]`` where END (50 B) = Data End + Footer(summary_start 0) + magic.
+    A commit of new bytes N, placed behind END at ``b = len(written) + 50``:
+
+    1. END at ``b + len(N')`` (N' = N + padding so that this END does not straddle a page);
+    2. N' at ``b`` (the hole between); fsync;
+    3. a 50 B padding record over the old END (its first 9 bytes decide: any prefix of them
+       leaves a record that skips the rest); fsync.
+
+    Until 3 the readers stop at the old END's footer (the old messages); after 3 they read on to
+    the new one. The final commit (after ``Writer.finish()``: N ends with the real footer and
+    magic) writes a summary-less footer in place of the real one first, then N, the padding, and
+    the real footer last. ``tell()`` is the offset the Writer's next byte will have in the file
+    (its chunk and metadata index offsets are right). Args: ``fd`` open for writing (empty);
+    ``fsync``: fdatasync after steps 2 and 3 (a power cut keeps the order of the steps).
+    """
+
+    def __init__(self, fd: int, *, fsync: bool = True) -> None:
+        self._fd = fd
+        self._fsync = fsync
+        self._buf = bytearray()
+        self._written = 0  # file bytes before the END [B]; the END follows when self._ended
+        self._ended = False
+        self.commits = 0
+
+    # the Writer's side
+    def write(self, data: bytes) -> int:
+        self._buf += data
+        return len(data)
+
+    def tell(self) -> int:
+        return self._written + (len(_END) if self._ended else 0) + len(self._buf)
+
+    def flush(self) -> None:
+        """(The Writer calls it; the bytes go to the file on ``commit``.)"""
+
+    # the owner's side
+    def plan(self, *, final: bool = False) -> list[tuple[int, bytes]]:
+        """The writes ``commit(final=final)`` would make now, in order (class docstring)."""
+        return self._plan(final)[0]
+
+    def _plan(self, final: bool) -> tuple[list[tuple[int, bytes]], int]:
+        """(writes, file bytes before the END afterwards)."""
+        new = bytes(self._buf)
+        if not self._ended:  # the first commit (magic, header): one write within the first page
+            return [(0, new if final else new + _END)], len(new)
+        if not new:
+            return [], self._written
+        b = self._written + len(_END)
+        if final:
+            k = len(_FOOTER_NO_SUMMARY)
+            if len(new) < k or new[-len(MCAP_MAGIC):] != MCAP_MAGIC:
+                raise ValueError("McapFile.commit(final=True): the Writer has not finished (no footer yet)")
+            foot = b + len(new) - k
+            return [(foot, _FOOTER_NO_SUMMARY), (b, new[:-k]), (self._written, _pad(len(_END))),
+                    (foot, new[-k:])], b + len(new)
+        end = b + len(new)
+        if end // _PAGE != (end + len(_END) - 1) // _PAGE:  # the END would straddle a page: move it
+            n = _PAGE - end % _PAGE
+            new += _pad(n if n >= 9 else n + _PAGE)
+            end = b + len(new)
+        return [(end, _END), (b, new), (self._written, _pad(len(_END)))], end
+
+    def finish(self, writer: Writer) -> list[tuple[int, bytes]]:
+        """``writer.finish()`` (summary, index, footer) and the final commit; returns the writes.
+        The footer is placed within one page of the file (a private record before the Data End
+        moves it when needed): its two 37 B writes are then not cut by a kill. The footer's place
+        is found by finishing a copy of the writer into a scratch stream first."""
+        scratch = McapFile(-1, fsync=False)
+        scratch._written, scratch._ended, scratch._buf = self._written, self._ended, bytearray(self._buf)
+        copy.deepcopy(writer, {id(self): scratch}).finish()
+        foot = scratch.tell() - len(_FOOTER_NO_SUMMARY)
+        if self._ended and foot // _PAGE != (foot + len(_FOOTER_NO_SUMMARY) - 1) // _PAGE:
+            n = _PAGE - foot % _PAGE
+            self.write(_pad(n if n >= 9 else n + _PAGE))
+        writer.finish()
+        return self.commit(final=True)
+
+    def commit(self, *, final: bool = False) -> list[tuple[int, bytes]]:
+        """Put what the Writer wrote since the last commit in the file; returns the writes made.
+        ``final``: the Writer has finished (summary, footer): the file is complete."""
+        ops, written = self._plan(final)
+        for i, (off, data) in enumerate(ops):
+            view = memoryview(data)
+            while view:  # a short write (a signal, a quota) continues where it stopped
+                n = os.pwrite(self._fd, view, off)
+                view, off = view[n:], off + n
+            if self._fsync and i >= 1:  # after the new bytes, before unmasking them; and at the end
+                os.fdatasync(self._fd)
+        if ops:
+            self._written, self._ended = written, not final
+            self._buf.clear()
+            self.commits += 1
+        return ops
+
+
 def _default_validate() -> bool:
     return os.environ.get("COMPANION_LOG_VALIDATE", "") not in ("", "0") or (
         "PYTEST_CURRENT_TEST" in os.environ)
@@ -104,7 +240,7 @@ class FlightLog:
         clock: time source for the flush period (injectable for tests).
         max_queue: queue bound [records]; beyond it ``write`` drops and counts.
         validate: check records against the topic table (default: see module docstring).
-        fsync: fsync after each periodic flush (survives a power cut, not only a crash).
+        fsync: fdatasync in each periodic flush (survives a power cut, not only a crash).
     """
 
     def __init__(self, path: str | os.PathLike, *, flush_interval_s: float = 1.0,
@@ -121,7 +257,6 @@ class FlightLog:
         self._validate = _default_validate() if validate is None else bool(validate)
         self._interval = float(flush_interval_s)
         self._clock = clock
-        self._fsync = fsync
         self._max_queue = int(max_queue)
         self._queue: collections.deque = collections.deque()
         self._requests: collections.deque = collections.deque()
@@ -133,8 +268,9 @@ class FlightLog:
         self._feed: Any = None  # a foxglove_scene.SceneFeed (duck-typed: CHANNELS, feed)
         self._sinks: tuple = ()
         self._derived_ids: dict[str, int] = {}
-        self._fh = open(self.path, "wb")  # noqa: SIM115 - owned by the writer thread until close
-        self._mcap = Writer(self._fh, compression=CompressionType.ZSTD)
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)  # the writer thread's
+        self._file = McapFile(self._fd, fsync=fsync)
+        self._mcap = Writer(cast(IO[bytes], self._file), compression=CompressionType.ZSTD)
         self._mcap.start(profile="", library=LIBRARY)
         self._channels: dict[str, int] = {}
         self._seq: dict[str, int] = {}
@@ -144,6 +280,7 @@ class FlightLog:
                                              json.dumps(schema).encode())
             self._channels[topic] = self._mcap.register_channel(topic, MessageEncoding.JSON, sid)
             self._seq[topic] = 0
+        self._file.commit()  # from here on the file is a valid MCAP file (the schemas come with chunk 1)
         # Writer.flush() (mcap 1.6) ends the open chunk; older 1.x writers only have the private
         # method. Without either a crash loses up to one chunk (chunk_size 1 MiB, minutes at
         # 100 Hz) instead of one flush interval.
@@ -331,20 +468,18 @@ class FlightLog:
     def _flush_file(self) -> None:
         if self._end_chunk is not None:
             self._end_chunk()
-        self._fh.flush()
-        if self._fsync:
-            os.fsync(self._fh.fileno())
+        self._file.commit()
         self._counts["flushes"] += 1
 
     def _finish(self) -> None:
         try:
             self._drain()
             self._serve_requests()
-            self._mcap.finish()
+            self._file.finish(self._mcap)
         except Exception:  # noqa: BLE001 - the file is still closed and the waiters released
             _log.exception("flight log %s: could not finalise the MCAP summary", self.path)
         finally:
-            self._fh.close()
+            os.close(self._fd)
             for req in self._requests:
                 if req[0] == "flush":
                     req[1].set()

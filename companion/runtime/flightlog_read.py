@@ -3,8 +3,10 @@ message counts; tolerant of an unfinished file. And ``append_records``, which ad
 (the simulator's "/truth") to a finished log by rewriting it.
 
 An MCAP file that was never closed (the process was killed, the power cut) has no summary or
-index, and its last chunk may be cut short. It is read sequentially with mcap's ``StreamReader``
-up to the last complete record; ``FlightLogData.truncated`` says why it stopped.
+index: FlightLog leaves it ending on a footer that says so (``summary_start = 0``), and it is read
+sequentially with mcap's ``StreamReader`` like any file. A file cut short (a partial copy, an
+older writer's killed log) is read up to its last complete record. ``FlightLogData.truncated``
+says why the file is not complete ("" when it is).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.records import Channel, Header, Message, Metadata, Schema
+from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
@@ -123,6 +125,8 @@ def load_log(path: str | os.PathLike) -> FlightLogData:
             rows[channels[rec.channel_id]].append(json.loads(rec.data))
         elif isinstance(rec, Metadata):
             metadata[rec.name] = dict(rec.metadata)
+        elif isinstance(rec, Footer) and rec.summary_start == 0:
+            truncated = "no summary: the writer did not close the file (killed, or still writing)"
     if not header:
         raise NotAnMcapError(f"{path}: not an MCAP flight log (no MCAP header: {truncated})")
     topics = {}
@@ -131,8 +135,7 @@ def load_log(path: str | os.PathLike) -> FlightLogData:
             names = list(dict.fromkeys(k for m in msgs for k in m))
             topics[topic] = {k: _column([m.get(k) for m in msgs]) for k in names}
     if truncated:
-        _log.warning("%s: unfinished flight log, read up to the last complete chunk (%s)",
-                     path, truncated)
+        _log.warning("%s: unfinished flight log, read up to its last flush (%s)", path, truncated)
     return FlightLogData(topics, {k: len(v) for k, v in rows.items()}, metadata, truncated)
 
 
