@@ -44,9 +44,10 @@ if TYPE_CHECKING:  # imported where the bridge is built (they bring in zenoh and
     from sim_bridge.mocap_pub import MocapPublisher
 
 log = logging.getLogger("sim_bridge")
-SPIN_S = 0.0002
+SPIN_S = 0.0002  # [s] the loop sleeps to within this of a step's wall time, then spins
+MAX_SLEEP_S = 0.1  # [s] longest single sleep of the pacing: stop() (SIGINT/SIGTERM) is seen within it
 CLOCK_EVERY = 10  # [steps] sim-clock publication period (10 ms of simulated time, 100 Hz)
-_CLOCK = struct.Struct("<d")  # <ns>/sim/clock payload: simulated time [s], float64 LE  # [s] the loop sleeps to within this of a step's wall time, then spins
+_CLOCK = struct.Struct("<d")  # <ns>/sim/clock payload: simulated time [s], float64 LE
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,6 +133,9 @@ class Bridge:
         self.steps = 0
         self.slips = 0
         self._stop = False
+        self.faults_applied = 0
+        self.fault_rejects: dict[str, int] = {}
+        self._fault_log_t: dict[str, float] = {}
         self.session = open_session(listen=opts.zenoh_listen)
         from sim_bridge.zenoh_session import FaultListener
 
@@ -208,11 +212,8 @@ class Bridge:
                 elif o.speed > 0:
                     target = wall0 + self.t / o.speed
                     lag = time.monotonic() - target
-                    if lag < -SPIN_S:
-                        time.sleep(-lag - SPIN_S)  # coarse sleep, then spin the last bit
                     if lag < 0:
-                        while time.monotonic() < target:
-                            pass
+                        self._wait_until(target)
                     else:
                         if lag > behind_max:
                             behind_max = lag
@@ -227,7 +228,7 @@ class Bridge:
             gc.unfreeze()
             self.close()
         return {"sim_time_s": self.t, "wall_s": time.monotonic() - wall0, "behind_max_s": behind_max,
-                "slips": self.slips,
+                "slips": self.slips, "faults": self.fault_stats(),
                 "vehicles": [self._summary(v) for v in self.vehicles]}
 
     def step(self) -> bool:
@@ -280,6 +281,21 @@ class Bridge:
                 v.last_mode, v.last_armed = ap.mode_name, ap.armed
         return published
 
+    def _wait_until(self, target: float) -> None:
+        """Sleep until the monotonic time `target` [s]: sleeps of at most `MAX_SLEEP_S` down to
+        `SPIN_S` before it, then a spin; returns early once stop() was called (a signal
+        handler's flag is seen within 0.1 s whatever the speed)."""
+        while not self._stop:
+            left = target - time.monotonic()
+            if left <= 0.0:
+                return
+            if left > SPIN_S:
+                time.sleep(min(left - SPIN_S, MAX_SLEEP_S))
+            else:
+                while time.monotonic() < target:
+                    pass
+                return
+
     def _wait_for_setpoints(self, wall0: float) -> None:
         """Lockstep: block until every vehicle has a setpoint newer than its last frame."""
         deadline = time.monotonic() + self.opts.lockstep_timeout
@@ -299,16 +315,39 @@ class Bridge:
             return
         for msg in fl.drain():
             try:
-                fault = fault_from_message(msg, self.t)
+                fault = fault_from_message(msg, self.t, vehicles=len(self.vehicles))
             except FaultSpecError as exc:
-                log.warning("fault message rejected: %s", exc)
+                self._reject_fault(exc.reason, str(exc))
+                continue
+            except Exception as exc:  # noqa: BLE001 - a fault message must never stop the loop (counted, logged)
+                self._reject_fault("internal", repr(exc))
                 continue
             idx = msg.get("vehicle")
+            self.faults_applied += 1
             for v in self.vehicles:
                 if idx is None or idx == v.index:
                     v.faults.add(fault)
                     if v.truth is not None:
                         v.truth.event(self.t, "fault", f"{fault.kind} {fault.value} from {fault.start} for {fault.duration}")
+
+    def _reject_fault(self, reason: str, text: str) -> None:
+        self.fault_rejects[reason] = self.fault_rejects.get(reason, 0) + 1
+        if self.t - self._fault_log_t.get(reason, -math.inf) >= 5.0:   # one line per reason per 5 s
+            self._fault_log_t[reason] = self.t
+            log.warning("fault message rejected (%s, %d so far): %s", reason, self.fault_rejects[reason], text)
+
+    def fault_stats(self) -> dict:
+        """Fault messages on ``<ns>/sim/fault``: ``received`` payloads, ``accepted`` by the
+        listener's form check, ``applied`` as faults, ``rejected`` {reason: count} (the
+        listener's reasons, `sim_bridge.zenoh_session.FAULT_REJECT_REASONS`, and the bridge's,
+        `sim_bridge.faults.REJECT_REASONS` and "internal"); only reasons seen are listed."""
+        fl = self._fault_listener
+        rejected = {k: n for k, n in (fl.rejected if fl is not None else {}).items() if n}
+        for k, n in self.fault_rejects.items():
+            rejected[k] = rejected.get(k, 0) + n
+        return {"received": fl.received if fl is not None else 0,
+                "accepted": fl.accepted if fl is not None else 0,
+                "applied": self.faults_applied, "rejected": rejected}
 
     def _summary(self, v: _Vehicle) -> dict:
         ep = v.endpoint

@@ -13,6 +13,9 @@ T is the sim time [s] the fault starts; DURATION defaults to forever. On the zen
 same fields arrive as JSON: {"kind": ..., "value": ..., "start": T or null (= now),
 "duration": D or null}; a gust may also say {"force": N, "direction": [x, y, z] (NED, any
 length)} instead of "value". Optional "vehicle": i targets one vehicle (default all).
+`fault_from_message` checks every field (no other keys; finite numbers, not booleans;
+0 <= start <= 1e7 s, 0 < duration <= 1e7 s; gust components within ±1000 N; the vehicle
+index exists) and raises `FaultSpecError` with a ``reason`` the bridge counts rejects by.
 Faults are pure data here; the bridge loop applies them.
 """
 
@@ -24,8 +27,20 @@ from dataclasses import dataclass
 KINDS = ("mocap_blackout", "load_occlusion", "link_loss", "thrust_loss", "gust")
 
 
+MESSAGE_KEYS = ("kind", "value", "start", "duration", "force", "direction", "vehicle")
+MAX_TIME_S = 1e7   # [s] latest start and longest duration a fault message may give (~116 days)
+GUST_MAX_N = 1e3   # [N] largest gust force component (the vehicles weigh ~10-30 N)
+REJECT_REASONS = ("not_object", "kind", "unknown_key", "vehicle", "start", "duration", "value",
+                  "direction")
+
+
 class FaultSpecError(ValueError):
-    """A fault specification that cannot be understood (says what was expected)."""
+    """A fault specification that cannot be understood (says what was expected); ``reason``
+    (one of `REJECT_REASONS`) is the category a rejected fault message is counted under."""
+
+    def __init__(self, message: str, reason: str = "value") -> None:
+        super().__init__(message)
+        self.reason = reason
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,27 +86,97 @@ def parse_fault(spec: str) -> Fault:
     return Fault(kind.strip(), start, duration, value)
 
 
-def fault_from_message(msg: dict, now: float) -> Fault:
-    """The JSON form of the zenoh fault key; ``start`` null or absent means ``now``."""
-    if not isinstance(msg, dict) or "kind" not in msg:
-        raise FaultSpecError(f"fault message: expected an object with a 'kind', got {msg!r}")
-    value = msg.get("value", ())
-    if isinstance(value, (int, float)):
-        value = (float(value),)
+def _number(msg: dict, key: str, lo: float, hi: float, reason: str, default: float) -> float:
+    """msg[key] as a float in [lo, hi] (null or absent: `default`); a bool, a string, an int too
+    big for a float, NaN/inf or a value outside the range is a `FaultSpecError` with `reason`."""
+    x = msg.get(key)
+    if x is None:
+        return default
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise FaultSpecError(f"fault message: '{key}' expected a number in [{lo:g}, {hi:g}], got "
+                             f"{type(x).__name__}", reason)
     try:
-        if msg.get("kind") == "gust" and "force" in msg and "value" not in msg:
-            d = [float(c) for c in msg.get("direction", ())]
-            n = math.sqrt(sum(c * c for c in d)) if len(d) == 3 else 0.0
-            if not n > 0.0 or not math.isfinite(n):
-                raise FaultSpecError(f"gust: expected 'direction' 3 numbers not all 0 [NED] with "
-                                     f"'force' [N], got {msg.get('direction')!r}")
-            value = tuple(float(msg["force"]) * c / n for c in d)
-        value = tuple(float(v) for v in value)
-        start = now if msg.get("start") is None else float(msg["start"])
-        duration = math.inf if msg.get("duration") is None else float(msg["duration"])
-    except (TypeError, ValueError) as exc:
-        raise FaultSpecError(f"fault message {msg!r}: {exc}") from None
-    return Fault(str(msg["kind"]), start, duration, value)
+        v = float(x)
+    except OverflowError:
+        v = math.inf if x > 0 else -math.inf
+    if not (math.isfinite(v) and lo <= v <= hi):
+        raise FaultSpecError(f"fault message: '{key}' expected a number in [{lo:g}, {hi:g}], got "
+                             f"{_short(x)}", reason)
+    return v
+
+
+def _short(x) -> str:
+    r = repr(x)
+    return r if len(r) <= 40 else r[:37] + "..."
+
+
+def _vector(x, n: int | None, reason: str = "value") -> tuple[float, ...]:
+    """A JSON number or list of numbers (n of them if given) → finite floats."""
+    items = [x] if isinstance(x, (int, float)) else x
+    if not isinstance(items, list) or (n is not None and len(items) != n) or len(items) > 3:
+        raise FaultSpecError(f"fault message: '{reason}' expected {n if n is not None else 'up to 3'} "
+                             f"number(s), got {_short(x)}", reason)
+    out = []
+    for c in items:
+        if isinstance(c, bool) or not isinstance(c, (int, float)):
+            raise FaultSpecError(f"fault message: '{reason}' expected numbers, got {_short(x)}", reason)
+        try:
+            f = float(c)
+        except OverflowError:
+            f = math.inf
+        if not math.isfinite(f):
+            raise FaultSpecError(f"fault message: '{reason}' expected finite numbers, got {_short(x)}", reason)
+        out.append(f)
+    return tuple(out)
+
+
+def fault_from_message(msg: dict, now: float, *, vehicles: int | None = None) -> Fault:
+    """The JSON form of the zenoh fault key; ``start`` null or absent means ``now``.
+
+    Every field is checked (`MESSAGE_KEYS`; numbers finite, not bool; ``start`` in [0,
+    `MAX_TIME_S`] s, ``duration`` in (0, `MAX_TIME_S`] s or null = forever, a gust's force
+    components and ``force`` at most `GUST_MAX_N` N, ``vehicle`` an index < `vehicles` when
+    given). Raises `FaultSpecError` whose ``reason`` is one of `REJECT_REASONS`."""
+    if not isinstance(msg, dict):
+        raise FaultSpecError(f"fault message: expected a JSON object, got {type(msg).__name__}", "not_object")
+    kind = msg.get("kind")
+    if not isinstance(kind, str) or kind not in KINDS:
+        raise FaultSpecError(f"fault message: 'kind' expected one of {', '.join(KINDS)}, got {_short(kind)}",
+                             "kind")
+    unknown = sorted(str(k) for k in msg if k not in MESSAGE_KEYS)
+    if unknown:
+        raise FaultSpecError(f"fault message: unknown key(s) {', '.join(unknown)[:60]} (expected "
+                             f"{', '.join(MESSAGE_KEYS)})", "unknown_key")
+    if "vehicle" in msg and msg["vehicle"] is not None:
+        i = msg["vehicle"]
+        if isinstance(i, bool) or not isinstance(i, int) or i < 0 or (vehicles is not None and i >= vehicles):
+            raise FaultSpecError(f"fault message: 'vehicle' expected an index in 0..{(vehicles or 1000) - 1}, "
+                                 f"got {_short(i)}", "vehicle")
+    start = _number(msg, "start", 0.0, MAX_TIME_S, "start", now)
+    duration = _number(msg, "duration", 0.0, MAX_TIME_S, "duration", math.inf)
+    if not duration > 0.0:
+        raise FaultSpecError("fault message: 'duration' expected > 0 s (null = forever)", "duration")
+    if kind == "gust" and "force" in msg and "value" not in msg:
+        (force,) = _vector(msg["force"], 1)
+        d = _vector(msg.get("direction"), 3, "direction")
+        n = math.sqrt(sum(c * c for c in d))
+        if not (n > 0.0 and math.isfinite(n)):
+            raise FaultSpecError(f"gust: expected 'direction' 3 numbers not all 0 [NED] with 'force' [N], "
+                                 f"got {_short(msg.get('direction'))}", "direction")
+        value = tuple(force * c / n for c in d)
+    elif "value" in msg and msg["value"] is not None:
+        value = _vector(msg["value"], None)
+    else:
+        value = ()
+    if "force" in msg and kind != "gust" or "direction" in msg and "force" not in msg:
+        raise FaultSpecError(f"fault message: 'force'/'direction' belong to a gust (both), got kind {kind}",
+                             "value")
+    if kind == "gust" and any(abs(c) > GUST_MAX_N for c in value):
+        raise FaultSpecError(f"gust: force components expected within ±{GUST_MAX_N:g} N", "value")
+    try:
+        return Fault(kind, start, duration, value)
+    except FaultSpecError as exc:
+        raise FaultSpecError(str(exc), "value") from None
 
 
 class FaultSchedule:

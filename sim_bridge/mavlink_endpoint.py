@@ -20,6 +20,16 @@ What it handles (everything else valid is counted `rx_ignored`):
   TIMESYNC. Telemetry: `sim_bridge.autopilot.telemetry`; STATUSTEXT for what the autopilot
   prints.
 
+Request floods (issue #13): every message that is answered (PARAM_REQUEST_READ, PARAM_SET,
+COMMAND_LONG / COMMAND_INT, SET_MODE, TIMESYNC, REQUEST_DATA_STREAM) passes a token bucket
+per peer and message kind, `REQUEST_BURST` deep and refilled at `REQUEST_RATE_HZ` per second
+of loop time; PARAM_REQUEST_LIST one of `LIST_BURST`, `LIST_RATE_HZ` per peer, and a list
+asked for while one is being sent joins it (the rest of that list, then what it had sent
+already: each value once; ``param_list_joined``) instead of queueing another. What is over
+the limit is dropped and counted ``rx_rate_limited``. Sources beyond the first `max_peers`
+share one bucket set (the buckets stay bounded). So 9000 list requests cost one or two lists,
+not 36 s of 8000 PARAM_VALUE/s.
+
 Bad input never raises out of poll(): counted in `counters` as ``rx_bad_<reason>``
 (magic, truncated, length, crc, incompat_flags, unknown_msgid, unsigned, signature,
 malformed), ``rx_wrong_target`` (commands / setpoints for another system or
@@ -62,6 +72,8 @@ log = logging.getLogger("sim_bridge.mavlink_endpoint")
 _LOG_EVERY = 5.0                     # [s] of loop time between log lines of one reason
 _MAX_DATAGRAMS = 64                  # per poll(): bounded work per step
 _PARAMS_PER_CALL = 8                 # PARAM_VALUEs sent per send_telemetry() when listing
+REQUEST_BURST, REQUEST_RATE_HZ = 100, 50.0   # per peer and message kind: requests answered
+LIST_BURST, LIST_RATE_HZ = 3, 1.0             # per peer: PARAM_REQUEST_LIST accepted
 _SIGNING_EPOCH = 1420070400.0        # 2015-01-01 00:00:00 UTC
 COMP_ID = 1
 
@@ -148,6 +160,14 @@ class VehicleEndpoint:
         }
         self._sp_ids = {d.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET,
                         d.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED}
+        self._limits: dict[int, tuple[float, float]] = {   # msgid -> (burst, rate [1/s])
+            mid: (float(REQUEST_BURST), REQUEST_RATE_HZ) for mid in (
+                d.MAVLINK_MSG_ID_PARAM_REQUEST_READ, d.MAVLINK_MSG_ID_PARAM_SET,
+                d.MAVLINK_MSG_ID_COMMAND_LONG, d.MAVLINK_MSG_ID_COMMAND_INT, d.MAVLINK_MSG_ID_SET_MODE,
+                d.MAVLINK_MSG_ID_TIMESYNC, d.MAVLINK_MSG_ID_REQUEST_DATA_STREAM)}
+        self._limits[d.MAVLINK_MSG_ID_PARAM_REQUEST_LIST] = (float(LIST_BURST), LIST_RATE_HZ)
+        self._buckets: dict[tuple, list[float]] = {}     # (peer, msgid) -> [tokens, t]
+        self._src: tuple[str, int] | None = None          # source of the datagram being handled
 
     # ------------------------------------------------------------------ bookkeeping
 
@@ -200,16 +220,35 @@ class VehicleEndpoint:
     def poll(self, t: float) -> None:
         """Drain the socket (non-blocking, at most 64 datagrams) and dispatch, then hand on
         what the radio emulation delivers by t. Never raises."""
-        if self._poller.poll(0):
-            self._receive(t)
-        radio = self._radio
-        if radio is not None and radio.due(t):
-            self._now = t
-            for handler, msg in radio.deliver(t):
-                try:
-                    handler(t, msg)
-                except Exception as e:  # noqa: BLE001 - a handler bug must not stop the loop
-                    self._bad("rx_internal_error", repr(e))
+        try:
+            if self._poller.poll(0):
+                self._receive(t)
+            radio = self._radio
+            if radio is not None and radio.due(t):
+                self._now = t
+                for handler, msg in radio.deliver(t):
+                    try:
+                        handler(t, msg)
+                    except Exception as e:  # noqa: BLE001 - a handler bug must not stop the loop
+                        self._bad("rx_internal_error", repr(e))
+        except Exception as e:  # noqa: BLE001 - nothing received may stop the loop (counted, logged)
+            self._bad("rx_internal_error", repr(e))
+
+    def _allow(self, mid: int, t: float) -> bool:
+        """Token bucket of (this datagram's peer, mid) (module docstring): True if answered."""
+        src = self._src
+        peer = src if src is not None and src in self._dests else None
+        burst, rate = self._limits[mid]
+        b = self._buckets.get((peer, mid))
+        if b is None:
+            b = self._buckets[(peer, mid)] = [burst, t]
+        elif t > b[1]:
+            b[0] = min(burst, b[0] + (t - b[1]) * rate)
+            b[1] = t
+        if b[0] >= 1.0:
+            b[0] -= 1.0
+            return True
+        return False
 
     def _receive(self, t: float) -> None:
         self._now = t
@@ -229,10 +268,13 @@ class VehicleEndpoint:
             if addr not in self._dests and len(self._dests) < self._max_peers:
                 self._dests.append(addr)
                 log.info("vehicle %d: new peer %s:%d", self.ap.sysid, addr[0], addr[1])
+            self._src = addr
             try:
                 self._datagram(t, data)
             except Exception as e:  # noqa: BLE001 - a handler bug must not stop the loop
                 self._bad("rx_internal_error", repr(e))
+            finally:
+                self._src = None
 
     def _datagram(self, t: float, data: bytes) -> None:
         for frame, signed in split_frames(data, self._bad):
@@ -260,6 +302,8 @@ class VehicleEndpoint:
         if handler is None:
             self._count("rx_ignored")
             return
+        if mid in self._limits and not self._allow(mid, t):
+            return self._bad("rx_rate_limited", msg.get_type())
         setpoint = mid in self._sp_ids
         if setpoint:
             self._count("sp_heard")

@@ -33,7 +33,16 @@ class ParamProtocol:
                                                   index)
 
     def on_list(self) -> None:
-        self.queue.extend(range(len(self.ap.params)))
+        """Queue the whole list; while one is being sent, a new request joins it (the rest of
+        that list, then the values it had already sent): the queue never holds a value twice,
+        so a flood of requests costs one list, not one per request."""
+        n = len(self.ap.params)
+        if not self.queue:
+            self.queue.extend(range(n))
+            return
+        pending = set(self.queue)
+        self.queue.extend(i for i in range(n) if i not in pending)
+        self._bad("param_list_joined", "")
 
     def on_read(self, msg) -> None:
         ps = self.ap.params
