@@ -162,23 +162,34 @@ def _print_sitl(m: dict) -> None:
     for key, label in (("mission_exit", "companion reported"), ("mission_end", "then the landing")):
         if key in m:
             print(f"  {label:19s}{m[key]}")
-    if "load_rmse_m" in m:
-        print(f"load RMSE            {m['load_rmse_m'] * 100:.2f} cm  (track t >= {m['window_start_s']:g} s; max "
-              f"{m['load_max_err_m'] * 100:.2f} cm)  vs the bridge's ground truth")
-        print(f"vehicle RMSE         {m['quad_rmse_m'] * 100:.2f} cm   cable error RMS {m['cable_err_rms_rad']:.4f} rad")
-        print(f"disturbance est      {[round(v, 4) for v in m.get('disturbance_est_n', [])]} N (body)")
+    if m.get("load_rmse_m") is not None:  # (None: an aborted flight with no ground truth in its track)
+        print(f"load RMSE            {_num(m['load_rmse_m'], 100, '.2f')} cm  (track t >= {m['window_start_s']:g} s; "
+              f"max {_num(m.get('load_max_err_m'), 100, '.2f')} cm)  vs the bridge's ground truth")
+        print(f"vehicle RMSE         {_num(m.get('quad_rmse_m'), 100, '.2f')} cm   cable error RMS "
+              f"{_num(m.get('cable_err_rms_rad'), 1, '.4f')} rad")
+        print(f"disturbance est      {[round(v, 4) for v in m.get('disturbance_est_n') or []]} N (body)")
+    elif m.get("note"):
+        print(f"load RMSE            none: {m['note']}")
     t = m.get("timing")
     if t:
-        print(f"control step         p50 {t['compute_s']['p50'] * 1e3:.2f} ms  p99 {t['compute_s']['p99'] * 1e3:.2f} ms")
-        print(f"mocap -> sent        p50 {t['arrival_to_send_s']['p50'] * 1e3:.2f} ms  "
-              f"p99 {t['arrival_to_send_s']['p99'] * 1e3:.2f} ms")
+        c, a = t.get("compute_s") or {}, t.get("arrival_to_send_s") or {}
+        print(f"control step         p50 {_num(c.get('p50'), 1e3, '.2f')} ms  p99 {_num(c.get('p99'), 1e3, '.2f')} ms")
+        print(f"mocap -> sent        p50 {_num(a.get('p50'), 1e3, '.2f')} ms  p99 {_num(a.get('p99'), 1e3, '.2f')} ms")
     ls = m.get("link_stats")
     if ls:
         print(f"link                 {ls['sent']} setpoints, {ls['bytes_per_s_out']:.0f} B/s out "
               f"(budget {ls['budget_bytes_s']:.0f} B/s)")
     vf = m.get("vehicle_final")
     if vf:
-        print(f"vehicle at the end   armed={vf['armed']} mode={vf['mode']} z={vf['p_Q_d']:.3f} m")
+        print(f"vehicle at the end   armed={vf['armed']} mode={vf['mode']} z={_num(vf.get('p_Q_d'), 1, '.3f')} m")
     for p in m.get("plots", []):
         print(f"plot                 {p}")
-    print(f"wall                 {m['wall_s']:.1f} s")
+    print(f"wall                 {_num(m.get('wall_s'), 1, '.1f')} s")
+
+
+def _num(x, scale: float, fmt: str) -> str:
+    """``x * scale`` formatted, or ``?`` when the flight did not measure it (None, not a number)."""
+    try:
+        return format(float(x) * scale, fmt)
+    except (TypeError, ValueError):
+        return "?"

@@ -69,21 +69,37 @@ class SitlOptions:
 
 
 class BridgeProcess:
-    """``sim-bridge run`` as a child process; its stderr goes to ``<out>/bridge.log``."""
+    """``sim-bridge run`` as a child process; its stderr goes to ``<out>/bridge.log``.
+
+    Process hygiene (issue #13 item 4): the bridge runs in its own session and process group,
+    so a terminal's Ctrl-C (SIGINT to the foreground group) reaches only the companion, which
+    lands the vehicle first and then stops the bridge (``stop``); and it dies with this process
+    (slungload_core.proc: PR_SET_PDEATHSIG and the watchdog on its stdin, a pipe from us that
+    the kernel closes when we die, however we die), so a SIGKILL orphans nothing and frees
+    the ports. Spawn it from the main thread (PR_SET_PDEATHSIG follows the spawning thread).
+    """
 
     def __init__(self, args: list[str], log_path: Path, *, cpus: set[int] | None = None) -> None:
+        from slungload_core.proc import child_env
+
         self.log_path = log_path
         log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = log_path.open("w", encoding="utf-8")
         exe = Path(sys.executable).with_name("sim-bridge")
         cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "sim_bridge.cli"]
         self.cmd = cmd + ["run", *args]
-        pin = (lambda: os.sched_setaffinity(0, cpus)) if cpus else None
-        self.proc = subprocess.Popen(self.cmd, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     preexec_fn=pin)
+        self.proc = subprocess.Popen(self.cmd, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.PIPE,
+                                     start_new_session=True, env=child_env())
+        if cpus:  # (from here, not a preexec_fn: that runs between fork and exec of a threaded parent)
+            try:
+                os.sched_setaffinity(self.proc.pid, cpus)
+            except OSError:  # it already exited: wait_ready says why
+                pass
         log_path.with_name("bridge.pid").write_text(str(self.proc.pid), encoding="utf-8")
 
     def wait_ready(self, timeout_s: float) -> str:
+        """The bridge's status line; RuntimeError (one line: its own last words, the log's
+        path) if it exits or is not ready within ``timeout_s``."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             text = self.log_path.read_text(encoding="utf-8", errors="replace")
@@ -91,8 +107,10 @@ class BridgeProcess:
                 if line.startswith("sim-bridge:") and "vehicle(s)" in line:
                     return line
             if self.proc.poll() is not None:
-                raise RuntimeError(f"sim-bridge exited with code {self.proc.returncode} before it was ready:\n"
-                                   + text[-2000:])
+                said = [ln[len("sim-bridge:"):].strip() for ln in text.splitlines() if ln.startswith("sim-bridge:")]
+                why = said[-1] if said else (text.strip().splitlines() or ["(nothing)"])[-1]
+                raise RuntimeError(f"sim-bridge exited with code {self.proc.returncode}: {why[:400]} "
+                                   f"(see {self.log_path})")
             time.sleep(0.05)
         raise RuntimeError(f"sim-bridge not ready after {timeout_s:.0f} s (see {self.log_path})")
 
@@ -107,8 +125,31 @@ class BridgeProcess:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
+        if self.proc.stdin is not None:
+            self.proc.stdin.close()
         self._log.close()
         return self.proc.returncode
+
+
+def ports_in_use(o: SitlOptions) -> list[str]:
+    """The bridge's ports (zenoh TCP listen, vehicle 0's MAVLink UDP bind) that something on
+    127.0.0.1 already holds, each as one phrase naming it and the option that moves it."""
+    import socket
+
+    taken = []
+    for kind, port, what in ((socket.SOCK_STREAM, o.zenoh_port, "zenoh listen port, --zenoh-port"),
+                             (socket.SOCK_DGRAM, o.mavlink_bind_port, "the bridge's MAVLink port, --mavlink-port + 40")):
+        s = socket.socket(socket.AF_INET, kind)
+        try:
+            if kind == socket.SOCK_STREAM:  # as zenoh's listener does: a TIME_WAIT leftover is no obstacle
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            s.bind(("127.0.0.1", port))
+        except OSError as exc:
+            proto = "tcp" if kind == socket.SOCK_STREAM else "udp"
+            taken.append(f"{proto} 127.0.0.1:{port} ({what}) is in use ({exc.strerror or exc})")
+        finally:
+            s.close()
+    return taken
 
 
 def bridge_args(o: SitlOptions, truth_dir: Path) -> list[str]:
@@ -255,6 +296,10 @@ def run_sitl(cfg, opts: SitlOptions, *, say=lambda msg: None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     truth_dir = out / "truth"
     wall0 = time.perf_counter()
+    taken = ports_in_use(opts)
+    if taken:  # (the bridge would exit 1 on them; said here in one line, naming the port)
+        return {"exit": "sim-bridge did not start: " + "; ".join(taken) + " (another sim-bridge or companion sitl "
+                "running? choose other ports)", "code": 6, "wall_s": time.perf_counter() - wall0}
     clock_session = None  # (a bridge that never got ready returns before opening it)
     cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     split = opts.pin_cpus and len(cpus) >= 2

@@ -26,7 +26,6 @@ dies with its parent (PR_SET_PDEATHSIG) and when the pipe breaks.
 
 from __future__ import annotations
 
-import ctypes
 import importlib
 import json
 import signal
@@ -34,14 +33,7 @@ import sys
 import time
 from multiprocessing.connection import Connection
 
-_PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent() -> None:
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-    except (OSError, AttributeError):            # not Linux: the broken pipe still ends us
-        pass
+from slungload_core.proc import die_with_parent
 
 
 def run(conn: Connection, system: str, options: dict[str, str], wanted: list[str]) -> int:
@@ -88,7 +80,7 @@ def main(argv: list[str]) -> int:
     """``python -m companion.mocap_bridge.worker FD JSON``: JSON = {"system", "options",
     "wanted"}; FD = the write end of the pipe to the parent."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _die_with_parent()
+    die_with_parent(signal.SIGKILL)  # (not Linux: the broken pipe still ends us)
     fd, spec = int(argv[0]), json.loads(argv[1])
     conn = Connection(fd, readable=False)
     try:
