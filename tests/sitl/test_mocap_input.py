@@ -77,7 +77,8 @@ def truth_at(k: int):
 
 INJECT = ("garbage", "nan", "bad_quat", "jump", "old", "future", "ghost")
 EXPECT = {"malformed": 10, "non_finite": 10, "bad_quaternion": 10, "jump": 10,
-          "non_monotonic_stamp": 10, "future_stamp": 10, "unknown_body": 10, "stale": 0}
+          "non_monotonic_stamp": 10, "future_stamp": 10, "unknown_body": 10, "stale": 0,
+          "bad_stamp": 0, "implausible_position": 0, "rival_track": 0}
 
 
 def test_that_bad_samples_are_counted_by_reason_while_good_frames_flow_at_100_hz():
