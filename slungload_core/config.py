@@ -495,29 +495,25 @@ def load_config(paths: Sequence[Path | str] = (),
     return load_config_layers([(str(Path(p)), read_layer(p)) for p in paths], overrides)
 
 
-_DEFAULT_CACHE: dict[tuple[str, int, int], dict[str, Any]] = {}
+_DEFAULT_CACHE: dict[tuple[str, int, int], _Merged] = {}
 
 
-def _default_tables() -> dict[str, Any]:
-    """A copy of default.toml's tables, parsed once per process while the file stays the same
-    (path, mtime, size): a sweep's worker loads a config per case, and parsing it is ≈ 3 ms."""
+def _default_merged() -> _Merged:
+    """default.toml as the loader's first layer, parsed and merged once per process while the
+    file stays the same (path, mtime, size): a sweep's worker loads a config per case, and
+    parsing it is ≈ 3 ms.  A copy of the two dict levels: the later layers replace entries,
+    never change a value (a table merged over layers is a new _Table)."""
     st = DEFAULT_CONFIG_PATH.stat() if DEFAULT_CONFIG_PATH.is_file() else None
     if st is None:
-        return _read_toml(DEFAULT_CONFIG_PATH)  # its ConfigError
+        _read_toml(DEFAULT_CONFIG_PATH)  # its ConfigError
+    assert st is not None
     key = (str(DEFAULT_CONFIG_PATH), st.st_mtime_ns, st.st_size)
     if key not in _DEFAULT_CACHE:
+        merged: _Merged = {}
+        _overlay(merged, _read_toml(DEFAULT_CONFIG_PATH), str(DEFAULT_CONFIG_PATH), 0)
         _DEFAULT_CACHE.clear()
-        _DEFAULT_CACHE[key] = _read_toml(DEFAULT_CONFIG_PATH)
-    return _copy_tables(_DEFAULT_CACHE[key])
-
-
-def _copy_tables(x: Any) -> Any:
-    """A deep copy of parsed TOML (dicts, lists, scalars): copy.deepcopy's result, 4x faster."""
-    if isinstance(x, dict):
-        return {k: _copy_tables(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_copy_tables(v) for v in x]
-    return x  # str, int, float, bool, datetime: immutable
+        _DEFAULT_CACHE[key] = merged
+    return {section: dict(table) for section, table in _DEFAULT_CACHE[key].items()}
 
 
 def read_layer(path: Path | str) -> dict[str, Any]:
@@ -530,8 +526,7 @@ def load_config_layers(layers: Sequence[tuple[str, Mapping[str, object]]],
     """``load_config`` from layers already read: ``(source, tables)`` pairs in order, the source
     (a file's name) naming the layer in errors.  A process without the files (a Dask worker,
     ``companion sweep --dask``) loads the same config from what ``read_layer`` read."""
-    merged: _Merged = {}
-    _overlay(merged, _default_tables(), str(DEFAULT_CONFIG_PATH), 0)
+    merged = _default_merged()
     for layer, (source, data) in enumerate(layers, start=1):
         _overlay(merged, data, source, layer)
     if overrides:

@@ -39,6 +39,9 @@ def trajectory_from_config(cfg: Config) -> Trajectory:
             text = path.read_text(encoding="utf-8")
         except OSError as e:
             raise ConfigError(f"trajectory.csv_file: cannot read {str(path)!r}: {e.strerror or e}") from None
+        except UnicodeDecodeError as e:
+            raise ConfigError(f"trajectory.csv_file: {str(path)!r} is not UTF-8 text: byte "
+                              f"0x{e.object[e.start]:02x} at offset {e.start}") from None
     try:
         return trajectory_from_settings(tc, text)
     except ConfigError:

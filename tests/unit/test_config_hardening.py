@@ -110,6 +110,21 @@ def test_that_deep_nesting_is_a_config_error_naming_the_file(tmp_path, toml):
     _refused(p, key="nest", file=p)
 
 
+def test_that_an_integer_literal_over_pythons_digit_limit_is_a_config_error(tmp_path):
+    p = _write(tmp_path, "[vehicle]\nmass = " + "9" * 5000 + "\n")  # tomllib: a plain ValueError
+    _refused(p, key="4300 digits", file=p)
+
+
+def test_that_a_non_utf8_csv_path_is_a_config_error_naming_the_key(tmp_path):
+    from companion.runtime.trajectory_config import trajectory_from_config
+    from slungload_core.config import trajectory_path
+    csv = tmp_path / "p.csv"
+    csv.write_bytes(b"t,x,y,z\n0,0,0,1\xff\n")
+    cfg = load_config([trajectory_path("csv")], overrides={"trajectory": {"csv_file": str(csv)}})
+    with pytest.raises(ConfigError, match="trajectory.csv_file.*not UTF-8"):
+        trajectory_from_config(cfg)
+
+
 def test_that_a_deep_but_parseable_value_gives_a_short_message_naming_the_key(tmp_path):
     p = _write(tmp_path, "[mocap]\nconnect = " + "[" * 400 + "]" * 400 + "\n")
     _refused(p, key="mocap.connect", file=p)
