@@ -164,6 +164,8 @@ def read_signing_key(path: str | Path) -> bytes:
     from the current directory): 64 hex digits, surrounding whitespace ignored.
     ValueError naming the path if it is missing, unreadable or not such a key."""
     p = Path(path).expanduser()
+    if p.exists() and not p.is_file() and not p.is_dir():  # a FIFO or a device could block or never end
+        raise ValueError(f"{str(path)!r}: not a regular file")
     try:
         with p.open("rb") as fh:
             raw = fh.read(_MAX_KEY_FILE + 1)

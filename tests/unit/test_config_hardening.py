@@ -6,6 +6,7 @@ slungload_core.endpoints)."""
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 import subprocess
 import sys
@@ -180,12 +181,14 @@ def test_that_the_runtime_parses_urls_with_the_loaders_parser():
 @pytest.mark.parametrize(("content", "what"), [
     (None, "no such file"), (b"", "64 hex digits"), (b"zz" * 32, "64 hex digits"),
     (KEY_HEX[:-1].encode(), "64 hex digits"), (b"\xff" * 64, "64 hex digits"),
-    ((KEY_HEX * 200).encode(), "64 hex digits"), ("dir", "directory"),
+    ((KEY_HEX * 200).encode(), "64 hex digits"), ("dir", "directory"), ("fifo", "not a regular file"),
 ])
 def test_that_a_missing_or_bad_signing_key_file_is_refused_naming_the_key(tmp_path, content, what):
     p = tmp_path / "key.hex"
     if content == "dir":
         p.mkdir()
+    elif content == "fifo":  # reading it would block the loader
+        os.mkfifo(p)
     elif content is not None:
         p.write_bytes(content)
     layer = _write(tmp_path, f'[link]\nsigning_key_file = "{p}"\n')
