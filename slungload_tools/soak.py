@@ -1,0 +1,675 @@
+"""`dev.py soak` (issue #13 item 6): mission after mission through ONE long-lived `sim-bridge`
+process and ONE long-lived companion (this process), with random faults, watching for leaks.
+
+    python -m slungload_tools.soak [--minutes 60] [--speed S] [--seed N] [--out out/soak]
+                                   [--profile paper-lab] [--track-s 26] [--json]
+
+The bridge (``sim-bridge run --start landed --speed S``, its own ports on 127.0.0.1, started
+by slungload_tools.sitl's ``BridgeProcess``/``bridge_args`` as `companion sitl` does, pinned to
+the first core, this process to the others) runs the whole soak; the companion flies
+``companion.runtime.app.fly`` again and again on the bridge's sim clock (``SimClock`` on one
+zenoh session that lives as long as the soak): connect, preflight, arm, take off, a
+``--track-s`` circle, land, disarm; the next mission re-arms from where the last one landed.
+Every mission opens (and must close) its own link, mocap session, flight log and Foxglove scene,
+so whatever one of them leaks accumulates here.
+
+Faults: with probability 0.5 per mission one fault (kind, start in the track, duration, value
+all drawn from ``--seed``) is put on ``<ns>/sim/fault`` when the track starts; the kinds and
+ranges are in ``FAULTS`` (the ranges the tests exercise: short outages flown through, longer
+ones end in a failsafe landing, which is a legitimate exit; ``crashed``, a hang or a traceback
+never is).
+
+Output in ``--out``: ``soak.csv`` (a row per mission: wall and sim time, exit, fault, the true
+load RMSE over the circle's metric window from the bridge's ground truth, control-step compute
+p50/p99, mocap-arrival → setpoint-sent p99, lag, and RSS [MB] / open fds / threads of both
+processes measured after the mission), ``samples.csv`` (the same resources every 10 s),
+``summary.json`` and ``figures/soak.png``.
+
+Lag: ``lag_s`` = speed x wall time elapsed − sim time elapsed since the first tick [s sim],
+i.e. how far the sim clock has slipped behind its nominal pace (the bridge slips instead of
+catching up, ``--slip-after 20``); the bridge's own slip count and max lag are read from its
+stop line at the end.
+
+Growth (the exit code): for each resource of each process the least-squares slope over the
+missions of the second half of the run (warm-up excluded) times the run's duration is "growth
+beyond noise" when it exceeds both 3 x its standard error (times the duration) and an absolute
+floor (``FLOORS``: 5 MB RSS, 2 fds, 1 thread). Exit 0 when no mission crashed, hung or raised
+and nothing grew; else 1, naming what did (on stderr and in ``summary.json``'s ``verdict``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import faulthandler
+import gc
+import json
+import math
+import os
+import sys
+import threading
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+# kind -> (start offset in the track [s], duration [s], value range or None); the ranges the
+# tests exercise (tests/sitl/test_companion_sitl*.py, test_bridge_faults.py): outages up to the
+# coast limits are flown through, longer ones land (blackout > 0.6 s, occlusion > 2.1 s, link
+# loss > 1.5 s: the vehicle's failsafe); a thrust loss of 5-15 % and a gust of 0.05-0.2 N the
+# law rides out
+FAULTS: dict[str, tuple[tuple[float, float], tuple[float, float], tuple[float, float] | None]] = {
+    "mocap_blackout": ((3.0, 16.0), (0.1, 0.9), None),
+    "load_occlusion": ((3.0, 16.0), (0.3, 2.0), None),
+    "link_loss": ((3.0, 16.0), (0.3, 2.5), None),
+    "thrust_loss": ((3.0, 16.0), (0.2, 0.6), (0.05, 0.15)),
+    "gust": ((3.0, 16.0), (0.5, 2.0), (0.05, 0.2)),
+}
+FAULT_P = 0.5
+# The soak's overlay on the profile (both processes read it). battery_sag: the plant's thrust
+# factor is 1 - battery_sag t / 120 s with t the bridge's plant time since its start (never
+# recharged), so in one long-lived bridge paper-lab's 0.05 leaves no thrust after 40 min of sim
+# time (a 2-minute soak at 5x: the second mission's take-off already "did not lift off", 5 of 5);
+# land_offset_m: the mission's vertical take-off needs the vehicle over the load, where the
+# landed start puts it; landing 0.3 m beside it drags the load along the ground at the next
+# take-off ("the load did not lift off", 6 of 6 missions after the first).
+SOAK_OVERLAY = """[trajectory]
+duration = {track_s!r}
+[mission]
+land_offset_m = {land_offset_m!r}
+[impairments]
+battery_sag = 0.0
+"""
+FLOORS = {"anon_mb": 5.0, "fds": 2.0, "threads": 1.0}  # [MB], [-], [-] over the whole run
+BAD_EXITS = ("crashed", "diverged", "hung", "traceback", "left armed")
+DEFAULT_SPEED = 5.0  # the highest speed that flies reliably on the 2-core machine (module docstring of main)
+SAMPLE_EVERY_S = 10.0  # [s wall]
+MISSION_COLUMNS = ("mission", "bridge", "wall_s", "sim_s", "mission_wall_s", "exit", "exit_kind", "fault", "load_rmse_m",
+                   "step_p50_ms", "step_p99_ms", "arrival_sent_p99_ms", "period_p99_ms", "lag_s", "mission_lag_s",
+                   "self_rss_mb", "self_anon_mb", "self_fds", "self_threads", "bridge_rss_mb", "bridge_anon_mb", "bridge_fds",
+                   "bridge_threads", "tilt_deg", "loadavg")
+SAMPLE_COLUMNS = ("wall_s", "sim_s", "lag_s", "self_rss_mb", "self_anon_mb", "self_fds", "self_threads",
+                  "bridge_rss_mb", "bridge_anon_mb", "bridge_fds", "bridge_threads", "loadavg")
+
+
+def proc_stats(pid: int | str = "self") -> tuple[float, int, int, float]:
+    """(RSS [MB] from /proc/PID/status VmRSS, open fds, threads, anonymous RSS [MB] RssAnon)
+    of a process; NaN/-1 if it is gone. RssAnon is the leak signal: VmRSS also counts the
+    shared libraries' file pages, which the kernel drops and reloads under memory pressure
+    (seen: the companion's VmRSS 206 -> 116 MB within a minute, with other tests running)."""
+    try:
+        rss_kb, anon_kb, threads = math.nan, math.nan, -1
+        with open(f"/proc/{pid}/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    rss_kb = float(line.split()[1])
+                elif line.startswith("RssAnon:"):
+                    anon_kb = float(line.split()[1])
+                elif line.startswith("Threads:"):
+                    threads = int(line.split()[1])
+        return rss_kb / 1024.0, len(os.listdir(f"/proc/{pid}/fd")), threads, anon_kb / 1024.0
+    except OSError:
+        return math.nan, -1, -1, math.nan
+
+
+def exit_kind(exit_text: str) -> str:
+    """A short category of a mission's exit: ``completed``, ``landed early``, ``vehicle_failsafe``,
+    ``crashed``, ``hung``, ``traceback`` ... (the text before the first ':')."""
+    head = exit_text.split(":", 1)[0].strip()
+    for k in ("vehicle_failsafe", "vehicle lost"):
+        if head.startswith(k):
+            return k
+    return head
+
+
+def draw_fault(rng: np.random.Generator) -> dict | None:
+    """One fault for a mission (None with probability 1 − FAULT_P): the JSON of the bridge's
+    fault key with ``start`` relative to the track's start [s] (``offset``)."""
+    if rng.random() >= FAULT_P:
+        return None
+    kind = list(FAULTS)[int(rng.integers(len(FAULTS)))]
+    (s0, s1), (d0, d1), vr = FAULTS[kind]
+    f: dict = {"kind": kind, "offset": round(float(rng.uniform(s0, s1)), 2),
+               "duration": round(float(rng.uniform(d0, d1)), 2)}
+    if kind == "thrust_loss" and vr is not None:
+        f["value"] = round(float(rng.uniform(*vr)), 3)
+    elif kind == "gust" and vr is not None:
+        a = float(rng.uniform(0.0, 2 * math.pi))
+        n = float(rng.uniform(*vr))
+        f["value"] = [round(n * math.cos(a), 3), round(n * math.sin(a), 3), 0.0]
+    return f
+
+
+def fault_label(f: dict | None) -> str:
+    if f is None:
+        return ""
+    v = f.get("value")
+    val = "" if v is None else "=" + (",".join(f"{x:g}" for x in v) if isinstance(v, list) else f"{v:g}")
+    return f"{f['kind']}{val}@track+{f['offset']:g}:{f['duration']:g}"
+
+
+class TruthTail:
+    """Reads the bridge's growing truth CSV incrementally (only complete lines since the last
+    read), so each mission is judged on its own rows without re-reading an hour of them."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.pos = 0
+        self.columns: list[str] | None = None
+        self.meta: dict = {}
+
+    def read_new(self) -> dict | None:
+        if not self.path.exists():
+            return None
+        with self.path.open("rb") as f:
+            f.seek(self.pos)
+            data = f.read()
+        end = data.rfind(b"\n")
+        if end < 0:
+            return None
+        self.pos += end + 1
+        lines = data[:end].decode("utf-8", errors="replace").splitlines()
+        rows = []
+        for line in lines:
+            if line.startswith("#"):
+                self.meta = json.loads(line[1:])
+            elif self.columns is None:
+                self.columns = line.split(",")
+            elif line:
+                rows.append(line.split(","))
+        if self.columns is None or not rows:
+            return None
+        cols: dict = {}
+        for i, name in enumerate(self.columns):
+            vals = [r[i] if i < len(r) else "nan" for r in rows]
+            cols[name] = np.array(vals) if name == "mode" else np.array(vals, dtype=float)
+        return cols
+
+
+@dataclass
+class Soak:
+    out: Path
+    minutes: float
+    speed: float
+    seed: int
+    profile: str
+    track_s: float
+    land_offset_m: float = 0.0
+    mavlink_port: int = 15940
+    zenoh_port: int = 17947
+    session: Any = None  # the zenoh session of the sim clock and the fault key
+    clock: Any = None    # companion.runtime.clock.SimClock on the current bridge
+    rows: list = field(default_factory=list)
+    samples: list = field(default_factory=list)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    stop: threading.Event = field(default_factory=threading.Event)
+
+    # -- set up -------------------------------------------------------------------------------
+    def run(self) -> dict:
+        from slungload_core.config import load_config, profile_path, trajectory_path
+        from slungload_tools.sitl import SitlOptions
+
+        self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / "logs").mkdir(exist_ok=True)
+        conf = self.out / "soak-track.toml"
+        conf.write_text(SOAK_OVERLAY.format(track_s=self.track_s, land_offset_m=self.land_offset_m), encoding="utf-8")
+        extra = (trajectory_path("circle"), conf)
+        self.cfg = load_config([profile_path(self.profile), *extra], {"sim": {"seed": self.seed}})
+        opts = SitlOptions(config_paths=extra, profile=self.profile, speed=self.speed, out_dir=self.out,
+                           mavlink_remote_port=self.mavlink_port, mavlink_bind_port=self.mavlink_port + 40,
+                           zenoh_port=self.zenoh_port, seed=self.seed)
+        self._opts = opts
+        self._cpus = sorted(os.sched_getaffinity(0))
+        self._split = len(self._cpus) >= 2
+        self.wall0 = time.monotonic()
+        self.bridge_restarts, self.sim_done, self.lag_base = 0, 0.0, 0.0
+        self.bridge_stops: list[dict] = []
+        try:
+            self._start_bridge()
+            sampler = threading.Thread(target=self._sampler, name="soak-sampler", daemon=True)
+            sampler.start()
+            self._missions()
+        finally:
+            self.stop.set()
+            self.duration_s = time.monotonic() - self.wall0
+            self._stop_bridge()
+            if self._split:
+                os.sched_setaffinity(0, set(self._cpus))
+            self._write_csvs()
+        summary = self.summary()
+        (self.out / "summary.json").write_text(json.dumps(summary, indent=1, default=str), encoding="utf-8")
+        try:
+            self.figure()
+        except Exception as exc:  # noqa: BLE001 - a figure must not hide the verdict
+            say(f"figure failed: {exc}")
+        return summary
+
+    def _start_bridge(self) -> None:
+        """A `sim-bridge run` (its n-th start: ``bridge<n>.log``, ``truth<n>/``), its sim clock
+        on a zenoh session of this process; the lag and sim-time bases re-anchored."""
+        from companion.mocap.zenoh_source import open_mocap_session
+        from companion.runtime.clock import SimClock
+        from slungload_tools.sitl import BridgeProcess, bridge_args
+
+        n = self.bridge_restarts
+        truth_dir = self.out / f"truth{n}"
+        self.bridge = BridgeProcess(bridge_args(self._opts, truth_dir), self.out / f"bridge{n}.log",
+                                    cpus={self._cpus[0]} if self._split else None)
+        if self._split:
+            os.sched_setaffinity(0, set(self._cpus[1:]))
+        self.truth = TruthTail(truth_dir / "truth0.csv")
+        say(self.bridge.wait_ready(30.0))
+        self.session = open_mocap_session(connect=(f"tcp/127.0.0.1:{self.zenoh_port}",))
+        self.clock = SimClock(self.session, speed=self.speed)
+        self.fault_key = f"{self.cfg.bridge.namespace}/sim/fault"
+        t_wait = time.monotonic() + 10.0
+        while self.clock.ticks == 0 and time.monotonic() < t_wait:
+            time.sleep(0.01)
+        self.sim0, self.mono0 = self.clock(), time.monotonic()
+
+    def _stop_bridge(self) -> None:
+        if self.clock is not None:
+            self.lag_base = self.lag()
+            self.sim_done += self.clock() - self.sim0
+            self.clock.close()
+        if self.session is not None:
+            self.session.close()
+        self.clock = self.session = None
+        code = self.bridge.stop(10.0)
+        stop = self.bridge_stop_line(self.bridge.log_path)
+        stop["exit_code"] = code
+        self.bridge_stops.append(stop)
+
+    def lag(self) -> float:
+        """[s sim] the sim clock behind speed x wall time, summed over the bridges so far."""
+        if self.clock is None:
+            return self.lag_base
+        return self.lag_base + self.speed * (time.monotonic() - self.mono0) - (self.clock() - self.sim0)
+
+    def sim_total(self) -> float:
+        return self.sim_done + (self.clock() - self.sim0 if self.clock is not None else 0.0)
+
+    # -- the missions -------------------------------------------------------------------------
+    def _missions(self) -> None:
+        rng = np.random.default_rng(self.seed)
+        deadline = self.wall0 + self.minutes * 60.0
+        walls: list[float] = []
+        k = 0
+        while True:
+            est = float(np.median(walls)) if walls else 0.0
+            if time.monotonic() + est > deadline or not self.bridge.alive():
+                break
+            fault = draw_fault(rng)
+            t0 = time.monotonic()
+            row = self._mission(k, fault)
+            walls.append(time.monotonic() - t0)
+            self.rows.append(row)
+            say(f"mission {k:4d}  {row['wall_s'] / 60:6.2f} min  sim {row['sim_s']:8.1f} s  {row['exit'][:60]:60s}  "
+                f"fault {row['fault'] or '-':38s} rmse {_cm(row['load_rmse_m'])}  step p99 {row['step_p99_ms']:.2f} ms  "
+                f"lag {row['lag_s']:6.2f} s  self {row['self_anon_mb']:.0f} MB anon/{row['self_fds']} fds/"
+                f"{row['self_threads']} thr  bridge {row['bridge_anon_mb']:.0f} MB/{row['bridge_fds']}/"
+                f"{row['bridge_threads']}  load {row['loadavg']:.1f}")
+            if row["exit_kind"] == "hung":
+                break
+            k += 1
+            if row["exit_kind"] in BAD_EXITS or row.get("tilt_deg", 0.0) > 30.0:
+                # the vehicle is not standing armed-off on the ground: every later mission would
+                # start from the wreck, so a fresh bridge (the companion process goes on)
+                say(f"mission {k - 1} left the vehicle {row['exit_kind']} (tilt {row.get('tilt_deg', 0):.0f} deg): "
+                    "restarting the sim-bridge")
+                self._stop_bridge()
+                self.bridge_restarts += 1
+                self._start_bridge()
+        if not self.bridge.alive():
+            say(f"sim-bridge exited with code {self.bridge.proc.returncode} during the soak")
+
+    def _mission(self, k: int, fault: dict | None) -> dict:
+        from companion.runtime.app import fly
+
+        clock = self.clock
+        t_start = time.monotonic()
+        lag_start = self.lag()
+        hang_wall = max(120.0, 400.0 / self.speed)  # [s wall] a mission is ~60 s of sim time
+        published: list[float] = []
+
+        def on_phase(t: float, phase) -> None:
+            if str(phase) == "track" and fault is not None and not published:
+                msg = {k2: v for k2, v in fault.items() if k2 != "offset"}
+                msg["start"] = float(t) + fault["offset"]
+                self.session.put(self.fault_key, json.dumps(msg))
+                published.append(float(t))
+
+        def progress(msg: str) -> None:
+            pass
+
+        progress.on_phase = on_phase  # type: ignore[attr-defined]
+        hung: list[str] = []
+
+        def abort() -> str | None:
+            if not self.bridge.alive():
+                return f"sim-bridge exited with code {self.bridge.proc.returncode} mid-flight"
+            if time.monotonic() - t_start > hang_wall:
+                hung.append(f"hung: mission still flying after {hang_wall:.0f} s wall")
+                return hung[0]
+            return None
+
+        watchdog = threading.Timer(3 * hang_wall, self._hang_dump, args=(k,))
+        watchdog.daemon = True
+        watchdog.start()
+        log_path = self.out / "logs" / f"mission{k:04d}.mcap"
+        app = None
+        try:
+            app = fly(self.cfg, clock=clock, log_path=log_path, backend="pymavlink",
+                      url=f"udpin:127.0.0.1:{self.mavlink_port}", profile=self.profile,
+                      connect=(f"tcp/127.0.0.1:{self.zenoh_port}",), on_progress=progress, abort=abort)
+            exit_text = hung[0] if hung else app.exit
+        except Exception:  # noqa: BLE001 - a traceback is a finding, recorded, the soak goes on
+            tb = traceback.format_exc()
+            (self.out / f"traceback-mission{k:04d}.txt").write_text(tb, encoding="utf-8")
+            exit_text = "traceback: " + tb.strip().splitlines()[-1]
+        finally:
+            watchdog.cancel()
+        res = app.result if app is not None else None
+        gc.collect()
+        time.sleep(0.3)  # threads that were told to stop finish (the link's, zenoh's callbacks)
+        rmse, left_armed, tilt = self._judge(res)
+        if left_armed and exit_kind(exit_text) not in BAD_EXITS:
+            exit_text = "left armed: " + exit_text
+        if res is not None:
+            verdict = self._crash_verdict
+            if verdict and not exit_text.startswith(("crashed:", "diverged:")):
+                exit_text = f"{verdict} (companion: {exit_text})"
+        timing = res.timing if res is not None else {}
+        now = time.monotonic()
+        sim_now = self.sim_total()
+        lag = self.lag()
+        s_rss, s_fds, s_thr, s_anon = proc_stats()
+        b_rss, b_fds, b_thr, b_anon = proc_stats(self.bridge.proc.pid)
+        if k >= 3:  # keep the first and the last three flight logs
+            old = self.out / "logs" / f"mission{k - 3:04d}.mcap"
+            if k - 3 > 0 and old.exists():
+                old.unlink()
+        return {"mission": k, "wall_s": round(now - self.wall0, 3), "sim_s": round(sim_now, 3),
+                "mission_wall_s": round(now - t_start, 3), "exit": exit_text, "exit_kind": exit_kind(exit_text),
+                "fault": fault_label(fault) if (fault is not None and published) else
+                ("(not injected: no track) " + fault_label(fault) if fault is not None else ""),
+                "load_rmse_m": rmse, "step_p50_ms": _ms(timing, "compute_s", "p50"),
+                "step_p99_ms": _ms(timing, "compute_s", "p99"),
+                "arrival_sent_p99_ms": _ms(timing, "arrival_to_send_s", "p99"),
+                "period_p99_ms": _ms(timing, "period_s", "p99"),
+                "lag_s": round(lag, 4), "mission_lag_s": round(lag - lag_start, 4),
+                "self_rss_mb": round(s_rss, 2), "self_fds": s_fds, "self_threads": s_thr,
+                "bridge_rss_mb": round(b_rss, 2), "bridge_fds": b_fds, "bridge_threads": b_thr,
+                "self_anon_mb": round(s_anon, 2), "bridge_anon_mb": round(b_anon, 2),
+                "bridge": self.bridge_restarts, "tilt_deg": round(tilt, 1), "loadavg": os.getloadavg()[0]}
+
+    _crash_verdict: str | None = None
+
+    def _judge(self, res) -> tuple[float | None, bool, float]:
+        """(true load RMSE over the metric window [m] or None, the vehicle left armed, its final
+        tilt [deg]) from this mission's new truth rows; sets ``_crash_verdict`` (a ground contact
+        while carried)."""
+        from companion.runtime.app import trajectory_of
+        from slungload_tools.sitl import carry_windows, outage_windows, truth_metrics, truth_verdict
+
+        self._crash_verdict = None
+        truth = self.truth.read_new()
+        if truth is None or not len(truth["t"]):
+            return None, False, 0.0
+        left_armed = bool(truth["armed"][-1])
+        qx, qy = float(truth["q_x"][-1]), float(truth["q_y"][-1])
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (qx * qx + qy * qy)))))
+        if res is None:
+            return None, left_armed, tilt
+        cfg = self.cfg
+        windows = carry_windows(res.events, res.t_end)
+        if cfg.world.ground:
+            self._crash_verdict = truth_verdict(truth, windows, t_map_offset=0.0, ground_z_ned=cfg.world.ground_z_ned,
+                                                landing_gear_m=cfg.world.landing_gear_height)
+        if res.track_t0 is None or res.track_t1 is None:
+            return None, left_armed, tilt
+        excluded = outage_windows(res.outages, res.track_t0)[1] if res.outages else []
+        m = truth_metrics(truth, trajectory_of(cfg), t_map_offset=0.0, track_t0=res.track_t0, track_t1=res.track_t1,
+                          kind=cfg.trajectory.kind, cable_length=float(self.truth.meta.get("cable_length",
+                                                                                         cfg.plant.cable.length)),
+                          control=None, excluded=excluded)
+        r = m.get("load_rmse_m")
+        return (None if r is None or not math.isfinite(r) else float(r)), left_armed, tilt
+
+    def _hang_dump(self, k: int) -> None:
+        """A mission blocked past 3 x its limit (abort() is no longer even polled): stacks to
+        ``hang.txt``, what there is written, exit 1."""
+        with (self.out / "hang.txt").open("w", encoding="utf-8") as f:
+            f.write(f"mission {k} blocked\n")
+            faulthandler.dump_traceback(f, all_threads=True)
+        self.rows.append({"mission": k, "wall_s": time.monotonic() - self.wall0, "exit": "hung: blocked",
+                          "exit_kind": "hung"})
+        say(f"mission {k} blocked: stacks in {self.out / 'hang.txt'}; stopping")
+        try:
+            self.stop.set()
+            self._write_csvs()
+            (self.out / "summary.json").write_text(json.dumps(self.summary(), indent=1, default=str),
+                                                  encoding="utf-8")
+        finally:
+            self.bridge.stop(5.0)
+            os._exit(1)
+
+    def _sampler(self) -> None:
+        while not self.stop.wait(SAMPLE_EVERY_S):
+            now = time.monotonic()
+            try:
+                sim, lag = self.sim_total(), self.lag()
+            except Exception:  # noqa: BLE001 - a bridge restarting right now: next sample
+                continue
+            s, b = proc_stats(), proc_stats(self.bridge.proc.pid)
+            with self.lock:
+                self.samples.append({"wall_s": round(now - self.wall0, 3), "sim_s": round(sim, 3),
+                                     "lag_s": round(lag, 4),
+                                     "self_rss_mb": round(s[0], 2), "self_fds": s[1], "self_threads": s[2],
+                                     "self_anon_mb": round(s[3], 2), "bridge_anon_mb": round(b[3], 2),
+                                     "bridge_rss_mb": round(b[0], 2), "bridge_fds": b[1], "bridge_threads": b[2],
+                                     "loadavg": os.getloadavg()[0]})
+
+    # -- output -------------------------------------------------------------------------------
+    def _write_csvs(self) -> None:
+        for name, cols, rows in (("soak.csv", MISSION_COLUMNS, self.rows), ("samples.csv", SAMPLE_COLUMNS, self.samples)):
+            with (self.out / name).open("w", newline="", encoding="utf-8") as f:
+                w = csv.DictWriter(f, fieldnames=list(cols), extrasaction="ignore")
+                w.writeheader()
+                with self.lock:
+                    for r in rows:
+                        w.writerow(r)
+
+    @staticmethod
+    def bridge_stop_line(path: Path) -> dict:
+        """The bridge's stop line: sim time, wall time, max lag [ms] (and slips if it says)."""
+        try:
+            text = path.read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            return {}
+        for line in text.splitlines():
+            if line.startswith("sim-bridge: stopped at"):
+                d: dict = {"line": line}
+                try:
+                    d["sim_s"] = float(line.split("t = ")[1].split(" s")[0])
+                    d["wall_s"] = float(line.split("after ")[1].split(" s")[0])
+                    d["max_lag_ms"] = float(line.split("max lag ")[1].split(" ms")[0])
+                except (IndexError, ValueError):
+                    pass
+                return d
+        return {}
+
+    def summary(self) -> dict:
+        rows = [r for r in self.rows if "self_rss_mb" in r]
+        kinds: dict[str, int] = {}
+        for r in self.rows:
+            kinds[r["exit_kind"]] = kinds.get(r["exit_kind"], 0) + 1
+        bad = {k: v for k, v in kinds.items() if k in BAD_EXITS}
+        faults: dict[str, int] = {}
+        for r in rows:
+            if r["fault"] and not r["fault"].startswith("("):
+                kind = r["fault"].split("=")[0].split("@")[0]
+                faults[kind] = faults.get(kind, 0) + 1
+        warm = min(3, max(0, len(rows) - 2))  # the first missions load code and warm caches
+        metrics: dict = {}
+        grew: list[str] = []
+        dur_h = getattr(self, "duration_s", 0.0) / 3600.0
+        for who in ("self", "bridge"):
+            for res, floor in FLOORS.items():
+                key = f"{who}_{res}"
+                st = growth_stats([r["wall_s"] for r in rows[warm:]], [r[key] for r in rows[warm:]], dur_h)
+                st["floor"] = floor
+                st["grew"] = bool(st.get("growth") is not None and st["growth"] > floor
+                                  and st["growth"] > 3.0 * st["growth_se"])
+                if rows[warm:]:
+                    st["first"], st["last"] = rows[warm][key], rows[-1][key]
+                metrics[key] = st
+                if st["grew"]:
+                    grew.append(f"{key} +{st['growth']:.3g} over the run (slope {st['slope_per_h']:.3g}/h ± "
+                                f"{st['slope_se_per_h']:.3g}, floor {floor:g})")
+        for key in ("self_rss_mb", "bridge_rss_mb", "loadavg", "step_p99_ms", "arrival_sent_p99_ms", "period_p99_ms", "lag_s", "mission_lag_s", "load_rmse_m"):
+            sel = [r for r in rows[warm:] if r.get(key) is not None and not _nan(r[key])]
+            metrics[key] = growth_stats([r["wall_s"] for r in sel], [r[key] for r in sel], dur_h)
+        sim_span = self.sim_total()
+        wall_span = getattr(self, "duration_s", time.monotonic() - self.wall0)
+        verdict = []
+        if bad:
+            verdict.append("bad exits: " + ", ".join(f"{k} x{v}" for k, v in bad.items()))
+        verdict += grew
+        return {"missions": len(self.rows), "exits": kinds, "bad_exits": sum(bad.values()),
+                "crashes": kinds.get("crashed", 0), "hangs": kinds.get("hung", 0), "tracebacks": kinds.get("traceback", 0),
+                "faults_injected": faults, "duration_s": round(getattr(self, "duration_s", 0.0), 2),
+                "speed": self.speed, "achieved_speed": round(sim_span / wall_span, 3) if wall_span > 0 else None,
+                "sim_s": round(sim_span, 2), "seed": self.seed, "profile": self.profile, "track_s": self.track_s,
+                "warmup_missions": warm, "bridge_restarts": self.bridge_restarts, "bridge_stops": self.bridge_stops,
+                "metrics": metrics,
+                "growth_rule": "slope over the second half of the missions x duration > 3 x its standard error "
+                               "and > the floor (MB / fds / threads)",
+                "verdict": verdict or ["ok"], "ok": not verdict}
+
+    def figure(self) -> Path:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(5, 1, figsize=(9, 13), sharex=True)
+        rows = [r for r in self.rows if "self_rss_mb" in r]
+        smp = self.samples
+        for ax, res, unit in zip(axes[:3], ("anon_mb", "fds", "threads"), ("anonymous RSS [MB]", "open fds", "threads"),
+                                 strict=True):
+            for who, colour in (("self", "C0"), ("bridge", "C1")):
+                name = "companion" if who == "self" else "sim-bridge"
+                ax.plot([s["wall_s"] / 60 for s in smp], [s[f"{who}_{res}"] for s in smp], colour, lw=0.8,
+                        label=f"{name} (every {SAMPLE_EVERY_S:g} s)")
+                ax.plot([r["wall_s"] / 60 for r in rows], [r[f"{who}_{res}"] for r in rows], colour + ".", ms=3,
+                        label=f"{name} (after each mission)")
+            if res == "anon_mb":
+                for who, colour in (("self", "C0"), ("bridge", "C1")):
+                    ax.plot([x["wall_s"] / 60 for x in smp], [x[f"{who}_rss_mb"] for x in smp], colour + "--", lw=0.6,
+                            label=("companion" if who == "self" else "sim-bridge") + " VmRSS (with file pages)")
+            ax.set_ylabel(unit)
+            ax.legend(fontsize=7)
+        axes[3].plot([r["wall_s"] / 60 for r in rows], [r["step_p99_ms"] for r in rows], "C0.", ms=3,
+                     label="control step compute p99")
+        axes[3].plot([r["wall_s"] / 60 for r in rows], [r["arrival_sent_p99_ms"] for r in rows], "C2.", ms=3,
+                     label="mocap arrival -> sent p99")
+        axes[3].set_ylabel("[ms wall]")
+        axes[3].legend(fontsize=7)
+        axes[4].plot([s["wall_s"] / 60 for s in smp], [s["lag_s"] for s in smp], "C3", lw=0.8,
+                     label="sim clock behind speed x wall")
+        axes[4].set_ylabel("lag [s sim]")
+        load = axes[4].twinx()
+        load.plot([x["wall_s"] / 60 for x in smp], [x["loadavg"] for x in smp], "0.6", lw=0.6)
+        load.set_ylabel("load average (1 min, grey)")
+        axes[4].set_xlabel("wall time [min]")
+        axes[4].legend(fontsize=7)
+        axes[0].set_title(f"soak: {len(self.rows)} missions at {self.speed:g}x, seed {self.seed}")
+        fig.tight_layout()
+        path = self.out / "figures" / "soak.png"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        return path
+
+
+def growth_stats(t_s, y, dur_h: float) -> dict:
+    """Least-squares slope of ``y`` against ``t_s`` [s wall] over the SECOND half of the points
+    (per hour, with its standard error), its growth over ``dur_h`` hours, and the medians of
+    the first and last quarters of all the points."""
+    t = np.asarray(t_s, float) / 3600.0
+    v = np.asarray(y, float)
+    ok = np.isfinite(t) & np.isfinite(v)
+    t, v = t[ok], v[ok]
+    n = len(v)
+    d: dict = {"n": int(n)}
+    if n >= 4:
+        q = max(1, n // 4)
+        d["first_quarter_median"] = float(np.median(v[:q]))
+        d["last_quarter_median"] = float(np.median(v[-q:]))
+    th, vh = t[n // 2:], v[n // 2:]
+    if len(vh) >= 3 and np.ptp(th) > 0:
+        A = np.column_stack([th - th.mean(), np.ones(len(th))])
+        coef, *_ = np.linalg.lstsq(A, vh, rcond=None)
+        resid = vh - A @ coef
+        s2 = float(resid @ resid) / max(1, len(vh) - 2)
+        se = math.sqrt(s2 / float(((th - th.mean()) ** 2).sum()))
+        d["slope_per_h"], d["slope_se_per_h"] = float(coef[0]), se
+        d["growth"], d["growth_se"] = float(coef[0]) * dur_h, se * dur_h
+    return d
+
+
+def _ms(timing: dict, key: str, q: str) -> float:
+    v = (timing or {}).get(key) or {}
+    x = v.get(q)
+    return round(float(x) * 1e3, 4) if x is not None else math.nan
+
+
+def _cm(x) -> str:
+    return "   -   " if x is None else f"{x * 100:5.2f} cm"
+
+
+def _nan(x) -> bool:
+    return isinstance(x, float) and not math.isfinite(x)
+
+
+def say(msg: str) -> None:
+    print(f"soak: {msg}", file=sys.stderr, flush=True)
+
+
+def main(argv=None) -> int:
+    """Speed: the default is ``DEFAULT_SPEED`` (5x), the highest speed the missions flew reliably
+    on this 2-core machine (the companion's 100 Hz sim loop is 1 kHz wall at 10x, beside the
+    bridge's physics; see the README/BENCHMARKS soak section for the measurements)."""
+    p = argparse.ArgumentParser(prog="python -m slungload_tools.soak", description=__doc__.split("\n\n")[0])
+    p.add_argument("--minutes", type=float, default=60.0, help="wall minutes of missions (default 60)")
+    p.add_argument("--speed", type=float, default=DEFAULT_SPEED, help=f"times real time (default {DEFAULT_SPEED:g})")
+    p.add_argument("--seed", type=int, default=0, help="faults and the bridge's impairments (default 0)")
+    p.add_argument("--out", type=Path, default=Path("out/soak"), help="output directory (default out/soak)")
+    p.add_argument("--profile", default="paper-lab", help="simulation profile (configs/sim/; default paper-lab)")
+    p.add_argument("--track-s", type=float, default=26.0, help="circle duration per mission [s sim] (default 26)")
+    p.add_argument("--mavlink-port", type=int, default=15940, help="companion's MAVLink port (bridge sends here)")
+    p.add_argument("--zenoh-port", type=int, default=17947, help="bridge's zenoh listen port")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
+    a = p.parse_args(argv)
+    if not (a.minutes > 0 and math.isfinite(a.minutes)):
+        p.error(f"--minutes: expected a positive number, got {a.minutes}")
+    if not (0 < a.speed <= 20):
+        p.error(f"--speed: expected 0 < speed <= 20, got {a.speed}")
+    soak = Soak(out=a.out, minutes=a.minutes, speed=a.speed, seed=a.seed, profile=a.profile, track_s=a.track_s,
+                mavlink_port=a.mavlink_port, zenoh_port=a.zenoh_port)
+    say(f"{a.minutes:g} min of missions at {a.speed:g}x ({a.profile}, {a.track_s:g} s circle, seed {a.seed}); "
+        f"output in {a.out}")
+    s = soak.run()
+    say(f"{s['missions']} missions in {s['duration_s'] / 60:.1f} min at {s['achieved_speed']}x; exits {s['exits']}; "
+        f"{'; '.join(s['verdict'])}")
+    if a.json:
+        print(json.dumps(s, default=str))
+    return 0 if s["ok"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
