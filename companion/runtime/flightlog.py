@@ -22,14 +22,18 @@ A killed run's file is a valid MCAP file (``McapFile``). The mcap ``Writer`` wri
 each commit puts the new bytes in the file so that the file always ends on a Data End, a Footer
 with ``summary_start = 0`` ("no summary") and the magic, which is what the standard readers need
 to read a file without a summary: ``mcap.reader.make_reader`` (it reads the footer, then falls
-back to a linear scan), ``NonSeekingReader``/``StreamReader`` (they stop at the footer) and
-Foxglove (unindexed read). It does so even when the kill lands in the middle of a write: the new
-bytes go in behind the old end, which masks them until a last small write turns the old end into
-a private padding record (MCAP opcodes 0x80-0xFF, skipped by every reader); every prefix of every
-write leaves a file the readers read, with the messages of the last or of the new commit
-(tests/unit/runtime/test_flightlog_kill.py cuts each write at every byte). A clean close writes
-the summary and index the same way. ``read_log`` also reads a file cut short (a copy interrupted,
-a disk full) up to its last complete chunk.
+back to a linear scan) and ``NonSeekingReader``/``StreamReader`` (they stop at the footer);
+Foxglove opens an unindexed file by such a scan too (not tested here). It does so even when the
+kill lands in the middle of a write: the new bytes go in behind the old end, which masks them
+until a last small write turns the old end into a private padding record (MCAP opcodes
+0x80-0xFF, skipped by every reader). Those two writes leave a readable file wherever they are
+cut; the writes that extend the file (the new end, the close's footer) are placed within one
+page, which a kill does not cut (the kernel copies a write page by page and stops for a fatal
+signal only between pages). So the readers read the file at every point, with the messages of
+the last or of the new commit (tests/unit/runtime/test_flightlog_kill.py cuts each write at
+every page boundary, and the other two at every byte). A clean close writes the summary and
+index the same way. ``read_log`` also reads a file cut short (a copy interrupted, a disk full)
+up to its last complete chunk.
 
 Closing. ``close()`` (idempotent) drains the queue and writes the MCAP summary and index. It runs
 on ``with FlightLog(...)`` exit and from ``atexit``, which covers a normal exit, an uncaught
