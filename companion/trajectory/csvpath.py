@@ -167,6 +167,7 @@ def make_csv_trajectory(
     warp = TimeWarp(span + tb, tb)
     leg = WarpedTrajectory("csv", SplinePath(poly), warp)
     plan = leg.duration
+    d = _check_duration(duration, plan, "CSV path with its blends")  # first: the check below is O(plan)
     vp = ap = rp = 0.0
     n = max(2, math.ceil(plan / CHECK_STEP_S))
     for i in range(n + 1):
@@ -187,7 +188,6 @@ def make_csv_trajectory(
                     f"trajectory.{key} = {lim:g} {unit}; slow the path down (stretch t) or raise "
                     f"trajectory.{key}")
         vp, ap = max(vp, v), max(ap, a)
-    d = _check_duration(duration, plan, "CSV path with its blends")
     out = PlanTrajectory("csv", [(0.0, leg)], d, plan)
     out.rest_times = [0.0, plan]
     inner = poly.knots[1:-1]  # the knots in cruise, t = tau + tb/2 (warp doc)

@@ -126,6 +126,20 @@ def test_that_a_non_utf8_csv_path_is_a_config_error_naming_the_key(tmp_path):
         trajectory_from_config(cfg)
 
 
+def test_that_a_csv_path_spanning_1e7_s_is_refused_at_once_by_its_duration(tmp_path):
+    # the speed check samples the whole plan every 10 ms: 1e9 samples (hours) before the
+    # duration was checked; now the duration is checked first
+    from companion.runtime.trajectory_config import trajectory_from_config
+    from slungload_core.config import trajectory_path
+    csv = tmp_path / "p.csv"
+    csv.write_text("t,x,y,z\n0,0,0,1\n1,0,0,1\n2,0,0,1\n1e7,0,0,1\n", encoding="utf-8")
+    cfg = load_config([trajectory_path("csv")], overrides={"trajectory": {"csv_file": str(csv)}})
+    t0 = time.process_time()
+    with pytest.raises(ConfigError, match="trajectory.duration"):
+        trajectory_from_config(cfg)
+    assert time.process_time() - t0 < 2.0
+
+
 def test_that_a_deep_but_parseable_value_gives_a_short_message_naming_the_key(tmp_path):
     p = _write(tmp_path, "[mocap]\nconnect = " + "[" * 400 + "]" * 400 + "\n")
     _refused(p, key="mocap.connect", file=p)
