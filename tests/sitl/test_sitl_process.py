@@ -161,3 +161,59 @@ def test_sigkill_of_companion_sitl_takes_the_bridge_with_it(tmp_path):
         pytest.fail("the bridge outlived companion sitl by more than 3 s")
     print(f"bridge gone {gone_s:.2f} s after the SIGKILL")  # pytest -rP
     assert _free(zen, socket.SOCK_STREAM) and _free(mav + 40, socket.SOCK_DGRAM)
+
+
+def test_the_summary_of_a_flight_without_ground_truth_in_its_track_prints(capsys):
+    """An aborted flight (the bridge gone as the track began): truth_metrics' ``load_rmse_m``
+    is None, which the text summary multiplied by 100 (a TypeError after the flight)."""
+    from slungload_tools.cli import _print_sitl
+
+    _print_sitl({"exit": "sim-bridge exited with code 0 mid-flight", "load_rmse_m": None,
+                 "note": "no ground truth inside the track phase", "window_start_s": 20.0, "wall_s": 4.2,
+                 "timing": {"compute_s": {"p50": None, "p99": None}, "arrival_to_send_s": {}}})
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].split(None, 1) == ["exit", "sim-bridge exited with code 0 mid-flight"]
+    assert "load RMSE            none: no ground truth inside the track phase" in out
+    assert "control step         p50 ? ms  p99 ? ms" in out and out[-1] == "wall                 4.2 s"
+
+
+_CHILD = ("import sys, time\n"
+          "from slungload_core import proc\n"
+          "mode = sys.argv[1]\n"
+          "if mode == 'pipe':\n"
+          "    import os\n"
+          "    proc.watch_stdin(lambda: os._exit(3))\n"
+          "else:\n"
+          "    proc.die_with_parent(expected_ppid=int(sys.argv[2]))\n"
+          "print('armed', flush=True)\n"
+          "time.sleep(60)\n")
+
+
+def test_each_mechanism_alone_ends_the_child():
+    """slungload_core.proc's two mechanisms one at a time: the stdin pipe's EOF (any OS, any
+    death of the parent) and PR_SET_PDEATHSIG (Linux; and a parent already gone at the call)."""
+    root = Path(__file__).resolve().parents[2]
+    # the pipe: the parent closes its end (as the kernel does when the parent dies)
+    c = subprocess.Popen([sys.executable, "-c", _CHILD, "pipe"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                         text=True, cwd=root)
+    assert c.stdout is not None and c.stdin is not None and c.stdout.readline().strip() == "armed"
+    c.stdin.close()
+    assert c.wait(5) == 3
+    # PR_SET_PDEATHSIG: a middle process starts the child, then is SIGKILLed; stdin is /dev/null here
+    mid = ("import subprocess, sys, os\n"
+           f"c = subprocess.Popen([sys.executable, '-c', {_CHILD!r}, 'pdeath', str(os.getpid())], "
+           "stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True)\n"
+           "assert c.stdout.readline().strip() == 'armed'\n"
+           "print(c.pid, flush=True)\n"
+           "import time; time.sleep(60)\n")
+    m = subprocess.Popen([sys.executable, "-c", mid], stdout=subprocess.PIPE, text=True, cwd=root)
+    assert m.stdout is not None
+    child = int(m.stdout.readline())
+    m.kill()
+    m.wait(5)
+    t0 = time.monotonic()
+    while _alive(child) and time.monotonic() - t0 < 3.0:
+        time.sleep(0.02)
+    if _alive(child):
+        os.kill(child, signal.SIGKILL)
+        pytest.fail("PR_SET_PDEATHSIG did not end the child of a killed parent")
