@@ -67,6 +67,19 @@ def _finite(*xs: float) -> bool:
     return all(x - x == 0.0 for x in xs)
 
 
+def guid_options_problem(raw: float) -> str:
+    """The preflight problem of an ArduPilot GUID_OPTIONS value as the vehicle sent it ("" =
+    none): bit 3 must be set; NaN, inf, negative, > 2^24 or fractional is no bitmask at all."""
+    if not (_finite(raw) and 0 <= raw <= GUID_OPTIONS_MAX and raw == int(raw)):
+        return (f"GUID_OPTIONS is {raw:g}: set GUID_OPTIONS = {GUID_THRUST_AS_THRUST} (bit 3, "
+                f"'SetAttitudeTarget interprets Thrust As Thrust'; the vehicle sent a value that "
+                f"is not a bitmask) and reboot the autopilot")
+    v = int(raw)
+    if v & GUID_THRUST_AS_THRUST:
+        return ""
+    return hint_text("guid_options", "ardupilot", value=v, fixed=v | GUID_THRUST_AS_THRUST)
+
+
 class PymavlinkLink:
     """MAVLink link over pymavlink (module docstring). Construct, then `connect`."""
 
@@ -371,16 +384,10 @@ class PymavlinkLink:
             raw = self._read_param_raw("GUID_OPTIONS")
         except LinkError as e:
             return hint_text("guid_options_unread", "ardupilot", error=e)
-        if not (_finite(raw) and 0 <= raw <= GUID_OPTIONS_MAX and raw == int(raw)):
-            # NaN, inf, negative, huge or fractional: no bitmask ArduPilot could hold
-            return (f"GUID_OPTIONS is {raw:g}: set GUID_OPTIONS = {GUID_THRUST_AS_THRUST} (bit 3, "
-                    f"'SetAttitudeTarget interprets Thrust As Thrust'; the vehicle sent a value that "
-                    f"is not a bitmask) and reboot the autopilot")
-        v = int(raw)
-        self.vehicle_params["GUID_OPTIONS"] = float(v)
-        if v & GUID_THRUST_AS_THRUST:
-            return ""
-        return hint_text("guid_options", "ardupilot", value=v, fixed=v | GUID_THRUST_AS_THRUST)
+        problem = guid_options_problem(raw)
+        if _finite(raw):
+            self.vehicle_params["GUID_OPTIONS"] = raw
+        return problem
 
     def preflight(self) -> list[str]:
         """Problems that forbid flight, each a sentence naming the fix ([] = none).

@@ -160,6 +160,24 @@ def pack_setpoint(mav: mav2.MAVLink, time_boot_ms: int, target: tuple[int, int],
     return buf
 
 
+def receive(mav: mav2.MAVLink, st: VehicleState, data: bytes, udp: bool = True) -> list[str] | None:
+    """Hand one datagram (``udp``) or chunk of a stream to ``st``: None if it was skipped
+    undecoded (a UDP datagram of exactly one MAVLink 2 frame of an id not in WANTED), else
+    `VehicleState.on_message`'s outcome for each message pymavlink decoded ("" = used or
+    ignored as intended, else the reason it was dropped). Never raises for any bytes."""
+    n = len(data)
+    if udp and n >= 12 and data[0] == 0xFD and n == 12 + data[1] + (13 if data[2] & 1 else 0) and \
+            (data[7] | data[8] << 8 | data[9] << 16) not in WANTED:
+        return None                               # one frame, not needed: skip the decode
+    try:
+        msgs = mav.parse_buffer(data) or ()
+    except Exception as e:  # noqa: BLE001 - pymavlink's own errors on hostile bytes (robust_parsing is on)
+        log.debug("link rx: parse: %r", e)
+        st.bad += 1
+        return ["parse error"]
+    return [st.on_message(m) for m in msgs]
+
+
 class MavlinkTransport:
     """Connection, receiver thread and heartbeat (module docstring)."""
 
@@ -291,15 +309,9 @@ class MavlinkTransport:
                     data = conn.recv(4096)
                     if not data:
                         break
-                    n = len(data)
-                    acc.inbound(n)
-                    if udp and n >= 12 and data[0] == 0xFD and \
-                            n == 12 + data[1] + (13 if data[2] & 1 else 0) and \
-                            (data[7] | data[8] << 8 | data[9] << 16) not in WANTED:
-                        continue                  # one frame, not needed: skip the decode
+                    acc.inbound(len(data))
                     n_hb = st.heartbeats
-                    for m in mav.parse_buffer(data) or ():
-                        st.on_message(m)
+                    receive(mav, st, data, udp)
                     if server is not None and st.heartbeats != n_hb and server.last_addr is not None:
                         server.pin(server.last_addr)     # the target's heartbeat came from there
                     acc.heartbeats_received = st.heartbeats
