@@ -340,3 +340,22 @@ def test_that_the_mavsdk_backend_refuses_a_port_in_use_and_holds_its_own_exclusi
     finally:
         link.close()
         veh.close()
+
+
+@pytest.mark.slow
+def test_that_a_cli_command_on_a_port_in_use_exits_3_with_one_line():
+    """`companion arm` (the same connect as status and run: cli_flight._connect, app.run)
+    while a companion holds the port: exit 3, the one line, no traceback."""
+    import subprocess
+    import sys
+
+    port = _free_port()
+    holder = _transport(port)
+    try:
+        r = subprocess.run([sys.executable, "-m", "companion.cli", "arm", "--url", f"udpin:127.0.0.1:{port}",
+                            "--timeout", "0.5"], capture_output=True, text=True, timeout=60)
+    finally:
+        holder.close()
+    assert r.returncode == 3, r.stderr
+    assert f"no vehicle: link.url udpin:127.0.0.1:{port}: port in use (another companion or GCS?)" in r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
