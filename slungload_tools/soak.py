@@ -87,6 +87,7 @@ FLOORS = {"anon_mb": 5.0, "fds": 2.0, "threads": 1.0}  # [MB], [-], [-] over the
 BAD_EXITS = ("crashed", "diverged", "hung", "traceback", "left armed")
 DEFAULT_SPEED = 5.0  # the highest speed that flies reliably on the 2-core machine (module docstring of main)
 SAMPLE_EVERY_S = 10.0  # [s wall]
+RESTART_TILT_DEG = 15.0  # [deg] a vehicle left lying this tilted (a 27 deg one: every later take-off failed)
 MISSION_COLUMNS = ("mission", "bridge", "wall_s", "sim_s", "mission_wall_s", "exit", "exit_kind", "fault", "load_rmse_m",
                    "step_p50_ms", "step_p99_ms", "arrival_sent_p99_ms", "period_p99_ms", "lag_s", "mission_lag_s",
                    "self_rss_mb", "self_anon_mb", "self_fds", "self_threads", "bridge_rss_mb", "bridge_anon_mb", "bridge_fds",
@@ -315,7 +316,7 @@ class Soak:
             if row["exit_kind"] == "hung":
                 break
             k += 1
-            if row["exit_kind"] in BAD_EXITS or row.get("tilt_deg", 0.0) > 30.0:
+            if row["exit_kind"] in BAD_EXITS or row.get("tilt_deg", 0.0) > RESTART_TILT_DEG:
                 # the vehicle is not standing armed-off on the ground: every later mission would
                 # start from the wreck, so a fresh bridge (the companion process goes on)
                 say(f"mission {k - 1} left the vehicle {row['exit_kind']} (tilt {row.get('tilt_deg', 0):.0f} deg): "
