@@ -9,6 +9,10 @@
   (the traceback, argv, versions, the config files named on the command line, the working
   directory), exit ``EXIT_INTERNAL``.
 
+An exception that ends a thread of the command (``threading.excepthook``, while ``fn`` runs)
+is reported the same way, ``<prog>: internal error in thread <name>: ...``, and the command
+goes on (its exit code is its own).
+
 The report goes to ``crash_dir(out_dir)``: the command's ``--out`` folder when it has one (its
 ``crash/`` subfolder), else ``$XDG_STATE_HOME/slungload/crash/`` (default
 ``~/.local/state/slungload/crash/``); when that cannot be written, the system's temporary
@@ -37,6 +41,7 @@ import os
 import platform
 import sys
 import tempfile
+import threading
 import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -132,15 +137,17 @@ def one_line(exc: BaseException, limit: int = 300) -> str:
     return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
 
 
-def handle(exc: BaseException, *, prog: str, argv: Sequence[str], out_dir: str | os.PathLike | None = None) -> int:
-    """Report an unexpected exception (the one line and the file); returns ``EXIT_INTERNAL``."""
+def handle(exc: BaseException, *, prog: str, argv: Sequence[str], out_dir: str | os.PathLike | None = None,
+           where_raised: str = "") -> int:
+    """Report an unexpected exception (the one line and the file); returns ``EXIT_INTERNAL``.
+    ``where_raised``: e.g. `` in thread NAME`` (after "internal error")."""
     try:
         path, why = write_report(exc, prog=prog, argv=argv, out_dir=out_dir)
         where = f"crash report: {path}" if path is not None else f"no crash report: {why}"
     except Exception as e:  # noqa: BLE001 - the handler itself must not raise
         where = f"no crash report: {type(e).__name__}: {e}"
     try:
-        print(f"{prog}: internal error: {one_line(exc)} ({where})", file=sys.stderr, flush=True)
+        print(f"{prog}: internal error{where_raised}: {one_line(exc)} ({where})", file=sys.stderr, flush=True)
     except (OSError, ValueError):  # stderr closed: the exit code still says it
         pass
     return EXIT_INTERNAL
@@ -152,6 +159,15 @@ def run_main(prog: str, fn: Callable[[], int], argv: Sequence[str] | None = None
     (default sys.argv[1:]) goes into the report; ``out_dir`` (default: ``--out`` in argv)
     is where the report goes."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    out = out_dir if out_dir is not None else out_dir_of(argv)
+
+    def thread_hook(a: threading.ExceptHookArgs) -> None:
+        if a.exc_type is SystemExit or a.exc_value is None:
+            return
+        name = a.thread.name if a.thread is not None else "?"
+        handle(a.exc_value, prog=prog, argv=argv, out_dir=out, where_raised=f" in thread {name}")
+
+    old_hook, threading.excepthook = threading.excepthook, thread_hook
     try:
         return fn()
     except KeyboardInterrupt:
@@ -163,4 +179,6 @@ def run_main(prog: str, fn: Callable[[], int], argv: Sequence[str] | None = None
     except SystemExit:
         raise
     except Exception as exc:  # noqa: BLE001 - the point of the handler
-        return handle(exc, prog=prog, argv=argv, out_dir=out_dir if out_dir is not None else out_dir_of(argv))
+        return handle(exc, prog=prog, argv=argv, out_dir=out)
+    finally:
+        threading.excepthook = old_hook

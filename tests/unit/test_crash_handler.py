@@ -88,3 +88,21 @@ def test_companion_config_error_stays_exit_2_with_one_line(tmp_path):
     assert p.returncode == 2, (p.returncode, p.stderr)
     assert "Traceback" not in p.stderr and p.stderr.strip().startswith("companion: config error:"), p.stderr
     assert not (tmp_path / "out" / "crash").exists()
+
+
+def test_an_exception_that_ends_a_thread_is_one_line_and_a_report_and_the_command_goes_on(tmp_path, capsys):
+    import threading
+
+    def command() -> int:
+        th = threading.Thread(target=_deep_failure, name="receiver")
+        th.start()
+        th.join()
+        return 0
+
+    before = threading.excepthook
+    assert crash.run_main("companion", command, ["status"], out_dir=tmp_path) == 0
+    assert threading.excepthook is before  # restored
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("companion: internal error in thread receiver: KeyError: "), lines
+    path = Path(lines[0].rpartition("(crash report: ")[2].rstrip(")"))
+    assert path.parent == tmp_path / "crash" and "_deep_failure" in path.read_text()
