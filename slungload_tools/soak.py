@@ -91,7 +91,7 @@ RESTART_TILT_DEG = 15.0  # [deg] a vehicle left lying this tilted (a 27 deg one:
 MISSION_COLUMNS = ("mission", "bridge", "wall_s", "sim_s", "mission_wall_s", "exit", "exit_kind", "fault", "load_rmse_m",
                    "step_p50_ms", "step_p99_ms", "arrival_sent_p99_ms", "period_p99_ms", "lag_s", "mission_lag_s",
                    "self_rss_mb", "self_anon_mb", "self_fds", "self_threads", "bridge_rss_mb", "bridge_anon_mb", "bridge_fds",
-                   "bridge_threads", "tilt_deg", "loadavg")
+                   "bridge_threads", "tilt_deg", "loadavg", "py_threads")
 SAMPLE_COLUMNS = ("wall_s", "sim_s", "lag_s", "self_rss_mb", "self_anon_mb", "self_fds", "self_threads",
                   "bridge_rss_mb", "bridge_anon_mb", "bridge_fds", "bridge_threads", "loadavg")
 
@@ -405,7 +405,8 @@ class Soak:
                 "self_rss_mb": round(s_rss, 2), "self_fds": s_fds, "self_threads": s_thr,
                 "bridge_rss_mb": round(b_rss, 2), "bridge_fds": b_fds, "bridge_threads": b_thr,
                 "self_anon_mb": round(s_anon, 2), "bridge_anon_mb": round(b_anon, 2),
-                "bridge": self.bridge_restarts, "tilt_deg": round(tilt, 1), "loadavg": os.getloadavg()[0]}
+                "bridge": self.bridge_restarts, "tilt_deg": round(tilt, 1), "loadavg": os.getloadavg()[0],
+                "py_threads": " ".join(sorted(t.name for t in threading.enumerate()))}
 
     _crash_verdict: str | None = None
 
