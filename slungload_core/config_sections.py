@@ -99,14 +99,17 @@ class TrajectoryConfig(_Section):
     altitude: float = _num("m", _POS)  # of the load, above the NED origin (z_ned = -altitude)
     heading: float | str = _spec("float_or_enum", "deg", "[-360, 360]",
                                  choices=("tangent",))
-    duration: float = _num("s", _POS)
+    duration: float = _num("s", "(0, 1e6]")  # (11.6 days: beyond it the plan's arithmetic overflows)
     blend_time: float = _num("s", _NONNEG)
     frame: str = _enum("ned", "enu")  # of waypoints and csv_file positions
     waypoints: tuple[tuple[float, ...], ...] = _rows("m", 3, 5, "x, y, z [m] in trajectory.frame, "
-                                                     "then optional yaw [deg] and dwell [s]")
+                                                     "then optional yaw [deg] and dwell [s], each in [-1e4, 1e4]",
+                                                     rng="[-1e4, 1e4]")
     csv_file: str = _str(r".*", "a path to a CSV file of t, x, y, z[, yaw] (relative: to the config file), or ''")
-    max_speed: float = _num("m/s", _POS)  # of the load, for the time allocation of waypoints / csv
-    max_accel: float = _num("m/s^2", _POS)
+    # of the load, for the time allocation of waypoints / csv; bounded so that the allocation's
+    # powers of the segment times (h**7 .. h**9) stay finite
+    max_speed: float = _num("m/s", "[0.001, 100]")
+    max_accel: float = _num("m/s^2", "[0.001, 1000]")
     smoothness: str = _enum("snap", "crackle")
 
 

@@ -112,8 +112,8 @@ def _table(unit: str, rng: str, pattern: str, what: str) -> Any:
     return _spec("table", unit, rng, pattern=pattern, what=what)
 
 
-def _rows(unit: str, length: int, max_length: int, what: str) -> Any:
-    return _spec("rows", unit, length=length, max_length=max_length, what=what)
+def _rows(unit: str, length: int, max_length: int, what: str, rng: str = "(-inf, inf)") -> Any:
+    return _spec("rows", unit, rng, length=length, max_length=max_length, what=what)
 
 
 _POS, _NONNEG, _FRAC = "(0, inf)", "[0, inf)", "[0, 1)"

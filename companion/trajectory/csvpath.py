@@ -146,6 +146,8 @@ def make_csv_trajectory(
     if not (math.isfinite(tb) and 0.0 < tb <= span):
         raise ValueError(f"trajectory.blend_time: kind csv flies the file between a start and a stop "
                          f"blend; expected 0 < blend_time <= the file's span {span:g} s, got {blend_time!r}")
+    # before the fit and the speed check (O(span) samples): the plan lasts span + blend_time
+    d = _check_duration(duration, span + tb, "CSV path with its blends")
     p = to_ned(p_in, frame)
     if yaw_deg is not None:
         yaw = unwrap_toward([yaw_to_ned(float(y), frame) for y in np.asarray(yaw_deg, float)])
@@ -167,7 +169,6 @@ def make_csv_trajectory(
     warp = TimeWarp(span + tb, tb)
     leg = WarpedTrajectory("csv", SplinePath(poly), warp)
     plan = leg.duration
-    d = _check_duration(duration, plan, "CSV path with its blends")  # first: the check below is O(plan)
     vp = ap = rp = 0.0
     n = max(2, math.ceil(plan / CHECK_STEP_S))
     for i in range(n + 1):

@@ -140,6 +140,16 @@ def test_that_a_csv_path_spanning_1e7_s_is_refused_at_once_by_its_duration(tmp_p
     assert time.process_time() - t0 < 2.0
 
 
+@pytest.mark.parametrize(("over", "key"), [  # found by the trajectory_files fuzz target: OverflowError
+    ({"waypoints": [[0.4, 0.0, -1.0], [1e150, 0.0, -1.0]]}, "trajectory.waypoints"),  # in polyspline h**r
+    ({"max_speed": 1e-300}, "trajectory.max_speed"),
+    ({"max_accel": 1e-300}, "trajectory.max_accel"),
+    ({"duration": 1e300}, "trajectory.duration"),  # with a CSV spanning 1e300 s: the fit's mean(h)**8
+])
+def test_that_trajectory_settings_that_overflow_the_plan_are_refused(over, key):
+    _refused({"trajectory": {"kind": "waypoints", **over}}, key=key)
+
+
 def test_that_a_deep_but_parseable_value_gives_a_short_message_naming_the_key(tmp_path):
     p = _write(tmp_path, "[mocap]\nconnect = " + "[" * 400 + "]" * 400 + "\n")
     _refused(p, key="mocap.connect", file=p)
