@@ -5,7 +5,13 @@ index), run from a directory that holds nothing of the project.
 The plain install is the flight computer's: ``companion --help`` and ``companion status``
 work (the configs come from the wheel's package data), the simulator's extras are absent and
 ``companion sim`` says to install ``[sim]``; with ``[sim]`` a 5 s ``companion sim`` flies,
-prints its metrics and writes its plots."""
+prints its metrics and writes its plots.
+
+Suite time: the venv is made ``--without-pip`` and this interpreter's pip installs into it
+(``pip --python``), with ``--no-compile`` (the .pyc files are written on first import instead):
+what is installed, and from where, is the same; ensurepip and byte-compiling numpy, matplotlib,
+numba & co. were most of the test's time (venv 9 -> 0.3 s, the two installs 56 + 47 -> 22 + 29 s
+under load)."""
 
 from __future__ import annotations
 
@@ -29,6 +35,13 @@ def run(cmd, cwd, timeout=600, env=None):
     return r
 
 
+def pip_install(bin_dir: Path, requirement, cwd):
+    """``pip install requirement`` into the venv of ``bin_dir`` (made without pip), by this
+    interpreter's pip, without byte-compiling (module docstring)."""
+    return run([sys.executable, "-m", "pip", "--python", bin_dir / "python", "install", "--quiet",
+                "--disable-pip-version-check", "--no-compile", requirement], cwd=cwd)
+
+
 @pytest.fixture(scope="module")
 def venv(tmp_path_factory):
     """(venv bin dir, wheel path, an empty working directory)."""
@@ -47,11 +60,10 @@ def venv(tmp_path_factory):
     assert r.returncode == 0, r.stdout + r.stderr
     wheels = list(dist.glob("slungload_companion-*.whl"))
     assert len(wheels) == 1, wheels
-    r = run([sys.executable, "-m", "venv", root / "venv"], cwd=root)
+    r = run([sys.executable, "-m", "venv", "--without-pip", root / "venv"], cwd=root)
     assert r.returncode == 0, r.stderr
     bin_dir = root / "venv" / "bin"
-    r = run([bin_dir / "python", "-m", "pip", "install", "--quiet", "--disable-pip-version-check", wheels[0]],
-            cwd=root)
+    r = pip_install(bin_dir, wheels[0], cwd=root)
     assert r.returncode == 0, r.stdout + r.stderr
     work = root / "work"
     work.mkdir()
@@ -106,8 +118,7 @@ def test_that_the_tools_say_what_to_install_then_fly_with_the_sim_extra(venv, tm
            "--config", short, "--json", "--out", tmp_path / "plots"]
     r = run(sim, cwd=work, env=clean_env())
     assert r.returncode == 2 and "pip install 'slungload-companion[sim]'" in r.stderr, r.stderr
-    r = run([bin_dir / "python", "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
-             f"{wheel}[sim]"], cwd=work)
+    r = pip_install(bin_dir, f"{wheel}[sim]", cwd=work)
     assert r.returncode == 0, r.stdout + r.stderr
     r = run(sim, cwd=work, env=clean_env())
     assert r.returncode == 0, r.stderr
