@@ -204,6 +204,7 @@ class Soak:
     session: Any = None  # the zenoh session of the sim clock and the fault key
     clock: Any = None    # companion.runtime.clock.SimClock on the current bridge
     rows: list = field(default_factory=list)
+    keep_logs: set = field(default_factory=set)
     samples: list = field(default_factory=list)
     lock: threading.Lock = field(default_factory=threading.Lock)
     stop: threading.Event = field(default_factory=threading.Event)
@@ -389,9 +390,11 @@ class Soak:
         lag = self.lag()
         s_rss, s_fds, s_thr, s_anon = proc_stats()
         b_rss, b_fds, b_thr, b_anon = proc_stats(self.bridge.proc.pid)
-        if k >= 3:  # keep the first and the last three flight logs
+        if exit_kind(exit_text) in BAD_EXITS:
+            self.keep_logs.add(k)
+        if k >= 3:  # keep the first, the last three and every bad mission's flight log
             old = self.out / "logs" / f"mission{k - 3:04d}.mcap"
-            if k - 3 > 0 and old.exists():
+            if k - 3 > 0 and k - 3 not in self.keep_logs and old.exists():
                 old.unlink()
         return {"mission": k, "wall_s": round(now - self.wall0, 3), "sim_s": round(sim_now, 3),
                 "mission_wall_s": round(now - t_start, 3), "exit": exit_text, "exit_kind": exit_kind(exit_text),
