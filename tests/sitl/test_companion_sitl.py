@@ -55,8 +55,19 @@ def landed_and_disarmed(m: dict) -> None:
 CASES = [("px4", "pymavlink"), ("px4", "mavsdk"), ("ardupilot", "pymavlink")]
 # the circle on every autopilot x link; the 40 s Lissajous (the main job's flight, `dev.py sitl`)
 # on PX4 + pymavlink only: its other two pairs cost 44 s of suite time and fly the same law
-# through the same links as their circles
-MISSIONS = [(*c, "circle") for c in CASES] + [("px4", "pymavlink", "lissajous")]
+# through the same links as their circles. The PX4 + pymavlink circle is flown by
+# test_garbage_nan_and_jumping_mocap_are_dropped_and_counted_while_flying (the same mission
+# with the same assertions, and hostile mocap besides): one flight less in the suite.
+MISSIONS = [(*c, "circle") for c in CASES[1:]] + [("px4", "pymavlink", "lissajous")]
+
+
+def check_mission(m: dict, p: subprocess.CompletedProcess, traj: str) -> None:
+    """A mission from the ground: completed, the load within the bar, landed and disarmed, the
+    control step's p99 within a generous bound."""
+    assert m["exit"] == "completed", (m["exit"], p.stderr[-3000:])
+    assert m["load_rmse_m"] <= BAR[traj], m["load_rmse_m"]
+    landed_and_disarmed(m)
+    assert m["timing"]["compute_s"]["p99"] < 0.005  # generous here; the bar is benchmarked (BENCHMARKS.md)
 
 
 @pytest.mark.parametrize("autopilot,link,traj", MISSIONS)
@@ -65,10 +76,7 @@ def test_mission_from_the_ground_meets_the_accuracy_bar(tmp_path, autopilot, lin
     m, p = sitl(tmp_path, i, "--trajectory", traj, "--autopilot", autopilot, "--link", link,
                 "--duration", str(DUR[traj]))
     print(f"{autopilot}/{link} {traj}: load RMSE {m['load_rmse_m'] * 100:.2f} cm, exit {m['exit']}")  # pytest -rP
-    assert m["exit"] == "completed", (m["exit"], p.stderr[-3000:])
-    assert m["load_rmse_m"] <= BAR[traj], m["load_rmse_m"]
-    landed_and_disarmed(m)
-    assert m["timing"]["compute_s"]["p99"] < 0.005  # generous here; the bar is benchmarked (BENCHMARKS.md)
+    check_mission(m, p, traj)
 
 
 def test_arducopter_without_guid_options_bit3_is_refused_before_arming(tmp_path):
@@ -146,6 +154,9 @@ def test_bridge_killed_mid_flight_companion_exits_nonzero_within_2_s(tmp_path):
 
 
 def test_garbage_nan_and_jumping_mocap_are_dropped_and_counted_while_flying(tmp_path):
+    """The PX4 + pymavlink circle of test_mission_from_the_ground_meets_the_accuracy_bar (its
+    duration, all its assertions: `check_mission`) with a second mocap source publishing
+    garbage, NaN and jumping poses mid-track."""
 
     from sim_bridge.zenoh_session import open_session
     from slungload_core.cdr import encode_pose_stamped
@@ -160,7 +171,7 @@ def test_garbage_nan_and_jumping_mocap_are_dropped_and_counted_while_flying(tmp_
         pub = sess.declare_publisher("mocap/quad/pose")
         k = 0
         time.sleep(8.0)  # wall: flying by then at speed 2-3 (take-off is ~15 s simulated)
-        while not stop.is_set() and k < 90:  # 4.5 s wall, ending well before the landing (~45 s simulated)
+        while not stop.is_set() and k < 90:  # 4.5 s wall, ending well before the landing (~50 s simulated)
             k += 1
             now = time.monotonic()
             if k % 3 == 0:
@@ -178,8 +189,8 @@ def test_garbage_nan_and_jumping_mocap_are_dropped_and_counted_while_flying(tmp_
     th = threading.Thread(target=attack, daemon=True)
     th.start()
     try:
-        m, p = sitl(tmp_path, 10, "--trajectory", "circle", "--duration", "20",
-                    "--mocap-also", f"tcp/127.0.0.1:{attacker_port}")
+        m, p = sitl(tmp_path, 10, "--trajectory", "circle", "--autopilot", "px4", "--link", "pymavlink",
+                    "--duration", str(DUR["circle"]), "--mocap-also", f"tcp/127.0.0.1:{attacker_port}")
     finally:
         stop.set()
         th.join(2)
@@ -189,6 +200,6 @@ def test_garbage_nan_and_jumping_mocap_are_dropped_and_counted_while_flying(tmp_
     assert rej["non_finite"] >= 0.9 * sent["nan"], (sent, rej)
     assert rej["jump"] + rej.get("stale", 0) + rej.get("future_stamp", 0) + rej.get("non_monotonic_stamp", 0) \
         >= 0.9 * sent["jump"], (sent, rej)
-    assert m["exit"] == "completed", m["exit"]
-    landed_and_disarmed(m)
-    assert m["load_rmse_m"] <= BAR["circle"]
+    print(f"px4/pymavlink circle under hostile mocap: load RMSE {m['load_rmse_m'] * 100:.2f} cm, "
+          f"exit {m['exit']}")  # pytest -rP
+    check_mission(m, p, "circle")
