@@ -219,9 +219,10 @@ def _check_limits(max_speed: object, max_accel: object) -> tuple[float, float]:
 def _check_duration(duration: object, plan: float, what: str) -> float:
     d = _finite("trajectory.duration", duration)
     if d < plan - 1e-9:
+        need = math.ceil(plan * 10.0) / 10.0 if plan < 1e15 else plan  # ceil(inf): OverflowError
         raise ValueError(
             f"trajectory.duration: {d:g} s is shorter than the {what} ({plan:.2f} s at the "
-            f"max_speed/max_accel limits); set duration >= {math.ceil(plan * 10.0) / 10.0:g} s "
+            f"max_speed/max_accel limits); set duration >= {need:g} s "
             "(the reference holds the last point until duration)")
     return d
 
