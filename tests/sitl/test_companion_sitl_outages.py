@@ -8,7 +8,12 @@ process (SIGSTOP, not the bridge) for 0.1 s of wall time 4 s into the track, 0.3
 simulation at the suite's 3x: no setpoint goes out meanwhile and the vehicle holds the last
 body rate. Before the fix the slung-load law ran away after it (tilt 45 deg, load off the
 fence; companion.control.slungload's rate feedforward gate); now the track completes, the stall
-is reported as an outage (``loop_stall``) and left out of the figures like one."""
+is reported as an outage (``loop_stall``) and left out of the figures like one.
+
+Suite time: the three outages are flown in ONE 32 s circle (the stall at 4 s of the track, the
+blackout at 25 s, the occlusion at 31 s of the bridge's clock, each judged on its own slice of
+the flight log's events), not one flight each: 1 flight instead of 2 (the track 6 s longer, so
+the RMS window, t >= 20 s of the track, keeps about as many seconds outside the outages)."""
 
 from __future__ import annotations
 
@@ -25,10 +30,12 @@ from tests.sitl.test_companion_sitl import SPEED, VENV_BIN, _events, _ports, lan
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
-BAR = 0.030  # [m] load RMSE outside the outage and the 2 s after it
-FAULT_T = 25.0  # [s] bridge (= companion, on the bridge's sim clock) time of the fault
-# sitl() port indices: MAVLink 14800 + 2 i (14870, 14872), zenoh 7480 + i (7515, 7516); unused elsewhere
-PORTS = {"blackout": 35, "occlusion": 36}
+BAR = 0.030  # [m] load RMSE outside the outages and the 2 s after each
+FAULT_T = 25.0  # [s] bridge (= companion, on the bridge's sim clock) time of the blackout
+OCCLUSION_T = 31.0  # [s] bridge time of the load occlusion: after the blackout's 2 s re-join
+DURATION = 32.0  # [s] of circle: the occlusion and its re-join end before the track's last 9 s
+# sitl() port indices: MAVLink 14800 + 2 i (14870), zenoh 7480 + i (7515); unused elsewhere
+PORTS = {"outages": 35}
 STALL_AT = 4.0  # [s] of the track (progress line) when the blackout flight's companion is stopped
 STALL_WALL_S = 0.1  # [s] wall time it stays stopped (x SPEED of the simulation)
 
@@ -75,23 +82,26 @@ def sitl_with_stall(tmp_path, i: int, at_track_s: float, stall_wall_s: float, *a
     return json.loads(lines[-1]), done, stopped[0]
 
 
-def fly_through(tmp_path, kind: str, fault: str, duration: float, stall: bool = False):
-    """A 26 s circle with ``fault`` mid-track (and with ``stall`` the companion stopped at
-    STALL_AT): completed, landed and disarmed, the outage reported and excluded, both RMS
-    figures within BAR; returns (metrics, flight-log events)."""
-    args = ("--trajectory", "circle", "--duration", "26", "--fault", fault)
+def fly_through(tmp_path, faults: list[tuple[str, float, float]], stall: bool = False):
+    """A DURATION s circle with ``faults`` ((spec, bridge time, duration) each, in time order)
+    mid-track (and with ``stall`` the companion stopped at STALL_AT): completed, landed and
+    disarmed, each outage reported and excluded, both RMS figures within BAR; returns
+    (metrics, flight-log events)."""
+    args = ["--trajectory", "circle", "--duration", f"{DURATION:g}"]
+    for spec, _, _ in faults:
+        args += ["--fault", spec]
     if stall:
-        m, p, tt = sitl_with_stall(tmp_path, PORTS[kind], STALL_AT, STALL_WALL_S, *args)
+        m, p, tt = sitl_with_stall(tmp_path, PORTS["outages"], STALL_AT, STALL_WALL_S, *args)
     else:
-        m, p = sitl(tmp_path, PORTS[kind], *args)
+        m, p = sitl(tmp_path, PORTS["outages"], *args)
     cm = {k: "-" if m.get(k) is None else f"{m[k] * 100:.2f}" for k in ("load_rmse_m", "load_rmse_track_m")}
-    print(f"{kind} {duration:g} s: load RMSE {cm['load_rmse_m']} cm (window), {cm['load_rmse_track_m']} cm (track), "
-          f"outages {m.get('outages')}, exit {m['exit']}")
+    print(f"{[f for f, _, _ in faults]}: load RMSE {cm['load_rmse_m']} cm (window), {cm['load_rmse_track_m']} cm "
+          f"(track), outages {m.get('outages')}, track start {m.get('track_start_s')}, exit {m['exit']}")
     assert m["exit"] == "completed" and p.returncode == 0, (m["exit"], p.stderr[-3000:])
     landed_and_disarmed(m)
     if stall:
         check_stall(m, tt)
-    check_outage(m, duration)
+    check_outages(m, [(at, d) for _, at, d in faults])
     assert m["load_rmse_m"] <= BAR and m["load_rmse_track_m"] <= BAR, m
     ev = _events(tmp_path / "out")
     return m, ev
@@ -108,31 +118,36 @@ def check_stall(m: dict, at_track_s: float) -> None:
     assert ex == [o[0], pytest.approx(o[1] + 2.0, abs=1e-6)]
 
 
-def check_outage(m: dict, duration: float) -> None:
-    """One outage, where and as long as the fault, and its exclusion window [start, end + 2 s]."""
-    (o,) = m["outages"]
+def check_outages(m: dict, faults: list[tuple[float, float]]) -> None:
+    """One outage per fault ((bridge time, duration) each, in order), where and as long as the
+    fault, and its exclusion window [start, end + 2 s]."""
+    assert len(m["outages"]) == len(faults), (m["outages"], faults)
     t0 = m["track_start_s"]
-    assert o[0] + t0 == pytest.approx(FAULT_T, abs=0.03), (o, t0)  # the last frame before the fault
-    assert o[1] - o[0] == pytest.approx(duration, abs=0.04), o
-    assert m["rmse_excluded"] == [[o[0], pytest.approx(o[1] + 2.0, abs=1e-6)]]
+    for o, ex, (at, duration) in zip(m["outages"], m["rmse_excluded"], faults, strict=True):
+        assert o[0] + t0 == pytest.approx(at, abs=0.03), (o, t0, at)  # the last frame before the fault
+        assert o[1] - o[0] == pytest.approx(duration, abs=0.04), o
+        assert ex == [o[0], pytest.approx(o[1] + 2.0, abs=1e-6)]
 
 
-def test_a_half_second_blackout_mid_circle_is_flown_through_and_the_track_completes(tmp_path):
-    """... and a 0.1 s wall stop of the companion's process 4 s into the track (issue #13)."""
-    m, ev = fly_through(tmp_path, "blackout", f"mocap_blackout@{FAULT_T:g}:0.5", 0.5, stall=True)
+def test_a_blackout_a_load_occlusion_and_a_process_stall_mid_circle_are_flown_through(tmp_path):
+    """A 0.5 s blackout of both bodies (the slung-load law coasts on the model), then a 2 s
+    occlusion of the load marker (flown on the vehicle pose, no coast), and before both a 0.1 s
+    wall stop of the companion's process 4 s into the track (issue #13): one flight, each
+    outage's events judged on the slice of the log between its fault and the next one."""
+    m, ev = fly_through(tmp_path, [(f"mocap_blackout@{FAULT_T:g}:0.5", FAULT_T, 0.5),
+                                   (f"load_occlusion@{OCCLUSION_T:g}:2", OCCLUSION_T, 2.0)], stall=True)
     kinds = [k for _, k, _ in ev]
-    assert {"coast", "mocap_back", "reacquire", "rejoin", "loop_stall"} <= set(kinds), kinds
+    # the blackout (and the stall before it): everything logged before the occlusion
+    blackout = [k for t, k, _ in ev if t < OCCLUSION_T - 0.05]
+    assert {"coast", "mocap_back", "reacquire", "rejoin", "loop_stall"} <= set(blackout), blackout
     assert kinds.count("loop_stall") == 1, [x for x in ev if x[1] == "loop_stall"]
     assert "mocap_lost" not in kinds and "land_request" not in kinds  # not the brake-and-land path
     phases = [x for _, k, x in ev if k == "phase"]
     assert "track -> coast" in phases and "reacquire -> track" in phases and "track -> goto_land" in phases
     assert not any("brake" in x for x in phases)
     assert m["counters"].get("level_steps", 0) == 0  # the slung-load law flew throughout
-
-
-def test_a_two_second_load_occlusion_mid_circle_is_flown_through_on_the_vehicle_pose(tmp_path):
-    m, ev = fly_through(tmp_path, "occlusion", f"load_occlusion@{FAULT_T:g}:2", 2.0)
-    kinds = [k for _, k, _ in ev]
-    assert {"coast_load", "mocap_back", "reacquire", "rejoin"} <= set(kinds), kinds
-    assert "coast" not in kinds and "mocap_lost" not in kinds and "land_request" not in kinds
+    # the occlusion: everything logged from it on -- re-acquired on the vehicle pose, no coast
+    occlusion = [k for t, k, _ in ev if t >= OCCLUSION_T - 0.05]
+    assert {"coast_load", "mocap_back", "reacquire", "rejoin"} <= set(occlusion), occlusion
+    assert "coast" not in occlusion, occlusion
     assert m["counters"]["observer_vehicle_frames"] >= 150  # ~200 vehicle poses corrected the model meanwhile
