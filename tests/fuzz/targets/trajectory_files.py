@@ -42,10 +42,10 @@ SOURCE = "<fuzz>/waypoints.toml"
 
 SETTINGS = [  # kind "csv": frame, heading, smoothness, blend_time [s], duration [s], max_speed, max_accel
     {"frame": "enu", "heading": "tangent", "smoothness": "snap", "blend_time": 1.0, "duration": 40.0},
-    {"frame": "ned", "heading": 0.0, "smoothness": "crackle", "blend_time": 2.0, "duration": 40.0},
+    {"frame": "ned", "heading": 0.0, "smoothness": "crackle", "blend_time": 1.5, "duration": 40.0},
     {"frame": "enu", "heading": 90.0, "smoothness": "snap", "blend_time": 0.5, "duration": 12.0,
      "max_speed": 2.0, "max_accel": 2.0},
-    {"frame": "ned", "heading": "tangent", "smoothness": "snap", "blend_time": 3.0, "duration": 100.0,
+    {"frame": "ned", "heading": "tangent", "smoothness": "snap", "blend_time": 2.5, "duration": 100.0,
      "max_speed": 0.2, "max_accel": 0.2},
 ]
 HOSTILE = ["nan", "inf", "-inf", "1e999", "-1e999", "1e308", "5e-324", "1_0", "infinity", "-nan", " 1e3",
@@ -78,7 +78,7 @@ def _csv(r: random.Random) -> bytes:
     r.shuffle(cols)
     header = [c.upper() if r.random() < 0.2 else c for c in cols]
     n = r.choice([4, 5, 6, 8, 12, 24])
-    dt = min(r.choice([0.25, 0.5, 1.0, 2.0]), 6.0 / n)  # spans <= 6 s: an accepted file costs ~ span/10 ms s^-1 of checks
+    dt = min(r.choice([0.25, 0.5, 1.0, 2.0]), 3.0 / n)  # spans <= 3 s: the speed check samples every 10 ms
     amp = r.choice([0.05, 0.2, 0.5])
     rows = []
     for i in range(n):
@@ -141,7 +141,7 @@ def _waypoints(r: random.Random) -> bytes:
                 row.append(repr(r.choice([0.0, 1.0, 2.0])))
         rows.append(row)
     settings = {"frame": r.choice(['"ned"', '"enu"']), "heading": r.choice(['"tangent"', "0.0", "45.0"]),
-                "max_speed": "0.5", "max_accel": "0.5", "duration": r.choice(["20.0", "60.0", "200.0"]),
+                "max_speed": "1.0", "max_accel": "1.0", "duration": r.choice(["20.0", "60.0", "200.0"]),
                 "smoothness": r.choice(['"snap"', '"crackle"'])}
     for _ in range(r.choice([0, 0, 1, 1, 2, 3])):
         u = r.random()
