@@ -126,6 +126,22 @@ def exit_kind(exit_text: str) -> str:
     return head
 
 
+FLOWN_EXITS = ("completed", "landed early", "vehicle_failsafe")  # a flight that ended on the ground
+
+
+def needs_fresh_bridge(rows: list[dict]) -> bool:
+    """After the last of ``rows``: a bad exit, the vehicle left tilted > RESTART_TILT_DEG, a
+    preflight refusal (the load left lying at the cable's length from the vehicle: seen after
+    a completed mission, then 44 refusals in a row), or two missions in a row that did not fly
+    (refused, no vehicle, ...): the next mission would start from the same wreck."""
+    last = rows[-1]
+    if last["exit_kind"] in BAD_EXITS or last.get("tilt_deg", 0.0) > RESTART_TILT_DEG:
+        return True
+    if last["exit_kind"] == "preflight failed":
+        return True
+    return len(rows) >= 2 and all(r["exit_kind"] not in FLOWN_EXITS for r in rows[-2:])
+
+
 def draw_fault(rng: np.random.Generator) -> dict | None:
     """One fault for a mission (None with probability 1 − FAULT_P): the JSON of the bridge's
     fault key with ``start`` relative to the track's start [s] (``offset``)."""
@@ -317,8 +333,8 @@ class Soak:
             if row["exit_kind"] == "hung":
                 break
             k += 1
-            if row["exit_kind"] in BAD_EXITS or row.get("tilt_deg", 0.0) > RESTART_TILT_DEG:
-                # the vehicle is not standing armed-off on the ground: every later mission would
+            if needs_fresh_bridge(self.rows):
+                # the vehicle is not standing disarmed over a slack load: every later mission would
                 # start from the wreck, so a fresh bridge (the companion process goes on)
                 say(f"mission {k - 1} left the vehicle {row['exit_kind']} (tilt {row.get('tilt_deg', 0):.0f} deg): "
                     "restarting the sim-bridge")
