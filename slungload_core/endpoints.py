@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import ipaddress
 import re
+import stat
 from pathlib import Path
 
 MAVLINK_PYMAVLINK_KINDS = ("udpin", "udpout", "tcp")
@@ -163,23 +164,28 @@ def read_signing_key(path: str | Path) -> bytes:
     """The 32-byte MAVLink 2 signing key in the file at path (``~`` expanded; relative paths
     from the current directory): 64 hex digits, surrounding whitespace ignored.
     ValueError naming the path if it is missing, unreadable or not such a key."""
-    p = Path(path).expanduser()
-    if p.exists() and not p.is_file() and not p.is_dir():  # a FIFO or a device could block or never end
-        raise ValueError(f"{str(path)!r}: not a regular file")
+    shown = _short(str(path))
     try:
+        p = Path(path).expanduser()
+    except RuntimeError as exc:  # ~user of an unknown user
+        raise ValueError(f"{shown}: {exc}") from None
+    try:
+        st = p.stat()
+        if stat.S_ISDIR(st.st_mode):
+            raise ValueError(f"{shown}: is a directory, not a key file")
+        if not stat.S_ISREG(st.st_mode):  # a FIFO or a device could block or never end
+            raise ValueError(f"{shown}: not a regular file")
         with p.open("rb") as fh:
             raw = fh.read(_MAX_KEY_FILE + 1)
     except FileNotFoundError:
-        raise ValueError(f"{str(path)!r}: no such file") from None
-    except IsADirectoryError:
-        raise ValueError(f"{str(path)!r}: is a directory, not a key file") from None
-    except OSError as exc:
-        raise ValueError(f"{str(path)!r}: cannot read it ({exc.strerror or exc})") from None
+        raise ValueError(f"{shown}: no such file") from None
+    except OSError as exc:  # permissions, a name too long, ...
+        raise ValueError(f"{shown}: cannot read it ({exc.strerror or exc})") from None
     text = raw.decode("ascii", errors="replace").strip()
     ok = len(raw) <= _MAX_KEY_FILE and len(text) == 2 * SIGNING_KEY_BYTES \
         and re.fullmatch(r"[0-9A-Fa-f]+", text) is not None
     if not ok:
         n = len(raw) if len(raw) <= _MAX_KEY_FILE else f"more than {_MAX_KEY_FILE}"
-        raise ValueError(f"{str(path)!r}: expected 64 hex digits (a 32-byte key), got a file of "
+        raise ValueError(f"{shown}: expected 64 hex digits (a 32-byte key), got a file of "
                          f"{n} bytes that is not")
     return bytes.fromhex(text)

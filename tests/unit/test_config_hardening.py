@@ -206,6 +206,7 @@ def test_that_the_runtime_parses_urls_with_the_loaders_parser():
     (None, "no such file"), (b"", "64 hex digits"), (b"zz" * 32, "64 hex digits"),
     (KEY_HEX[:-1].encode(), "64 hex digits"), (b"\xff" * 64, "64 hex digits"),
     ((KEY_HEX * 200).encode(), "64 hex digits"), ("dir", "directory"), ("fifo", "not a regular file"),
+    ("long", "cannot read"), ("~no_such_user_13/key.hex", "no_such_user_13"),
 ])
 def test_that_a_missing_or_bad_signing_key_file_is_refused_naming_the_key(tmp_path, content, what):
     p = tmp_path / "key.hex"
@@ -213,6 +214,10 @@ def test_that_a_missing_or_bad_signing_key_file_is_refused_naming_the_key(tmp_pa
         p.mkdir()
     elif content == "fifo":  # reading it would block the loader
         os.mkfifo(p)
+    elif content == "long":  # ENAMETOOLONG from stat (found by the config_toml fuzz target)
+        p = tmp_path / ("x" * 300)
+    elif isinstance(content, str):
+        p = Path(content)
     elif content is not None:
         p.write_bytes(content)
     layer = _write(tmp_path, f'[link]\nsigning_key_file = "{p}"\n')
