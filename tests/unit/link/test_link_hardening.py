@@ -204,7 +204,9 @@ def test_that_udpin_peers_are_bounded_and_expire_and_the_vehicle_gets_every_setp
         assert len(got) <= MAX_PEERS - 1, len(got)    # the vehicle holds one place
         assert sum(got.values()) <= 5 * (MAX_PEERS - 1)
         assert tr.conn.refused >= 300 - (MAX_PEERS - 1)
-        time.sleep(0.7)                               # strangers silent > expiry; the vehicle is not
+        vehicle_addr = veh.sock.getsockname()         # strangers silent > expiry; the vehicle is not
+        assert _wait(lambda: tr.conn.clients == (vehicle_addr,), 3.0), tr.conn.clients
+        assert tr.conn.expired >= len(got) and tr.conn.vehicle == vehicle_addr
         n1 = veh.setpoints
         for i in range(5):
             tr.send_setpoint(time.monotonic(), 10 + i, (1, 1), 128, 0.0, 0.0, 0.0, 0.5)
