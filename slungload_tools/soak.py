@@ -46,6 +46,7 @@ import gc
 import json
 import math
 import os
+import signal
 import sys
 import threading
 import time
@@ -315,10 +316,24 @@ class Soak:
         rng = np.random.default_rng(self.seed)
         deadline = self.wall0 + self.minutes * 60.0
         walls: list[float] = []
+        stop_on: list[int] = []  # SIGINT/SIGTERM between missions (during one, fly() lands on them)
+        old = {sig: signal.signal(sig, lambda signum, frame: stop_on.append(signum))
+               for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            self._mission_loop(rng, deadline, walls, stop_on)
+        finally:
+            for sig, h in old.items():
+                signal.signal(sig, h)
+
+    def _mission_loop(self, rng, deadline: float, walls: list[float], stop_on: list[int]) -> None:
         k = 0
         while True:
             est = float(np.median(walls)) if walls else 0.0
             if time.monotonic() + est > deadline or not self.bridge.alive():
+                break
+            if stop_on or (self.rows and self.rows[-1]["exit"].endswith(("interrupted", "terminated"))):
+                say("stopped by a signal")
+                self.interrupted = True
                 break
             fault = draw_fault(rng)
             t0 = time.monotonic()
@@ -560,6 +575,8 @@ class Soak:
         if bad:
             verdict.append("bad exits: " + ", ".join(f"{k} x{v}" for k, v in bad.items()))
         verdict += grew
+        if getattr(self, "interrupted", False):
+            verdict.append("interrupted by a signal (not a full run)")
         return {"missions": len(self.rows), "exits": kinds, "bad_exits": sum(bad.values()),
                 "crashes": kinds.get("crashed", 0), "hangs": kinds.get("hung", 0), "tracebacks": kinds.get("traceback", 0),
                 "faults_injected": faults, "duration_s": round(getattr(self, "duration_s", 0.0), 2),
@@ -569,7 +586,7 @@ class Soak:
                 "metrics": metrics,
                 "growth_rule": "slope over the second half of the missions x duration > 3 x its standard error "
                                "and > the floor (MB / fds / threads)",
-                "verdict": verdict or ["ok"], "ok": not verdict}
+                "interrupted": getattr(self, "interrupted", False), "verdict": verdict or ["ok"], "ok": not verdict}
 
     def figure(self) -> Path:
         import matplotlib
