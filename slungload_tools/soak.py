@@ -340,6 +340,7 @@ class Soak:
             row = self._mission(k, fault)
             walls.append(time.monotonic() - t0)
             self.rows.append(row)
+            self._write_csvs()  # as it goes: a killed soak keeps its rows
             say(f"mission {k:4d}  {row['wall_s'] / 60:6.2f} min  sim {row['sim_s']:8.1f} s  {row['exit'][:60]:60s}  "
                 f"fault {row['fault'] or '-':38s} rmse {_cm(row['load_rmse_m'])}  step p99 {row['step_p99_ms']:.2f} ms  "
                 f"lag {row['lag_s']:6.2f} s  self {row['self_anon_mb']:.0f} MB anon/{row['self_fds']} fds/"
