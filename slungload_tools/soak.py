@@ -220,6 +220,9 @@ class Soak:
     zenoh_port: int = 17947
     session: Any = None  # the zenoh session of the sim clock and the fault key
     clock: Any = None    # companion.runtime.clock.SimClock on the current bridge
+    objects: bool = False  # --objects: count live objects by type after each mission
+    objects_base: dict | None = None
+    objects_grown: dict | None = None
     rows: list = field(default_factory=list)
     keep_logs: set = field(default_factory=set)
     samples: list = field(default_factory=list)
@@ -409,6 +412,8 @@ class Soak:
         res = app.result if app is not None else None
         gc.collect()
         time.sleep(0.3)  # threads that were told to stop finish (the link's, zenoh's callbacks)
+        if self.objects:
+            self._count_objects(k)
         rmse, left_armed, tilt = self._judge(res)
         if left_armed and exit_kind(exit_text) not in BAD_EXITS:
             exit_text = "left armed: " + exit_text
@@ -444,6 +449,21 @@ class Soak:
                 "py_threads": " ".join(sorted(t.name for t in threading.enumerate()))}
 
     _crash_verdict: str | None = None
+
+    def _count_objects(self, k: int) -> None:
+        """``--objects``: the live Python objects by type after mission k (gc.get_objects,
+        ~0.5 s, between missions); the summary lists the types that grew most since the first
+        mission after the warm-up (``objects_grown``)."""
+        counts: dict[str, int] = {}
+        for o in gc.get_objects():
+            name = type(o).__module__ + "." + type(o).__qualname__
+            counts[name] = counts.get(name, 0) + 1
+        if k == 3 or self.objects_base is None:
+            self.objects_base = counts
+        base = self.objects_base
+        grown = sorted(((n - base.get(t, 0), t) for t, n in counts.items()), reverse=True)[:15]
+        self.objects_grown = {"since_mission": 3, "at_mission": k, "total": sum(counts.values()),
+                              "top": {t: d for d, t in grown if d > 0}}
 
     def _judge(self, res) -> tuple[float | None, bool, float]:
         """(true load RMSE over the metric window [m] or None, the vehicle left armed, its final
@@ -587,6 +607,7 @@ class Soak:
                 "metrics": metrics,
                 "growth_rule": "slope over the second half of the missions x duration > 3 x its standard error "
                                "and > the floor (MB / fds / threads)",
+                "objects_grown": self.objects_grown,
                 "interrupted": getattr(self, "interrupted", False), "verdict": verdict or ["ok"], "ok": not verdict}
 
     def figure(self) -> Path:
@@ -692,6 +713,8 @@ def main(argv=None) -> int:
     p.add_argument("--track-s", type=float, default=26.0, help="circle duration per mission [s sim] (default 26)")
     p.add_argument("--mavlink-port", type=int, default=15940, help="companion's MAVLink port (bridge sends here)")
     p.add_argument("--zenoh-port", type=int, default=17947, help="bridge's zenoh listen port")
+    p.add_argument("--objects", action="store_true",
+                   help="count the live Python objects by type after each mission (leak hunting; summary objects_grown)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     a = p.parse_args(argv)
     if not (a.minutes > 0 and math.isfinite(a.minutes)):
@@ -699,7 +722,7 @@ def main(argv=None) -> int:
     if not (0 < a.speed <= 20):
         p.error(f"--speed: expected 0 < speed <= 20, got {a.speed}")
     soak = Soak(out=a.out, minutes=a.minutes, speed=a.speed, seed=a.seed, profile=a.profile, track_s=a.track_s,
-                mavlink_port=a.mavlink_port, zenoh_port=a.zenoh_port)
+                mavlink_port=a.mavlink_port, zenoh_port=a.zenoh_port, objects=a.objects)
     say(f"{a.minutes:g} min of missions at {a.speed:g}x ({a.profile}, {a.track_s:g} s circle, seed {a.seed}); "
         f"output in {a.out}")
     s = soak.run()
