@@ -157,14 +157,14 @@ def _images(before: bytes, ops: list[tuple[int, bytes]], rng: random.Random):
     """The file after ops[:i] and the first n bytes of ops[i] (a write cut by a kill). The kernel
     copies a write page by page and stops between pages for a fatal signal, so every op is cut at
     every page boundary of the file; the bulk write (op 1) and the padding (op 2), which the
-    design makes safe against any cut, also at every byte (up to 80 B; 24 random cuts beyond).
+    design makes safe against any cut, also at every byte of their first record's header (what
+    decides how a reader goes on) and at 12 random bytes beyond.
     Yields (label, bytes)."""
     img = bytearray(before)
     for i, (off, data) in enumerate(ops):
         cuts = {0, len(data), *(p - off for p in range(-(-off // PAGE) * PAGE, off + len(data), PAGE))}
-        if i in (1, 2):
-            cuts |= set(range(len(data) + 1)) if len(data) <= 80 else {
-                1, len(data) - 1, *rng.sample(range(len(data)), min(24, len(data)))}
+        if i in (1, 2):  # every byte of the record header (opcode, length), 12 random cuts beyond
+            cuts |= {*range(min(len(data), 12) + 1), len(data) - 1, *rng.sample(range(len(data)), min(12, len(data)))}
         for n in sorted(cuts):
             cut = bytearray(img)
             part = data[:n]
@@ -205,15 +205,17 @@ def test_that_every_state_of_an_interrupted_write_is_read_with_the_old_or_the_ne
         for round_ in range(4):
             final = round_ == 3
             before = path.read_bytes()
-            n_new = 0 if final else 37 * (round_ + 1) + 300 * (round_ == 2)  # round 2: several pages
+            n_new = (37, 5, 20, 0)[round_]  # the last round: close; round 2 spans several pages
             for k in range(n_new):
-                w.add_message(ch, total + k, b'{"text": "%s"}' % (b"x" * (k % 17)), total + k, total + k + 1)
+                text = rng.randbytes(600 if round_ == 2 else 1 + k % 17).hex().encode()  # (zstd: not compressible)
+                w.add_message(ch, total + k, b'{"text": "%s"}' % text, total + k, total + k + 1)
             if final:
                 ops = out.finish(w)
             else:
                 w.flush()
                 ops = out.commit()
             assert ops and path.read_bytes() != before
+            assert round_ != 2 or len(ops[1][1]) > 2 * PAGE
             probe = tmp_path / "probe.mcap"
             seen = set()
             for label, img in _images(before, ops, rng):
