@@ -55,10 +55,11 @@ def landed_and_disarmed(m: dict) -> None:
 CASES = [("px4", "pymavlink"), ("px4", "mavsdk"), ("ardupilot", "pymavlink")]
 # the circle on every autopilot x link; the 40 s Lissajous (the main job's flight, `dev.py sitl`)
 # on PX4 + pymavlink only: its other two pairs cost 44 s of suite time and fly the same law
-# through the same links as their circles. The PX4 + pymavlink circle is flown by
-# test_garbage_nan_and_jumping_mocap_are_dropped_and_counted_while_flying (the same mission
-# with the same assertions, and hostile mocap besides): one flight less in the suite.
-MISSIONS = [(*c, "circle") for c in CASES[1:]] + [("px4", "pymavlink", "lissajous")]
+# through the same links as their circles. Two circles fly in other tests, the same missions
+# with the same assertions (`check_mission`) and more besides, one flight less each in the
+# suite: PX4 + pymavlink in test_garbage_nan_and_jumping_mocap_are_dropped_and_counted_while_flying
+# (hostile mocap), ArduPilot + pymavlink in tests/sitl/test_live_view.py (--live, watched).
+MISSIONS = [("px4", "mavsdk", "circle"), ("px4", "pymavlink", "lissajous")]
 
 
 def check_mission(m: dict, p: subprocess.CompletedProcess, traj: str) -> None:

@@ -5,6 +5,10 @@ u32 subscription id, u64 log time [ns], payload).
 
 The SDK (foxglove-sdk 0.30) speaks the protocol under the subprotocol name ``foxglove.sdk.v1``;
 the client offers that and the older ``foxglove.websocket.v1``.
+
+Suite time: the watched mission is the ArduPilot + pymavlink circle of
+tests/sitl/test_companion_sitl.py (its duration and every assertion: ``check_mission``), with
+``--live`` besides, not a separate 8 s hover: one flight less in the suite.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ import numpy as np
 import pytest
 
 from companion.runtime.flightlog import read_log
+from tests.sitl.test_companion_sitl import DUR, check_mission
 from tests.unit.runtime.test_live import scene_entities
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
@@ -120,13 +125,19 @@ def test_a_sitl_mission_with_live_is_watched_by_an_independent_websocket_client(
     watcher = Watcher(port)
     cmd = [str(VENV_BIN / "companion"), "sitl", "--json", "--no-plots", "--speed", f"{SPEED:g}",
            "--out", str(tmp_path / "out"), "--mavlink-port", str(MAV_PORT), "--zenoh-port", str(ZENOH_PORT),
-           "--trajectory", "hover", "--duration", "8", "--live-port", str(port)]
+           "--trajectory", "circle", "--duration", f"{DUR['circle']:g}", "--autopilot", "ardupilot",
+           "--link", "pymavlink", "--live-port", str(port)]
     try:
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
     finally:
         watcher.stop.set()
         watcher.thread.join(10)
     assert p.returncode == 0, p.stderr[-3000:]
+    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
+    assert lines, p.stdout[-2000:]
+    m = json.loads(lines[-1])
+    print(f"ardupilot/pymavlink circle with --live: load RMSE {m['load_rmse_m'] * 100:.2f} cm, exit {m['exit']}")
+    check_mission(m, p, "circle")  # the mission test's ArduPilot + pymavlink circle (module docstring)
     assert f"ws://127.0.0.1:{port}" in p.stderr  # the URL to open is printed
     assert watcher.error is None, repr(watcher.error)
     assert watcher.info.get("op") == "serverInfo"
@@ -138,12 +149,12 @@ def test_a_sitl_mission_with_live_is_watched_by_an_independent_websocket_client(
         assert watcher.counts[topic] >= 0.6 * RATE_HZ * window_s, (topic, watcher.counts[topic], window_s)
         assert watcher.counts[topic] <= 1.1 * RATE_HZ * window_s + 2, (topic, watcher.counts[topic], window_s)
     track = [m for m in watcher.plots if m["phase"] == "track"]
-    assert len(track) >= 0.6 * RATE_HZ * 8.0
+    assert len(track) >= 0.6 * RATE_HZ * DUR["circle"]
     errs = [m["load_err_m"] for m in track]
     assert all(e is not None and math.isfinite(e) for e in errs)
     med = sorted(errs)[len(errs) // 2]
     print(f"live: load error during track: median {med * 100:.2f} cm, max {max(errs) * 100:.2f} cm")
-    assert med < 0.02 and max(errs) < 0.15, (med, max(errs))  # hovering the load: centimetres
+    assert med < 0.02 and max(errs) < 0.15, (med, max(errs))  # tracking the circle: centimetres
     logged = read_log(tmp_path / "out" / "flight.mcap")["/plots"]  # the live view sent what the log holds
     by_t = dict(zip(np.round(logged["t"], 9).tolist(), logged["load_err_m"].tolist(), strict=True))
     same = [by_t.get(round(m["t"], 9)) == m["load_err_m"] for m in track]
