@@ -255,3 +255,46 @@ def test_that_hostile_payloads_over_zenoh_are_counted_by_reason_not_as_callback_
                     s["rejected"]["malformed"]) == (1, 1, 1)
     finally:
         pub_s.close()
+
+
+def test_that_a_second_zenoh_publisher_flooding_consistent_poses_does_not_take_over():
+    """The issue's attack over real zenoh on loopback: a second session publishes a consistent
+    fake vehicle 3 m away on the vehicle's key, 12 fakes per real capture, while the real
+    publisher goes on at 100 Hz: no relocation, every frame at the real vehicle, the fakes
+    counted as jump / rival_track."""
+    ports = _free_port(), _free_port()
+    real_s = open_mocap_session(connect=(), listen=(f"tcp/127.0.0.1:{ports[0]}",))
+    fake_s = open_mocap_session(connect=(), listen=(f"tcp/127.0.0.1:{ports[1]}",))
+    frames: list = []
+    try:
+        cfg = MocapInputConfig(connect=tuple(f"tcp/127.0.0.1:{p}" for p in ports), max_age_s=1.0)
+        with MocapInput(cfg, clock=time.monotonic, on_frame=lambda f, t: frames.append(f)) as mi:
+            pq, pl = real_s.declare_publisher("mocap/quad/pose"), real_s.declare_publisher("mocap/load/pose")
+            fq = fake_s.declare_publisher("mocap/quad/pose")
+            probe = encode_pose_stamped(1.0, "world", (0.0, 0.0, 0.0), IDENT)
+            deadline = time.monotonic() + 5.0
+            while mi.stats()["rejected"]["unknown_body"] < 2 and time.monotonic() < deadline:
+                real_s.put("mocap/probe/pose", probe)
+                fake_s.put("mocap/probe/pose", probe)
+                time.sleep(0.02)
+            assert mi.stats()["rejected"]["unknown_body"] >= 2, "links not up"
+            t0 = time.monotonic()
+            for k in range(60):
+                time.sleep(max(0.0, t0 + 0.01 * k - time.monotonic()))
+                st = 1.0 + 0.01 * k
+                pq.put(encode_pose_stamped(st, "world", (0.001 * k, 0.0, 1.0), IDENT))
+                pl.put(encode_pose_stamped(st, "world", (0.001 * k, 0.0, 0.5), IDENT))
+                for j in range(1, 13):
+                    fq.put(encode_pose_stamped(st + 0.0007 * j, "world",
+                                               (3.0 + 0.001 * k, 0.0, 1.0), IDENT))
+            while time.monotonic() < deadline and sum(mi.stats()["received"].values()) < 840:
+                time.sleep(0.01)
+            s = mi.stats()
+    finally:
+        real_s.close()
+        fake_s.close()
+    assert sum(s["received"].values()) == 840, s["received"]
+    assert s["relocations"] == 0 and s["stamp_resets"] == 0
+    assert s["rejected"]["rival_track"] > 0
+    assert s["rejected"]["jump"] + s["rejected"]["rival_track"] == 720, s["rejected"]
+    assert len(frames) == 60 and all(abs(f.p_quad_ned[1]) < 0.1 for f in frames)  # NED east
