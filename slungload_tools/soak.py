@@ -456,7 +456,8 @@ class Soak:
         mission after the warm-up (``objects_grown``)."""
         counts: dict[str, int] = {}
         for o in gc.get_objects():
-            name = type(o).__module__ + "." + type(o).__qualname__
+            t = type(o)
+            name = f"{t.__dict__.get('__module__', getattr(t, '__module__', '?'))}.{t.__qualname__}"
             counts[name] = counts.get(name, 0) + 1
         if k == 3 or self.objects_base is None:
             self.objects_base = counts
