@@ -147,7 +147,7 @@ def test_sigkill_of_companion_sitl_takes_the_bridge_with_it(tmp_path):
     out = tmp_path / "out"
     mav, zen = 16220, 7720
     run = _Sitl(_cmd(out, mav, zen))
-    run.wait_for(r"\btakeoff: ", 60)
+    run.wait_for(r"\bpreflight: ", 60)  # the flight app runs against the bridge (arming needs no luck under load)
     bridge_pid = int((out / "bridge.pid").read_text())
     assert _alive(bridge_pid)
     run.p.kill()  # SIGKILL: no handler, no finally
