@@ -134,7 +134,7 @@ def _int(r, typ: str, name: str) -> int:
     if name == "command" and r.random() < 0.8:
         return r.choice(COMMANDS)
     if name in ("target_system", "target_component"):
-        return r.choice([0, 1, 1, 1, 2, 255])
+        return r.choice([1, 1, 1, 1, 1, 1, 1, 0, 2, 255])
     if r.random() < 0.5:
         return r.choice([x for x in (lo, hi, 0, 1, 2, 3, 4, 6, 10, 12, 20, 30, 127, 255, -1) if lo <= x <= hi])
     return r.randint(lo, hi)
@@ -155,13 +155,15 @@ def _field(r, typ: str, length: int, name: str):
 
 def _frame(r) -> bytes:
     cls = r.choice(MESSAGES)
-    args = {f: _field(r, t, n, f) for t, n, f in zip(cls.fieldtypes, cls.array_lengths, cls.ordered_fieldnames)}
+    # fieldtypes follow fieldnames (declaration order), array_lengths ordered_fieldnames (wire order)
+    args = {f: _field(r, t, cls.array_lengths[cls.ordered_fieldnames.index(f)], f)
+            for t, f in zip(cls.fieldtypes, cls.fieldnames, strict=True)}
     sysid, compid = r.choice([(255, 190), (255, 190), (1, 1), (2, 1), (0, 0)])
     v1 = r.random() < 0.15
     dialect = apm1 if v1 else apm2
     mav = dialect.MAVLink(None, srcSystem=sysid, srcComponent=compid)
     mav.seq = r.randint(0, 255)
-    sign = "none" if v1 else r.choice(["none", "none", "key", "key", "wrong"])
+    sign = "none" if v1 else r.choice(["none", "none", "none", "none", "key", "key", "wrong"])
     if sign != "none":
         mav.signing.secret_key = KEY if sign == "key" else WRONG_KEY
         mav.signing.sign_outgoing = True
