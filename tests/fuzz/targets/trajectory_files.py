@@ -88,6 +88,8 @@ def _csv(r: random.Random) -> bytes:
         rows.append([repr(round(vals[c], 6)) for c in cols])
     lines = [", ".join(header)] + [",".join(row) for row in rows]
     for _ in range(r.choice([0, 1, 1, 1, 2, 2, 3])):  # few files left valid: a valid one costs ~20 ms
+        if not lines:  # all deleted
+            break
         u = r.random()
         i = r.randrange(1, len(lines)) if len(lines) > 1 else 0
         cells = lines[i].split(",")
