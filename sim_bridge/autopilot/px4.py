@@ -370,13 +370,19 @@ class PX4:
             ap.enter_mode(t, MODES["AUTO.LAND"], "failsafe", user=False)
 
 
+HOME_ALT_MAX_M = 1e5  # [m] from the origin's altitude: int32 mm fields hold ±2147 km
+
+
 def cmd_set_home(ap, t: float, p: tuple) -> int:
-    """DO_SET_HOME (179): p1 = 1 current position, else p5/p6/p7 lat/lon [deg], alt AMSL [m]."""
+    """DO_SET_HOME (179): p1 = 1 current position, else p5/p6/p7 lat/lon [deg], alt AMSL [m];
+    DENIED unless finite, |lat| <= 90, |lon| <= 180 and alt within `HOME_ALT_MAX_M` of the
+    origin's (a home 1e38 m up made HOME_POSITION / GLOBAL_POSITION_INT unencodable)."""
     if p[0] > 0.5:
         ap.set_home(t, ap.p)
         return F.MAV_RESULT_ACCEPTED
     lat, lon, alt = p[4], p[5], p[6]
-    if not all(math.isfinite(x) for x in (lat, lon, alt)) or abs(lat) > 90.0 or abs(lon) > 180.0:
+    if not all(math.isfinite(x) for x in (lat, lon, alt)) or abs(lat) > 90.0 or abs(lon) > 180.0 \
+            or abs(alt - ap.origin_lla[2]) > HOME_ALT_MAX_M:
         return F.MAV_RESULT_DENIED
     lat0, lon0, alt0 = ap.origin_lla
     r = 6378137.0

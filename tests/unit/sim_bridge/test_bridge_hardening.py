@@ -300,3 +300,23 @@ def test_that_a_flood_of_single_requests_gets_a_bounded_number_of_replies(kind):
         assert link.ep.counters.get("rx_rate_limited", 0) == 2000 - replies
     finally:
         link.close()
+
+
+def test_that_a_home_altitude_out_of_range_is_denied_and_the_position_streams_go_on():
+    """Found by the bridge_mavlink fuzz target: DO_SET_HOME with alt 1e38 m was accepted, and from
+    then on HOME_POSITION and GLOBAL_POSITION_INT could not be encoded (int32 mm): the position
+    stream stopped for the rest of the flight."""
+    link = _Link()
+    try:
+        link.step(200)
+        for alt in (1e38, -3e6):
+            link.client.sendto(link.frame(common.MAVLink_command_long_message(
+                1, 1, common.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, 0, 47.397742, 8.545594, alt)), link.to)
+        link.step(10)
+        t0 = link.t
+        link.step(1000)
+        assert link.ep.counters.get(f"cmd_{common.MAV_CMD_DO_SET_HOME}_result_{common.MAV_RESULT_DENIED}") == 2
+        assert link.ep.counters.get("tx_encode_error", 0) == 0
+        assert link.count(common.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, t0, t0 + 1.0) >= 9
+    finally:
+        link.close()
