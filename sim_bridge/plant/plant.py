@@ -49,6 +49,8 @@ from sim_bridge.plant.rate_loop import Motors, RateLoop, XMixer
 from sim_bridge.plant.state import PlantState, quat_from_rotation, rotation_from_quat
 from slungload_core import jit
 
+_KERNEL_WARM = False  # the compiled step has been called once in this process (Plant._warm_kernel)
+
 DT_MAX = 0.05          # [s] largest accepted step; the plant is meant for <= 1 ms
 MOTOR_STOP_N = 1e-9    # [N] a stopped motor spinning down below this is at rest (0 N)
 _GAP_TOL = 1e-6        # [m] a taut initial state must be on the constraint to this
@@ -127,6 +129,23 @@ class Plant:
         self._sync_rate_loop()
         # the compiled step's parameters (kernels.py); None: the Python path only
         self._kvec = plant_vector(params) if jit.ENABLED and integrator == "rk2" else None
+        if self._kvec is not None:
+            self._warm_kernel()
+
+    def _warm_kernel(self) -> None:
+        """Load (or compile) the compiled step now, once per process, on a throwaway copy of
+        this state: numba loads a kernel's machine code at its first call, and the first
+        taut in-flight step is the lift-off (measured 1.66 s under load, 45 µs after): a
+        bridge must not stall there (it paused the mocap stream into `mocap_lost` at load ≥ 7)."""
+        global _KERNEL_WARM
+        if _KERNEL_WARM or self._kvec is None:
+            return
+        _KERNEL_WARM = True
+        mo, rl, dt = self._motors, self._rate, 1e-3
+        x = np.array(self._s + [*rl.loop_state, mo.m1, mo.m2, mo.m3, mo.m4])
+        a, b = mo.lag(dt)
+        _step_rates_n(x, self._kvec, 1, dt, 0.0, 0.0, 0.0, 0.5, self._t, 1.0, 0.0, 0.0, 0.0,
+                      math.inf, math.inf, a, b)  # x is a copy: nothing of this plant changes
 
     # ------------------------------------------------------------------ hot path (1 kHz)
 
