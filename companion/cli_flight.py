@@ -30,6 +30,9 @@ def cmd_run(args) -> int:
     from companion.runtime.clock import ScaledClock
 
     cfg = _flight_config(args, trajectory=getattr(args, "trajectory", None), duration=getattr(args, "duration", None))
+    from companion.runtime.controller_setup import check_realtime
+
+    check_realtime(cfg)  # estimation.source = "truth" is the in-process sim's (exit 2, naming the key)
     log = _log_path(args)
     _say(f"mission: {cfg.trajectory.kind} for {cfg.trajectory.duration:g} s; log {log}")
     from companion.runtime.live import live_port

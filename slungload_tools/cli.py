@@ -120,6 +120,9 @@ def cmd_sitl(args) -> int:
     paths = config_paths(args)
     cfg = load_config(paths, over)
     check_bridge(cfg)  # the bridge would refuse it too, after its start
+    from companion.runtime.controller_setup import check_realtime
+
+    check_realtime(cfg)  # an in-process profile (estimation.source = "truth") is refused at start
     out = Path(args.out)
     extra = [p for p in paths if p.parent.name != "sim"]  # the profile goes as --profile
     if args.duration is not None:

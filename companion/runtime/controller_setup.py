@@ -11,7 +11,7 @@ from collections.abc import Callable
 from companion.control.quad_only import QuadOnlyController
 from companion.control.slungload import SlungLoadController
 from companion.control.types import ControlState, SlungLoadGains, VehicleModel
-from slungload_core.config import Config
+from slungload_core.config import Config, ConfigError
 from slungload_core.maths import G
 
 
@@ -78,3 +78,25 @@ def estimate_control_state(e) -> ControlState:
 def predicted_control_state(p) -> ControlState:
     return ControlState.from_floats(p.t, p.p_L_ned, p.v_L_ned, p.q, p.omega_L_ned, p.R_rows(), p.omega_frd,
                                     p.p_Q_ned, p.v_Q_ned)
+
+
+def check_realtime(cfg: Config) -> None:
+    """Refuse a config the real-time flight (``companion run``/``track``/``sitl``) cannot honour.
+
+    ``estimation.source = "truth"`` has the controller read the plant's state: only the
+    in-process sim (``companion sim``) has one. A real vehicle or a sim-bridge is seen through
+    mocap alone, over the [link] at ``link.rate_hz``, and the profiles that ask for "truth"
+    (theory, ideal) are tuned for that (their gains assume the state exact, a setpoint every
+    control step, no latency). Flown anyway, ``companion sitl --profile ideal --trajectory
+    hover`` crashed at 45° tilt: the finite-time law at p = 1.5, k_R = 6 without prediction
+    over the 45 Hz link limit-cycles at ±2 rad/s from the take-off on and diverges in
+    goto_start (issue #13).
+
+    Raises:
+        ConfigError: one line naming the key and the fix.
+    """
+    if cfg.estimation.source == "truth":
+        raise ConfigError(
+            'estimation.source = "truth" (the in-process sim\'s plant state: profiles theory, ideal) has no '
+            "meaning in real-time flight, which sees the vehicle through mocap; use companion sim for it, or "
+            'fly --profile paper-lab / set estimation.source = "mocap"')
