@@ -104,7 +104,9 @@ def fly(cfg: Config, *, clock: ScaledClock | SimClock, log_path: Path | None, ba
     from companion.link import LinkError, open_link
     from companion.mocap.input import MocapInput
     from companion.runtime import plan
+    from companion.runtime.controller_setup import check_realtime
 
+    check_realtime(cfg)  # ConfigError (exit 2) for an in-process-only config: goto, soak, bench too
     say = on_progress or (lambda msg: None)
     traj = trajectory if trajectory is not None else trajectory_of(cfg)
     line, refused = plan.preflight(cfg, traj)
