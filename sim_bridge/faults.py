@@ -189,6 +189,11 @@ class FaultSchedule:
         self.faults.append(fault)
 
     def at(self, t: float) -> "FaultState":
+        """The combined effect at sim time ``t`` [s]. The bridge's ``t`` only grows, so a fault
+        that has ended is dropped here: a bridge that runs for hours with faults put on its key
+        (the soak) keeps a short list instead of scanning every fault it ever had."""
+        if any(t >= f.start + f.duration for f in self.faults):
+            self.faults = [f for f in self.faults if t < f.start + f.duration]
         s = FaultState()
         for f in self.faults:
             if not f.active(t):

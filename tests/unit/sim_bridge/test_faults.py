@@ -43,3 +43,24 @@ def test_that_overlapping_faults_combine():
     a = s.at(2.5)
     assert a.thrust_scale == pytest.approx(0.25) and a.gust_ned == (1.0, 2.0, 0.0) and not a.link_lost
     assert s.at(5.5).link_lost and s.at(0.5).thrust_scale == 1.0
+
+
+def test_that_ended_faults_are_dropped_and_the_effect_is_unchanged():
+    """A long-lived bridge (the soak) gets a fault every mission: the schedule keeps only what
+    can still act, and at(t) combines exactly what it did with the whole list."""
+    from sim_bridge.faults import Fault
+
+    faults = [Fault("thrust_loss", 10.0 * k, 2.0, (0.1,)) for k in range(500)]
+    faults.append(Fault("mocap_blackout", 3.0, math.inf))
+    keep = FaultSchedule(list(faults))
+    ts = [0.5 * i for i in range(0, 10_000)]
+    ref = []
+    for t in ts:  # the effect by the definition: every fault of the full list that is active at t
+        scale = 1.0
+        for f in faults:
+            if f.active(t) and f.kind == "thrust_loss":
+                scale *= 0.9
+        ref.append((scale, any(f.active(t) for f in faults if f.kind == "mocap_blackout")))
+    got = [(s.thrust_scale, s.mocap_blackout) for s in (keep.at(t) for t in ts)]
+    assert got == ref
+    assert len(keep.faults) == 1 + sum(1 for f in faults[:-1] if f.start + f.duration > ts[-1])
