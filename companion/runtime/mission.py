@@ -151,6 +151,7 @@ class FlightDirector:
         self._t_prev: float | None = None
         self._link_lost = False
         self._after_handover = Phase.GOTO_START
+        self._handover_stalled = False  # a loop stall in the hand-over: restart it on the next step
         self.handlers: dict[Phase, Handler] = {
             Phase.PREFLIGHT: self._preflight, Phase.ARMING: self._arming, Phase.TAKEOFF: self._takeoff,
             Phase.LIFTOFF: self._liftoff, Phase.SLACK_HOLD: self._slack_hold,
@@ -192,8 +193,11 @@ class FlightDirector:
         self._clock.event(t, kind, text)
 
     def loop_stall(self, t0: float, t1: float) -> None:
-        """The runtime's loop made no step from ``t0`` to ``t1`` [s] (`Outages.stall`)."""
+        """The runtime's loop made no step from ``t0`` to ``t1`` [s] (`Outages.stall`). In the
+        hand-over the blend restarts on the next step (`_handover`)."""
         self._outages.stall(t0, t1)
+        if self.phase == Phase.HANDOVER:  # (a stall longer than blackout_coast_s left it: mocap_lost)
+            self._handover_stalled = True
 
     def action_result(self, t: float, action: Action, ok: bool, message: str = "") -> None:
         """The runtime reports how a requested action ended."""
@@ -405,8 +409,20 @@ class FlightDirector:
 
     def _handover(self, s: StepInput) -> Demand:
         """Blend vehicle → slung-load over ``handover_s`` (C^6 smoothstep), the load held where it
-        was; then the move to the trajectory's start (or to the landing)."""
+        was; then the move to the trajectory's start (or to the landing).
+
+        After a loop stall (`loop_stall`) the hand-over starts again from b = 0 (the vehicle-only
+        law), the slung-load law re-seeded from the estimate: its timer ran on through the stall,
+        and the slung-load law's first step back flies on the observer's prediction over the
+        whole stall. Measured (soak, paper-lab SITL 2x, a 562 ms stall 0.78 s into the 1 s
+        hand-over): the hand-over had ended meanwhile and the law alone, on a 0.6 s prediction
+        (Ψ = 1.03), sent ω = (−5.0, 3.3) rad/s; the vehicle flipped (141°) and hit the ground."""
         t, est, c, refs = s.t, s.state, self.cfg, self._refs
+        if self._handover_stalled:
+            self._handover_stalled = False
+            self.event(t, "handover_restart", f"after the loop stall, {t - self._clock.t_phase:.2f} s into the "
+                                              f"{c.handover_s:g} s hand-over: from the vehicle-only law again")
+            return self._start_handover(s, then=self._after_handover)
         if t - self._clock.t_phase >= c.handover_s:
             nxt = self._after_handover
             self._clock.enter(t, nxt)
