@@ -138,7 +138,8 @@ class Outages:
         coast (`_rejoin_from_load`; the runtime holds the law's Δ̄ and the drag fit over
         ``rejoin_s`` as it does then): measured (paper-lab in-process, the setpoint held 0.3 s
         at 6 times of the circle), the load's RMS error 2–8 s after the stall was 1.1–10.2 cm
-        without the re-join and the hold, 0.8–2.3 cm with them (0.45–0.52 cm undisturbed).
+        without the re-join and the hold, 0.8–2.3 cm with them (0.45–0.52 cm undisturbed). In the
+        hand-over the director restarts the blend from the vehicle-only law (`FlightDirector._handover`).
         Held longer than ``safety.blackout_coast_s`` (what a coast may last) in the air →
         ``mocap_lost``, the failsafe path (level, recover, the vehicle-only brake and landing),
         not the law from wherever the vehicle went meanwhile."""
