@@ -119,6 +119,10 @@ from companion.trajectory.timewarp import smoothstep
 # the phases whose handlers run before the exit rules are judged (the others' run after)
 BEFORE_EXIT_RULES = frozenset((Phase.VEHICLE_FAILSAFE, Phase.AUTOLAND, Phase.MOCAP_LOST, Phase.RECOVER) + OUTAGE_PHASES)
 AFTER_EXIT_RULES = frozenset(Phase) - BEFORE_EXIT_RULES
+# A failed OFFBOARD is asked again this many times, each after another stream_before_s of idle
+# setpoints: the link's own PX4 check ("setpoints at >= 2 Hz for > 1 s") resets on a stream gap
+# (a host hiccup at speed 4 is 0.5 s of flight) and refused 1 in 3 short SITL flights under load.
+OFFBOARD_RETRIES = 2
 
 
 class FlightDirector:
@@ -146,6 +150,8 @@ class FlightDirector:
         self._clock = PhaseClock(on_enter=self._rules.entered)
         self._refs = References(model, cfg.taut_ramp_s, self._clock)
         self._actions = Actions()
+        self._offboard_tries = 0        # OFFBOARD asked again after a failure (OFFBOARD_RETRIES)
+        self._stream_from = -math.inf   # [s] the idle stream before the mode switch counts from here too
         self._landing = Landing(model, cfg, self._clock, self._refs, self._actions, self.site, self.finish)
         self._outages = Outages(model, cfg, safety, self._clock, self._refs, self._actions, self._landing)
         self._t_prev: float | None = None
@@ -204,6 +210,12 @@ class FlightDirector:
         self._actions.result(t, action, ok)
         self.event(t, f"action_{'ok' if ok else 'failed'}", f"{action}: {message}".rstrip(": "))
         if ok:
+            return
+        if action == Action.OFFBOARD and self.phase == Phase.ARMING and self._offboard_tries < OFFBOARD_RETRIES:
+            self._offboard_tries += 1
+            self._stream_from = t
+            self.event(t, "offboard_retry", f"asking again after {self.cfg.stream_before_s:g} s more of idle "
+                       f"setpoints ({self._offboard_tries} of {OFFBOARD_RETRIES})")
             return
         if action in (Action.OFFBOARD, Action.ARM):
             self.finish(t, f"{Exit.REFUSED}: {action}: {message}")
@@ -356,7 +368,7 @@ class FlightDirector:
         to ℓ + ``takeoff_lift_m`` above the load's ground; None: its handler runs next), or for an
         airborne start liftoff (a hold where the vehicle is, the load's weight in the feedforward)."""
         t, c, refs, actions = s.t, self.cfg, self._refs, self._actions
-        if t - self._clock.t_phase < c.stream_before_s:
+        if t - max(self._clock.t_phase, self._stream_from) < c.stream_before_s:
             return Demand(Phase.ARMING, Mode.IDLE)
         if Action.OFFBOARD not in actions.done:
             return Demand(Phase.ARMING, Mode.IDLE, action=actions.request(Action.OFFBOARD))

@@ -197,12 +197,36 @@ def test_second_land_request_hands_over_to_the_autopilot():
 
 
 def test_refused_arm_ends_the_mission_with_the_reason():
+    """A refused OFFBOARD is asked again OFFBOARD_RETRIES times, each after another
+    stream_before_s of idle setpoints, then ends the mission with the vehicle's reason."""
+    from companion.runtime.mission import OFFBOARD_RETRIES
+
     r = Run()
     r.until("arming", ground, OFF)
+    asked = []
     while r.d.exit is None:
-        r.step(ground(r.t), OFF, ok=False)
-        assert r.t < 5
+        dem = r.step(ground(r.t), OFF, ok=False)
+        if dem.action == "offboard":
+            asked.append(r.t)
+        assert r.t < 10
     assert r.d.exit.startswith("refused: offboard") and "DENIED" in r.d.exit
+    assert len(asked) == 1 + OFFBOARD_RETRIES
+    gaps = [b - a for a, b in zip(asked, asked[1:])]
+    assert all(g >= r.d.cfg.stream_before_s - 1e-9 for g in gaps), gaps
+
+
+def test_an_offboard_refused_once_is_asked_again_and_the_flight_goes_on():
+    """The link's PX4 stream check resets on a gap (a host hiccup): one refusal is not the end."""
+    r = Run()
+    r.until("arming", ground, OFF)
+    refused = 0
+    while r.d.phase == "arming":
+        dem = r.step(ground(r.t), OFF, ok=refused > 0)
+        if dem.action == "offboard" and refused == 0:
+            refused = 1
+        assert r.t < 10
+    assert r.d.exit is None and r.d.phase != "arming"
+    assert any(e[1] == "offboard_retry" for e in r.d.events), r.d.events
 
 
 def test_preflight_refuses_a_load_neither_resting_nor_hanging():
