@@ -36,7 +36,6 @@ offboard (use the pymavlink backend). Retries and ack timeouts are MAVSDK's own.
 
 from __future__ import annotations
 
-import errno
 import logging
 import math
 import os
@@ -51,6 +50,7 @@ from companion.link import modes
 from companion.link.accounting import SETPOINT_BYTES, Accounting, MavsdkTrafficModel
 from companion.link.bucket import TokenBucket
 from companion.link.config import LinkConfig, mavsdk_url
+from companion.link.exclusive import bind_udp_exclusive, port_in_use
 from companion.link.types import LinkError, LinkStats, StatusText, VehicleInfo, VehicleStatus
 from companion.link.vehicle_state import MAX_TEXTS
 
@@ -97,21 +97,9 @@ def _udp_server(url: str) -> tuple[str, int] | None:
     return host or "0.0.0.0", int(port)
 
 
-def _port_in_use(config_url: str) -> LinkError:
-    return LinkError(f"link.url {config_url}: port in use (another companion or GCS?)")
-
-
 def _refuse_if_in_use(config_url: str, host: str, port: int) -> None:
     """LinkError if host:port cannot be bound exclusively now (another socket has it)."""
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        probe.bind((host, port))
-    except OSError as e:
-        if e.errno == errno.EADDRINUSE:
-            raise _port_in_use(config_url) from None
-        raise LinkError(f"link.url {config_url}: cannot listen on {host}:{port}: {e.strerror or e}") from None
-    finally:
-        probe.close()
+    bind_udp_exclusive(config_url, host, port).close()
 
 
 def _make_exclusive(host: str, port: int) -> int:
@@ -208,7 +196,7 @@ class MavsdkLink:
         if res != ConnectionResult.SUCCESS:
             self.close()
             if server is not None and res == ConnectionResult.BIND_ERROR:
-                raise _port_in_use(cfg.url)
+                raise port_in_use(cfg.url)
             raise LinkError(f"connect: MAVSDK cannot open {url!r}: {ConnectionResult(res).name}")
         if server is not None and not _make_exclusive(*server):
             log.warning("link (mavsdk): MAVSDK's socket on %s:%d not found: another process could "

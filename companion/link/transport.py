@@ -27,7 +27,6 @@ straight to the socket. Both hold the send lock and account every byte (`Account
 
 from __future__ import annotations
 
-import errno
 import logging
 import math
 import select as _select
@@ -41,6 +40,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from companion.link.accounting import Accounting
 from companion.link.config import LinkConfig, parse_url
+from companion.link.exclusive import bind_udp_exclusive
 from companion.link.types import LinkError
 from companion.link.vehicle_state import VehicleState
 
@@ -65,14 +65,7 @@ class UdpServer:
     udp_server = True
 
     def __init__(self, url: str, host: str, port: int) -> None:
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:                                   # no SO_REUSEADDR / SO_REUSEPORT: exclusive
-            sock.bind((host, port))
-        except OSError as e:
-            sock.close()
-            if e.errno == errno.EADDRINUSE:
-                raise LinkError(f"link.url {url}: port in use (another companion or GCS?)") from None
-            raise LinkError(f"link.url {url}: cannot listen on {host or '*'}:{port}: {e.strerror or e}") from None
+        sock = bind_udp_exclusive(url, host, port)  # no SO_REUSEADDR / SO_REUSEPORT
         sock.setblocking(False)
         self.port = sock
         self.fd = sock.fileno()
