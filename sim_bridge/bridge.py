@@ -14,7 +14,11 @@ and mocap publishers for ``quad<i>`` / ``load<i>`` on one shared zenoh session. 
 paced against the monotonic clock at ``speed`` × real time (``speed = 0``: as fast as it can),
 or in lockstep (after each mocap frame, wait up to ``lockstep_timeout`` s for the companion's
 next setpoint, so a slow companion sees the same flight as a fast one). Only this loop reads
-a clock. Faults come from the command line and from the zenoh key ``<ns>/sim/fault``.
+a clock. Faults come from the command line and from the zenoh key ``<ns>/sim/fault``. A put
+on ``<ns>/sim/battery_swap`` (payload ``{}`` or ``{"vehicle": i}``) puts a charged pack into
+every (that) vehicle standing disarmed on the ground, as a lab swaps packs between flights:
+the autopilot's battery full again and the plant's thrust sag from zero (`Plant.fresh_pack`);
+a vehicle armed or in the air keeps its pack and the swap is counted ``refused``.
 Ground truth goes to a CSV per vehicle (sim_bridge.truthlog) for ``companion sitl``.
 """
 
@@ -32,6 +36,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sim_bridge.autopilot.battery import Battery
 from sim_bridge.faults import Fault, FaultSchedule, FaultSpecError, fault_from_message
 from sim_bridge.impairments import LinkProfile, MocapSampler
 from sim_bridge.plant.params import PlantParams
@@ -140,6 +145,12 @@ class Bridge:
         from sim_bridge.zenoh_session import FaultListener
 
         self._fault_listener = FaultListener(self.session, opts.namespace)
+        self.swaps = {"received": 0, "applied": 0, "refused": 0, "malformed": 0}
+        self.swap_rejects: dict[str, int] = {}
+        self._swap_q: list[int | None] = []  # vehicle index or None (all), from zenoh's thread
+        from sim_bridge.zenoh_session import battery_swap_key
+
+        self._swap_sub = self.session.declare_subscriber(battery_swap_key(opts.namespace), self._on_swap)
         import zenoh
 
         # the simulation clock, as ROS's /clock: `companion sitl` runs its clock on it, so a
@@ -228,13 +239,15 @@ class Bridge:
             gc.unfreeze()
             self.close()
         return {"sim_time_s": self.t, "wall_s": time.monotonic() - wall0, "behind_max_s": behind_max,
-                "slips": self.slips, "faults": self.fault_stats(),
+                "slips": self.slips, "faults": self.fault_stats(), "battery_swaps": dict(self.swaps),
                 "vehicles": [self._summary(v) for v in self.vehicles]}
 
     def step(self) -> bool:
         """One loop iteration (dt of sim time, no pacing): faults from zenoh, every vehicle;
         True if a mocap frame went out."""
         self._poll_faults()
+        if self._swap_q:
+            self._poll_swaps()
         frame_out = False
         for v in self.vehicles:
             frame_out |= self._step_vehicle(v)
@@ -330,6 +343,42 @@ class Bridge:
                     if v.truth is not None:
                         v.truth.event(self.t, "fault", f"{fault.kind} {fault.value} from {fault.start} for {fault.duration}")
 
+    def _on_swap(self, sample) -> None:
+        """zenoh's thread: queue a battery swap (`zenoh_session.parse_battery_swap`); a bad
+        payload is counted ``malformed`` (and by reason in ``swap_rejects``)."""
+        from sim_bridge.zenoh_session import MalformedFaultError, parse_battery_swap
+
+        self.swaps["received"] += 1
+        try:
+            idx = parse_battery_swap(bytes(sample.payload.to_bytes()), len(self.vehicles))
+        except MalformedFaultError as exc:
+            self.swaps["malformed"] += 1
+            self.swap_rejects[exc.reason] = self.swap_rejects.get(exc.reason, 0) + 1
+            return
+        if len(self._swap_q) >= 16:  # the loop drains it every step; a flood is dropped, counted
+            self.swaps["malformed"] += 1
+            self.swap_rejects["overflow"] = self.swap_rejects.get("overflow", 0) + 1
+            return
+        self._swap_q.append(idx)
+
+    def _poll_swaps(self) -> None:
+        while self._swap_q:
+            idx = self._swap_q.pop(0)
+            for v in self.vehicles:
+                if idx is not None and idx != v.index:
+                    continue
+                ap = v.autopilot
+                if ap.armed or not v.plant.quad_landed:
+                    self.swaps["refused"] += 1
+                    log.warning("battery swap refused for vehicle %d: %s", v.index,
+                                "armed" if ap.armed else "not on the ground")
+                    continue
+                ap.battery = Battery(ap.battery.n_cells, ap.battery.capacity_mah)
+                v.plant.fresh_pack()
+                self.swaps["applied"] += 1
+                if v.truth is not None:
+                    v.truth.event(self.t, "battery_swap", "a charged pack")
+
     def _reject_fault(self, reason: str, text: str) -> None:
         self.fault_rejects[reason] = self.fault_rejects.get(reason, 0) + 1
         if self.t - self._fault_log_t.get(reason, -math.inf) >= 5.0:   # one line per reason per 5 s
@@ -370,6 +419,10 @@ class Bridge:
             self._clock_pub.undeclare()
         except Exception:
             log.exception("closing the clock publisher")
+        try:
+            self._swap_sub.undeclare()
+        except Exception:
+            log.exception("closing the battery swap subscriber")
         if self._fault_listener is not None and hasattr(self._fault_listener, "close"):
             self._fault_listener.close()
         try:

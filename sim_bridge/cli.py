@@ -178,6 +178,10 @@ def _run(args: argparse.Namespace) -> int:
     if f is not None:
         print(f"  faults: {f['received']} received, {f['applied']} applied, rejected {f['rejected'] or 'none'}",
               file=sys.stderr)
+    sw = summary.get("battery_swaps")
+    if sw and sw["received"]:
+        print(f"  battery swaps: {sw['received']} received, {sw['applied']} applied, {sw['refused']} refused "
+              f"(armed or in the air), {sw['malformed']} malformed", file=sys.stderr)
     for v in summary["vehicles"]:
         radio = "" if v["link_mean_delay_ms"] != v["link_mean_delay_ms"] else \
             f"; radio mean delay {v['link_mean_delay_ms']:.2f} ms"

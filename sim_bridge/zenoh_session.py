@@ -242,3 +242,40 @@ def _parse_fault(payload: bytes) -> dict:
             raise MalformedFaultError("duration", f"expected 'duration' a finite number >= 0 [s], "
                                f"got {d!r}")
     return obj
+
+
+SWAP_REJECT_REASONS = ("too_large", "utf8", "json", "not_object", "key", "vehicle")
+
+
+def battery_swap_key(namespace: str = "mocap") -> str:
+    """``<namespace>/sim/battery_swap`` (sim_bridge.bridge: a charged pack, vehicles on the ground)."""
+    return f"{check_namespace(namespace)}/sim/battery_swap"
+
+
+def parse_battery_swap(payload: bytes, vehicles: int) -> int | None:
+    """The payload of ``<ns>/sim/battery_swap``: empty or a JSON object with at most a
+    ``vehicle`` index in [0, vehicles); returns it (None: every vehicle). Raises
+    `MalformedFaultError` with a reason in `SWAP_REJECT_REASONS`."""
+    if len(payload) > FAULT_MAX_BYTES:
+        raise MalformedFaultError("too_large", f"{len(payload)} bytes > {FAULT_MAX_BYTES}")
+    try:
+        text = payload.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MalformedFaultError("utf8", str(exc)) from exc
+    if not text.strip():
+        return None
+    try:
+        obj = json.loads(text, parse_constant=_no_constants, parse_float=_finite_float)
+    except MalformedFaultError as exc:
+        raise MalformedFaultError("json", str(exc)) from exc
+    except (ValueError, RecursionError) as exc:
+        raise MalformedFaultError("json", str(exc) or type(exc).__name__) from exc
+    if not isinstance(obj, dict):
+        raise MalformedFaultError("not_object", f"expected a JSON object, got {type(obj).__name__}")
+    extra = sorted(set(obj) - {"vehicle"})
+    if extra:
+        raise MalformedFaultError("key", f"unknown key(s) {extra}: only 'vehicle'")
+    idx = obj.get("vehicle")
+    if idx is not None and not (type(idx) is int and 0 <= idx < vehicles):
+        raise MalformedFaultError("vehicle", f"expected 'vehicle' an index 0..{vehicles - 1}, got {idx!r}")
+    return idx

@@ -70,19 +70,13 @@ FAULTS: dict[str, tuple[tuple[float, float], tuple[float, float], tuple[float, f
     "gust": ((3.0, 16.0), (0.5, 2.0), (0.05, 0.2)),
 }
 FAULT_P = 0.5
-# The soak's overlay on the profile (both processes read it). battery_sag: the plant's thrust
-# factor is 1 - battery_sag t / 120 s with t the bridge's plant time since its start (never
-# recharged), so in one long-lived bridge paper-lab's 0.05 leaves no thrust after 40 min of sim
-# time (a 2-minute soak at 5x: the second mission's take-off already "did not lift off", 5 of 5);
-# land_offset_m: the mission's vertical take-off needs the vehicle over the load, where the
-# landed start puts it; landing 0.3 m beside it drags the load along the ground at the next
-# take-off ("the load did not lift off", 6 of 6 missions after the first).
+# The soak's overlay on the profile (both processes read it): the circle's duration. The profile's
+# battery sag and the mission's land_offset_m stay as they are: each mission starts with a
+# battery swap (``<ns>/sim/battery_swap``, a charged pack as a lab puts in between flights; one
+# pack sags to no thrust in 40 min of flight at paper-lab's 0.05) and takes off from where the
+# last one landed, beside the load (the take-off climbs to a point over the load).
 SOAK_OVERLAY = """[trajectory]
 duration = {track_s!r}
-[mission]
-land_offset_m = {land_offset_m!r}
-[impairments]
-battery_sag = 0.0
 """
 FLOORS = {"anon_mb": 5.0, "fds": 2.0, "threads": 1.0}  # [MB], [-], [-] over the whole run
 BAD_EXITS = ("crashed", "diverged", "hung", "traceback", "left armed")
@@ -215,7 +209,6 @@ class Soak:
     seed: int
     profile: str
     track_s: float
-    land_offset_m: float = 0.0
     mavlink_port: int = 15940
     zenoh_port: int = 17947
     session: Any = None  # the zenoh session of the sim clock and the fault key
@@ -237,7 +230,7 @@ class Soak:
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "logs").mkdir(exist_ok=True)
         conf = self.out / "soak-track.toml"
-        conf.write_text(SOAK_OVERLAY.format(track_s=self.track_s, land_offset_m=self.land_offset_m), encoding="utf-8")
+        conf.write_text(SOAK_OVERLAY.format(track_s=self.track_s), encoding="utf-8")
         extra = (trajectory_path("circle"), conf)
         self.cfg = load_config([profile_path(self.profile), *extra], {"sim": {"seed": self.seed}})
         opts = SitlOptions(config_paths=extra, profile=self.profile, speed=self.speed, out_dir=self.out,
@@ -397,6 +390,7 @@ class Soak:
         watchdog.daemon = True
         watchdog.start()
         log_path = self.out / "logs" / f"mission{k:04d}.mcap"
+        self.session.put(f"{self.cfg.bridge.namespace}/sim/battery_swap", b"{}")  # a charged pack
         app = None
         try:
             app = fly(self.cfg, clock=clock, log_path=log_path, backend="pymavlink",

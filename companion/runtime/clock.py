@@ -35,6 +35,14 @@ class ScaledClock:
         return dt / self.scale
 
 
+# [s wall] no tick for this long: the simulator is dead, the clock runs on by itself. Longer than
+# any stall of a live bridge: one of 0.78 s on a loaded 2-core machine (the soak) was past the
+# old 0.5 s, so the companion's clock ran 0.28 s x speed ahead of the paused world and then
+# stood still until the simulator caught up (the trajectory ahead of the load, mocap "stale").
+# A bridge that really died is also caught by its process exit and by the link's heartbeat.
+DEAD_AFTER_WALL_S = 2.0
+
+
 class SimClock:
     """The simulator's clock (``<namespace>/sim/clock``, float64 simulated seconds, published by
     sim-bridge every 10 ms), for `companion sitl`: like ROS's use_sim_time, every duration the
@@ -49,7 +57,7 @@ class SimClock:
     is_sim = True
 
     def __init__(self, session, namespace: str = "mocap", *, speed: float = 1.0, hold_s: float = 0.025,
-                 dead_after_wall_s: float = 0.5) -> None:
+                 dead_after_wall_s: float = DEAD_AFTER_WALL_S) -> None:
         import struct
         import threading
 

@@ -12,7 +12,8 @@ Phases (`Phase`, ``Demand.phase``) and what flies:
   arming        idle setpoints streamed ≥ ``stream_before_s`` (PX4 wants ≥ 2 Hz for > 1 s
                 before OFFBOARD), then ``offboard`` and ``arm`` actions.
   takeoff       vehicle-only (quad-only controller on the vehicle's own position) climbing to
-                ℓ + ``takeoff_lift_m`` above the load; the feedforward mass ramps from m_Q to
+                ℓ + ``takeoff_lift_m`` above the load (straight up to a point over the load, from
+                wherever the vehicle stands, e.g. ``land_offset_m`` beside it); the feedforward mass ramps from m_Q to
                 m_Q + m_L while the cable is taut, so the lift-off is not a thrust step.
   liftoff       vehicle-only hold until the load has been off the ground and the cable taut for
                 ``liftoff_settle_s``.
@@ -383,8 +384,13 @@ class FlightDirector:
             refs.plan(refs.veh_plan, t, self.site.p_Q0, self.site.p_Q0, c.climb_speed)
         else:
             self._clock.enter(t, Phase.TAKEOFF)
+            # the top of the climb is over the LOAD, not over the vehicle: a vehicle that landed
+            # ``land_offset_m`` beside its load (the last mission) would otherwise lift it off
+            # swinging and drag it (the soak: "the load did not lift off" at every later take-off);
+            # on the straight climb the cable goes taut only near the top, nearly over the load
             p = as_xyz(s.state.p_Q_ned)
-            top = (p[0], p[1], self.site.ground_L_z - self.m.cable_length - c.takeoff_lift_m)
+            p_L = self.site.p_L0
+            top = (p_L[0], p_L[1], self.site.ground_L_z - self.m.cable_length - c.takeoff_lift_m)
             refs.plan(refs.veh_plan, t, p, top, c.climb_speed)
         return None
 

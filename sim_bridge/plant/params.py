@@ -99,7 +99,9 @@ class PlantParams:
         attachment_offset_frd: cable attachment point relative to the quad CoM, FRD [m], (3,).
         disturbance_frd: force Delta constant in the body frame [N], (3,) (DESIGN Assumption 1).
         thrust_gain: actual / commanded rotor thrust [-], > 0 (e.g. 0.9).
-        battery_sag: thrust loss per 120 s [-]: factor ``1 - battery_sag t / 120 s`` (>= 0).
+        battery_sag: thrust loss per 120 s of flight [-]: factor ``1 - battery_sag t / 120 s``
+            (>= 0), t the time flown (motors on) since the pack was fresh (`Plant.fresh_pack`,
+            sim-bridge's ``<ns>/sim/battery_swap``).
         wind_ned: wind velocity, NED [m/s], (3,), acting through drag on both bodies.
         drag_quad, drag_load: quadratic drag c in F = -c |v - wind| (v - wind) [N/(m/s)^2].
         rate_kp, rate_ki, rate_kd: per-axis rate PID gains on angular acceleration, (3,)
@@ -205,5 +207,5 @@ class PlantParams:
         return math.sqrt(x) if self.thrust_curve == "quadratic" else x
 
     def thrust_factor(self, t: float) -> float:
-        """Actual/commanded thrust at plant time t [s]: thrust_gain (1 - battery_sag t/120) >= 0."""
+        """Actual/commanded thrust after t [s] of flight on the pack: thrust_gain (1 - battery_sag t/120) >= 0."""
         return self.thrust_gain * max(0.0, 1.0 - self.battery_sag * t / 120.0)

@@ -42,6 +42,7 @@ from sim_bridge.plant.equilibrium import landed_state as _landed_state
 from sim_bridge.plant.events import CableEvent, GroundEvent
 from sim_bridge.plant.hybrid import BAND, Hybrid
 from sim_bridge.plant.integrators import INTEGRATORS
+from sim_bridge.plant.kernels import P_GAIN as _P_GAIN
 from sim_bridge.plant.kernels import plant_vector
 from sim_bridge.plant.kernels import step_rates_n as _step_rates_n
 from sim_bridge.plant.params import PlantParams
@@ -79,7 +80,7 @@ class Plant:
 
     __slots__ = ("_params", "_integrator", "_step", "_deriv", "_gap", "_project", "_s", "_t",
                  "_hy", "_u", "_rate", "_mixer", "_motors", "_torque_path", "_fmax_total",
-                 "_quadratic", "_gain", "_sag_rate", "_thrust_applied", "_saturated", "_T_step", "_fault_scale",
+                 "_quadratic", "_gain", "_sag_rate", "_sag_t0", "_thrust_applied", "_saturated", "_T_step", "_fault_scale",
                  "_f_ext", "_kvec")
 
     def __init__(self, params: PlantParams, state: PlantState, *, integrator: str = "rk4") -> None:
@@ -115,6 +116,7 @@ class Plant:
         self._gain = float(params.thrust_gain)
         self._fault_scale = 1.0
         self._sag_rate = params.thrust_gain * params.battery_sag / 120.0
+        self._sag_t0 = 0.0  # [s] plant time the pack was fresh (`fresh_pack`)
         self._rate = RateLoop(params)
         self._mixer = XMixer(params)
         k = params.thrust_factor(self._t)
@@ -281,6 +283,8 @@ class Plant:
             mo.m1 = mo.m2 = mo.m3 = mo.m4 = 0.0
         self._saturated = False
         f, mx, my, mz = self._mixer.allocate(m1, m2, m3, m4)
+        if self._sag_rate:  # motors off: the pack does not sag (its origin moves on with t)
+            self._set_sag_origin(self._sag_t0 + dt)
         k = (self._gain - self._sag_rate * (self._t + 0.5 * dt)) * self._fault_scale
         if k < 0.0:
             k = 0.0
@@ -333,7 +337,7 @@ class Plant:
         if self._torque_path:
             motors = self._mixer.unmix(*self._u)
         else:
-            k = self._params.thrust_factor(self._t)
+            k = self._params.thrust_factor(self._t - self._sag_t0)
             mo = self._motors
             motors = (k * mo.m1, k * mo.m2, k * mo.m3, k * mo.m4)
         if not all(map(math.isfinite, s)):            # only a diverged simulation gets here
@@ -395,6 +399,23 @@ class Plant:
         impulse), body "quad" | "load", kind "touchdown" | "liftoff" (`hybrid.GroundEvent`)."""
         return self._hy.ground_events
 
+    def fresh_pack(self) -> None:
+        """A charged battery from now on: the sag (``PlantParams.battery_sag``, thrust lost per
+        120 s of flight) counts from zero again (sim-bridge's ``<ns>/sim/battery_swap``). The
+        sag counts flight time only: `step_motors_off` moves its origin on by dt (no current,
+        no sag), so a bridge left standing does not weaken its pack.
+
+        k(t) = g (1 - s (t - t0) / 120) = (g + r t0) - r t with r = g s / 120: the compiled step
+        keeps its plant-time argument, the gain term carries t0 (bit-identical to the Python
+        step, which uses the same expression)."""
+        self._set_sag_origin(self._t)
+
+    def _set_sag_origin(self, t0: float) -> None:
+        self._sag_t0 = t0
+        self._gain = float(self._params.thrust_gain) + self._sag_rate * t0
+        if self._kvec is not None:
+            self._kvec[_P_GAIN] = self._gain
+
     def set_thrust_loss(self, fraction: float) -> None:
         """Fault injection: the motors deliver (1 - fraction) of their thrust (and torque)."""
         if not 0.0 <= fraction <= 1.0:
@@ -450,7 +471,7 @@ class Plant:
 
     def _nominal_u(self) -> tuple[float, float, float, float]:
         """Last applied (f, M) divided by the thrust factor: what the motors were asked for."""
-        k = self._params.thrust_factor(self._t)
+        k = self._params.thrust_factor(self._t - self._sag_t0)
         if k <= 0.0:
             return (0.0, 0.0, 0.0, 0.0)
         f, mx, my, mz = self._u

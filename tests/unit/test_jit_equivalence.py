@@ -86,6 +86,7 @@ def fly(steps, w, u, batch=7):
                                     ps.R_ned_frd.ravel(), ps.omega_frd, ps.p_L_ned, ps.v_L_ned, ps.motor_thrust_n,
                                     plant.rate_integrator]))
 fly(200, (0.2, -0.1, 0.05), u_h)
+plant.fresh_pack()                                # the battery sag counts from t = 0.2 s on
 plant.set_external_force((0.5, -0.3, 0.2))
 fly(100, (0.0, 0.1, 0.0), u_h, batch=1)
 plant.set_external_force((0.0, 0.0, 8.0))         # pushed down, throttle cut: the cable goes slack

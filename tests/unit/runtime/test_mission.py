@@ -78,6 +78,19 @@ def test_ground_start_streams_before_the_mode_switch_then_offboard_then_arm():
     assert climb_to[2] == pytest.approx(0.0 - 0.5 - 0.15)  # ℓ + lift above the load's ground
 
 
+def test_take_off_beside_the_load_climbs_to_a_point_over_the_load():
+    """The last mission landed ``land_offset_m`` beside the load: the climb ends over the load,
+    not over the vehicle (which lifted the load off swinging and dragged it along the ground)."""
+    r = Run()
+    beside = lambda t: state(t, (0.3, -0.1, -0.05), (0, 0, 0.0))  # noqa: E731
+    r.until("takeoff", beside, OFF)
+    dem = r.step(beside(r.t))
+    plan = dem.ref_vehicle
+    start, top = plan.sample(0.0).p_ned_derivs[0], plan.sample(1e3).p_ned_derivs[0]
+    assert start[:2] == pytest.approx([0.3, -0.1], abs=1e-9)
+    assert top == pytest.approx([0.0, 0.0, 0.0 - 0.5 - 0.15], abs=1e-9)
+
+
 def test_feedforward_mass_ramps_to_the_total_mass_when_taut():
     r = Run()
     r.until("takeoff", ground, OFF)

@@ -1,7 +1,7 @@
 """The bridge loop stepped by hand (`Bridge.step`, no pacing) on real loopback sockets: motors
 stop when disarmed and idle when armed, and a gust fault (command line or zenoh key) pushes
-the hovering vehicle, whose hold mode brings it back. Ports: zenoh 7470-7471, MAVLink
-14700-14701 / 14725-14726."""
+the hovering vehicle, whose hold mode brings it back. Ports: zenoh 7470-7472, MAVLink
+14700-14702 / 14725-14727."""
 
 from __future__ import annotations
 
@@ -20,8 +20,8 @@ from slungload_core.config import load_config, profile_path
 ARM, FORCE = 400, 21196
 
 
-def _bridge(zenoh_port: int, mav: int, **opts) -> Bridge:
-    cfg = load_config([profile_path("ideal")])
+def _bridge(zenoh_port: int, mav: int, overrides=None, **opts) -> Bridge:
+    cfg = load_config([profile_path("ideal")], overrides)
     o = bridge_options(cfg, zenoh_listen=(f"tcp/127.0.0.1:{zenoh_port}",), mavlink_remote_base=mav,
                        mavlink_bind_base=mav + 25, speed=0.0, **opts)
     return Bridge(plant_params(cfg), cfg.impairments, o, altitude=cfg.trajectory.altitude)
@@ -52,6 +52,68 @@ def test_that_a_disarmed_vehicle_makes_no_thrust_and_spins_up_to_idle_when_armed
         _run(b, 1.0)
         assert not ap.armed and plant.thrust_applied_n == 0.0
     finally:
+        b.close()
+
+
+def test_that_the_pack_sags_only_in_flight_and_a_swap_on_the_ground_gives_a_charged_one():
+    """battery_sag counts the time flown on the pack (motors on), not the bridge's time since
+    start: a bridge left idle for a minute flew its first flight on a weakened pack, and a
+    long-lived one (the soak) lost all its thrust after 40 min at paper-lab's 0.05 and then
+    refused to arm on a flat battery. ``<ns>/sim/battery_swap`` (real zenoh) swaps the pack of
+    a vehicle disarmed on the ground, both the thrust sag and the autopilot's charge; armed it
+    is refused, a bad payload counted."""
+    sag = 0.6  # [-] per 120 s: 10 s idle would cost 5 % of the thrust
+    b = _bridge(7472, 14702, {"impairments": {"battery_sag": sag}}, start="landed")
+    tool = None
+    try:
+        v = b.vehicles[0]
+        plant, ap = v.plant, v.autopilot
+        idle = 4 * XMixer(plant.params).idle_thrust_n
+        flown = 0.0
+
+        def fly(seconds: float) -> float:
+            assert ap.command(b.t, ARM, (1.0, 0, 0, 0, 0, 0, 0)) == 0
+            t_arm = b.t
+            _run(b, seconds)
+            k = 1.0 - sag * (flown + b.t - t_arm) / 120.0
+            assert plant.thrust_applied_n == pytest.approx(idle * k, rel=2e-3), (flown, b.t - t_arm)
+            assert ap.command(b.t, ARM, (0.0, FORCE, 0, 0, 0, 0, 0)) == 0
+            d = b.t - t_arm
+            _run(b, 2.0)                                                    # disarmed: no sag
+            return d
+
+        _run(b, 10.0)                                                       # idle before the first arm
+        flown += fly(0.5)
+        flown += fly(5.0)                                                   # the same pack goes on sagging
+        assert 1.0 - sag * flown / 120.0 < 0.975
+        soc = ap.battery.soc
+        assert soc < 1.0
+        tool = open_session(listen=(), connect=("tcp/127.0.0.1:7472",))
+        key = "mocap/sim/battery_swap"
+        assert ap.command(b.t, ARM, (1.0, 0, 0, 0, 0, 0, 0)) == 0           # armed: a swap is refused
+        deadline = time.monotonic() + 5.0
+        while b.swaps["refused"] == 0:
+            assert time.monotonic() < deadline, b.swaps
+            tool.put(key, b"{}")
+            time.sleep(0.02)
+            _run(b, 0.01)
+        assert ap.command(b.t, ARM, (0.0, FORCE, 0, 0, 0, 0, 0)) == 0
+        _run(b, 1.0)
+        tool.put(key, b'{"vehicle": 7}')                                    # no such vehicle
+        tool.put(key, b"[")
+        n = b.swaps["refused"]
+        tool.put(key, b'{"vehicle": 0}')
+        while b.swaps["applied"] == 0:
+            assert time.monotonic() < deadline + 5.0, b.swaps
+            time.sleep(0.005)
+            _run(b, 0.001)
+        assert b.swaps["malformed"] == 2 and b.swaps["refused"] == n
+        assert ap.battery.soc == 1.0 and ap.battery.consumed_mah == 0.0
+        flown = 0.0
+        fly(0.5)                                                            # a charged pack
+    finally:
+        if tool is not None:
+            tool.close()
         b.close()
 
 
