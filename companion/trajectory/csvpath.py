@@ -45,6 +45,7 @@ from companion.trajectory.waypoints import (
     _check_duration,
     _check_limits,
     _heading_rad,
+    check_coordinates,
     chord_headings,
     to_ned,
     unwrap_toward,
@@ -141,6 +142,7 @@ def make_csv_trajectory(
         raise ValueError(f"{name}: expected at least {MIN_ROWS} rows of t, x, y, z, got {len(ts)}")
     if not (np.isfinite(ts).all() and np.isfinite(p_in).all()) or np.any(np.diff(ts) <= 0.0):
         raise ValueError(f"{name}: expected finite values and strictly increasing t")
+    check_coordinates(name, p_in)
     tb = float(blend_time)
     span = float(ts[-1] - ts[0])
     if not (math.isfinite(tb) and 0.0 < tb <= span):

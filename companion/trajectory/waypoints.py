@@ -70,6 +70,18 @@ ALLOC_MARGIN = 0.01
 """Relative margin on the scale factor for peaks falling between grid points."""
 MIN_CHORD_M = 1e-3
 """[m] consecutive waypoints closer than this are a repeated point."""
+MAX_COORD_M = 1e4
+"""[m] a path coordinate beyond this is not an arena's (the fence decides within it): the spline
+solves square a coordinate, and 1e200 m overflowed to inf in numpy (the fuzz run's warnings)."""
+
+
+def check_coordinates(name: str, p: np.ndarray) -> None:
+    """Every coordinate within ±MAX_COORD_M, else a ValueError naming the first row."""
+    bad = np.flatnonzero(np.any(np.abs(p) > MAX_COORD_M, axis=1))
+    if len(bad):
+        i = int(bad[0])
+        raise ValueError(f"{name}: row {i + 1} {np.asarray(p[i]).tolist()} m: expected every coordinate within "
+                         f"±{MAX_COORD_M:g} m (an arena; the geofence checks the path)")
 
 
 class SplinePath:
@@ -259,6 +271,7 @@ def make_waypoint_trajectory(
         if len(vals) == 5 and vals[4] < 0.0:
             raise ValueError(f"{key}: dwell_s expected >= 0 s, got {vals[4]!r}")
         dwell.append(vals[4] if len(vals) == 5 else 0.0)
+    check_coordinates("trajectory.waypoints", np.array(pos))
     p = to_ned(np.array(pos), frame)
     for i in range(1, len(p)):
         if float(np.linalg.norm(p[i] - p[i - 1])) < MIN_CHORD_M:

@@ -199,6 +199,7 @@ _CATEGORIES = [
     (r"at least \d+ (data )?rows", "too few rows"),
     ("does not increase|strictly increasing", "time order"),
     ("misses row", "too sharp for the fit"),
+    ("expected every coordinate within", "beyond the arena"),
     ("cannot be followed", "speed or acceleration limit"),
     ("trajectory.duration", "duration"),
     ("trajectory.blend_time", "blend time"),

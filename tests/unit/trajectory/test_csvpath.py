@@ -179,3 +179,17 @@ def test_that_a_relative_csv_file_is_relative_to_the_config_that_set_it(tmp_path
     with pytest.raises(ValueError, match=r"trajectory\.csv_file: kind 'csv' needs a CSV file"):
         trajectory_from_config(load_config([sub / "mine.toml"], {"trajectory": {"csv_file": ""}}))
     assert math.isfinite(traj.plan_duration)
+
+
+def test_that_coordinates_beyond_any_arena_are_refused_before_the_fit_without_numpy_warnings():
+    """A 1e200 m coordinate overflowed the fit's normal equations to inf (RuntimeWarning in the
+    trajectory_files fuzz target); it is now refused naming the row (warnings are errors here)."""
+    import warnings
+
+    t, xyz = _helix()
+    xyz = xyz.copy()
+    xyz[7, 1] = 1e200
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=r"row 8 .* within ±10000 m"):
+            _traj(t, xyz)

@@ -221,3 +221,10 @@ def test_that_companion_sim_refuses_a_duration_shorter_than_the_plan_as_a_config
     err = capsys.readouterr().err
     assert "config error: trajectory.duration: 10 s is shorter than the waypoint plan" in err
     assert "set duration >= 32.5 s" in err
+
+
+def test_that_waypoints_beyond_any_arena_are_refused_naming_the_row():
+    rows = [list(r) for r in SQUARE]
+    rows[2][0] = -3e5
+    with pytest.raises(ValueError, match=r"trajectory.waypoints: row 3 .* within ±10000 m"):
+        _plan(rows)
