@@ -33,6 +33,11 @@ def cmd_run(args) -> int:
     from companion.runtime.controller_setup import check_realtime
 
     check_realtime(cfg)  # estimation.source = "truth" is the in-process sim's (exit 2, naming the key)
+    from companion.runtime.app import trajectory_of
+
+    # before anything connects: a csv_file that is missing or does not parse is one config-error
+    # line (exit 2), not a mocap probe first (fly's plan check then flies this same trajectory)
+    trajectory = trajectory_of(cfg)
     log = _log_path(args)
     _say(f"mission: {cfg.trajectory.kind} for {cfg.trajectory.duration:g} s; log {log}")
     from companion.runtime.live import live_port
@@ -42,7 +47,8 @@ def cmd_run(args) -> int:
     progress = Progress(args.cmd, track_s=cfg.trajectory.duration)
     progress.attach_clock(clock)
     with progress:
-        app = fly(cfg, clock=clock, log_path=log, on_progress=progress, live_port=live_port(args, cfg))
+        app = fly(cfg, clock=clock, log_path=log, on_progress=progress, live_port=live_port(args, cfg),
+                  trajectory=trajectory)
     for line in run_summary(app, cfg, log):
         _say(line)
     return exit_code(app.exit, app.code)

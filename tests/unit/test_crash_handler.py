@@ -90,6 +90,22 @@ def test_companion_config_error_stays_exit_2_with_one_line(tmp_path):
     assert not (tmp_path / "out" / "crash").exists()
 
 
+@pytest.mark.parametrize("csv", ["missing.csv", "bad.csv"])
+def test_companion_run_refuses_a_missing_or_bad_csv_file_before_anything_connects(tmp_path, csv):
+    """issue #13 item 2: the trajectory's file is checked before the mocap probe and the link
+    (it used to wait 2 s for mocap and print what is missing there, then the config error)."""
+    (tmp_path / "bad.csv").write_text("t,x,y,z\n0,0,0,-1\n1,0,0,x\n")
+    conf = tmp_path / "csv.toml"
+    conf.write_text(f'[trajectory]\nkind = "csv"\ncsv_file = "{csv}"\n')
+    companion = Path(sys.executable).with_name("companion")
+    p = subprocess.run([str(companion), "run", "--config", str(conf)], capture_output=True, text=True, timeout=60,
+                       cwd=tmp_path)
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("companion: config error: trajectory.csv_file"), p.stderr
+    assert csv in lines[0] and "mocap" not in p.stderr
+
+
 def test_an_exception_that_ends_a_thread_is_one_line_and_a_report_and_the_command_goes_on(tmp_path, capsys):
     import threading
 
