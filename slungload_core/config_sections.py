@@ -75,6 +75,7 @@ class GainsConfig(_Section):
     delta_gate_v: float = _num("m/s", _NONNEG)
     delta_gate_q: float = _num("rad", _NONNEG)  # 0 = no gate
     delta_gate_omega: float = _num("rad/s", _NONNEG)
+    delta_gate_hold_s: float = _num("s", _NONNEG)  # longest a gate holds (14); 0 = for ever
 
 
 @_section("quad_only")

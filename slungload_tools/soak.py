@@ -61,7 +61,7 @@ import numpy as np
 # tests exercise (tests/sitl/test_companion_sitl*.py, test_bridge_faults.py): outages up to the
 # coast limits are flown through, longer ones land (blackout > 0.6 s, occlusion > 2.1 s, link
 # loss > 1.5 s: the vehicle's failsafe); a thrust loss of 5-15 % and a gust of 0.05-0.2 N the
-# law rides out
+# law rides out (a gust's load error is its own transient, tests/closed_loop/test_gust.py)
 FAULTS: dict[str, tuple[tuple[float, float], tuple[float, float], tuple[float, float] | None]] = {
     "mocap_blackout": ((3.0, 16.0), (0.1, 0.9), None),
     "load_occlusion": ((3.0, 16.0), (0.3, 2.0), None),
@@ -80,7 +80,7 @@ duration = {track_s!r}
 """
 FLOORS = {"anon_mb": 5.0, "fds": 2.0, "threads": 1.0}  # [MB], [-], [-] over the whole run
 BAD_EXITS = ("crashed", "diverged", "hung", "traceback", "left armed")
-DEFAULT_SPEED = 5.0  # the highest speed that flies reliably on the 2-core machine (module docstring of main)
+DEFAULT_SPEED = 10.0  # issue #13's speed; flies on a quiet 2-core machine (BENCHMARKS.md "The soak")
 SAMPLE_EVERY_S = 10.0  # [s wall]
 RESTART_TILT_DEG = 15.0  # [deg] a vehicle left lying this tilted (a 27 deg one: every later take-off failed)
 MISSION_COLUMNS = ("mission", "bridge", "wall_s", "sim_s", "mission_wall_s", "exit", "exit_kind", "fault", "load_rmse_m",
@@ -696,9 +696,10 @@ def say(msg: str) -> None:
 
 
 def main(argv=None) -> int:
-    """Speed: the default is ``DEFAULT_SPEED`` (5x), the highest speed the missions flew reliably
-    on this 2-core machine (the companion's 100 Hz sim loop is 1 kHz wall at 10x, beside the
-    bridge's physics; see the README/BENCHMARKS soak section for the measurements)."""
+    """Speed: the default is ``DEFAULT_SPEED`` (10x): on a quiet 2-core machine the missions fly
+    (the companion's 100 Hz loop is then 1 kHz wall beside the bridge's physics, each on its own
+    core); under other load they starve (a 0.1 s wall stall is 1 s of sim time), so compare
+    runs only on a quiet machine (BENCHMARKS.md "The soak")."""
     p = argparse.ArgumentParser(prog="python -m slungload_tools.soak", description=__doc__.split("\n\n")[0])
     p.add_argument("--minutes", type=float, default=60.0, help="wall minutes of missions (default 60)")
     p.add_argument("--speed", type=float, default=DEFAULT_SPEED, help=f"times real time (default {DEFAULT_SPEED:g})")

@@ -31,7 +31,13 @@ Model (DESIGN.md §4): m_T(v̇_L − g e3) = −m_Qℓ‖ω_L‖² q + Π∥(F +
      ‖e_x‖ < delta_gate_x or ‖e_v‖ < delta_gate_v, the cable part only while
      ‖e_q‖ < delta_gate_q or ‖e_ω‖ < delta_gate_omega (a zero position/direction gate disables
      the gate). A fast transient (a start 0.2 m and 15° off) then does not adapt, while a
-     steady offset of any size (e_v, e_ω → 0) still does. Unscaled, such a
+     steady offset of any size (e_v, e_ω → 0) still does. A gate holds for at most
+     delta_gate_hold_s of adaptation time (dt summed while it is closed; 0 = no limit), then
+     (14) adapts until the gate opens by itself: an error that outlasts a transient is a model
+     error. Why: on a moving reference the error a stale Δ̄ causes need not settle (e_v ≠ 0),
+     and a closed gate then kept the stale Δ̄ (measured, in-process paper-lab circle: a 0.12 N
+     gust on the vehicle for 1.8 s left Δ̄ at the gust's value for 8 s after it, the load 25–48
+     cm off for those 8 s; with a 0.5 s hold, 9 cm and then 4 cm in those 8 s). Unscaled, such a
      start winds Δ̄ up to ten times the true Δ, and every newton of ‖Δ̄ − Δ‖ is a model error in
      the feedforward jets below (which take the disturbance error as zero).
 (15), (16): desired attitude (companion.control.desired), thrust f = −F · R e3.
@@ -110,6 +116,7 @@ class SlungLoadController:
         self.gains = gains
         self.law = law
         self._delta_hat: Vec = (0.0, 0.0, 0.0)
+        self._gate_held = [0.0, 0.0]  # [s] adaptation time each gate of (14) has been closed
         self._c_Q = 0.0
         self.drag_model = drag_model
         self._fn = compile_law(model, gains, with_rate_derivative=law == "torque",
@@ -139,6 +146,7 @@ class SlungLoadController:
     def reset(self, delta_hat_frd: Iterable[float] = (0.0, 0.0, 0.0)) -> None:
         x, y, z = (float(v) for v in delta_hat_frd)
         self._delta_hat = (x, y, z)
+        self._gate_held = [0.0, 0.0]
 
     def update(self, s: ControlState, ref: ReferenceJet, dt: float, ext: ExternalForces | None = None,
                drag: DragModel | None = None) -> ControlOutput:
@@ -209,6 +217,14 @@ class SlungLoadController:
         ev0 = _sub(v0, P[1])
         w_par = _gate(ex0, k.delta_gate_x, ev0, k.delta_gate_v)
         w_perp = _gate(eq0, k.delta_gate_q, ew0, k.delta_gate_omega)
+        if k.delta_gate_hold_s > 0.0:  # a gate holds (14) for at most delta_gate_hold_s (module docstring)
+            held = self._gate_held
+            held[0] = held[0] + dt if w_par == 0.0 else 0.0
+            held[1] = held[1] + dt if w_perp == 0.0 else 0.0
+            if held[0] > k.delta_gate_hold_s:
+                w_par = 1.0
+            if held[1] > k.delta_gate_hold_s:
+                w_perp = 1.0
         a_par = tuple(w_par * (k.k_xI * ex0[i] + ev0[i]) for i in range(3))
         qa = q0[0] * a_par[0] + q0[1] * a_par[1] + q0[2] * a_par[2]
         b = attitude.cross(q0, tuple(w_perp * (k.k_qI * eq0[i] + ew0[i]) for i in range(3)))

@@ -64,7 +64,8 @@ class SlungLoadGains:
     (companion.control.external; 0 = off).
     force_floor [N]: Assumption 2 floor on ‖F_c‖ and ‖F‖.
     delta_gate_x [m], delta_gate_v [m/s], delta_gate_q [rad], delta_gate_omega [rad/s]: the
-    estimator's anti-windup gates (0 position/direction gate = off); see SlungLoadController.
+    estimator's anti-windup gates (0 position/direction gate = off); delta_gate_hold_s [s] the
+    longest either gate holds (0 = no limit); see SlungLoadController.
     """
 
     k_x: float
@@ -84,6 +85,7 @@ class SlungLoadGains:
     delta_gate_v: float = 0.0
     delta_gate_q: float = 0.0
     delta_gate_omega: float = 0.0
+    delta_gate_hold_s: float = 0.0
     delta_max_z: float | None = None
     e_x_max: float = 0.0
     e_v_max: float = 0.0

@@ -32,7 +32,7 @@ def slungload_gains(cfg: Config) -> SlungLoadGains:
         p=k.p, lam=(l1, l2, l3), g_I=k.g_I, k_xI=k.k_xI, k_qI=k.k_qI,
         delta_max=k.delta_max, delta_max_z=k.delta_max_z, e_x_max=k.e_x_max, e_v_max=k.e_v_max, g_c=k.g_c, c_max=k.c_max, force_floor=k.force_floor,
         delta_gate_x=k.delta_gate_x, delta_gate_v=k.delta_gate_v,
-        delta_gate_q=k.delta_gate_q, delta_gate_omega=k.delta_gate_omega,
+        delta_gate_q=k.delta_gate_q, delta_gate_omega=k.delta_gate_omega, delta_gate_hold_s=k.delta_gate_hold_s,
     )
 
 

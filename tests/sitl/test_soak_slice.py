@@ -7,29 +7,23 @@ leak), its anonymous memory not growing beyond a generous bound."""
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 
 import pytest
 
-# Not in .ci/run yet (issue #13, left open): the slice costs 2 min of a suite at its 15 min
-# budget, and it fails on defects the soak found and that are still open (1 crashed mission of
-# 7 in a quiet fresh-clone run: take-off not over the load, a held body-rate command through a
-# stall). SOAK_SLICE=1 runs it; `python3 dev.py soak --minutes 2` is the same slice by hand.
-pytestmark = [pytest.mark.sitl, pytest.mark.slow,
-              pytest.mark.skipif(os.environ.get("SOAK_SLICE") != "1",
-                                 reason="the 2-minute soak slice runs with SOAK_SLICE=1 (issue #13: not in CI yet)")]
+pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
 MINUTES = 2.0
-MIN_MISSIONS = 4  # ~11-20 s wall per mission at the default speed idle; a loaded CI machine less
+SPEED = 10.0  # the soak's own speed (issue #13: 1 h of missions at 10x)
+MIN_MISSIONS = 8  # ~6 s wall per mission at 10x on a quiet 2-core machine (about 20 in 2 min)
 ANON_MB_PER_MIN = 10.0  # generous: the first missions still load code and fill caches
 
 
 @pytest.mark.timeout(300)
 def test_two_minute_soak_slice_flies_missions_without_crash_or_leak(tmp_path):
     out = tmp_path / "soak"
-    cmd = [sys.executable, "-m", "slungload_tools.soak", "--minutes", f"{MINUTES:g}", "--speed", "3", "--json",
+    cmd = [sys.executable, "-m", "slungload_tools.soak", "--minutes", f"{MINUTES:g}", "--speed", f"{SPEED:g}", "--json",
            "--out", str(out),
            "--mavlink-port", "15960", "--zenoh-port", "17967"]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=280)
@@ -41,6 +35,10 @@ def test_two_minute_soak_slice_flies_missions_without_crash_or_leak(tmp_path):
     assert s["missions"] >= MIN_MISSIONS, s["exits"]
     assert s["crashes"] == 0 and s["hangs"] == 0 and s["tracebacks"] == 0, (s["exits"], p.stderr[-3000:])
     assert s["bad_exits"] == 0, s["exits"]
+    # the faults' legitimate endings (a failsafe landing, landed early) and a refusal happen; most
+    # missions fly their circle to the end, on one bridge (battery swaps, take-off beside the load)
+    assert s["exits"].get("completed", 0) >= 0.6 * s["missions"], s["exits"]
+    assert s["bridge_restarts"] <= 1, (s["bridge_restarts"], s["exits"])
     assert s["duration_s"] <= MINUTES * 60 + 30, s["duration_s"]
     assert s["faults_injected"], "no fault reached a track"
     rows = list(__import__("csv").DictReader((out / "soak.csv").open(encoding="utf-8")))
