@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+EDGE_S = 1e-7  # [s] a fault's edges are this much early (`Fault.active`): far below the 1 ms step
 KINDS = ("mocap_blackout", "load_occlusion", "link_loss", "thrust_loss", "gust")
 
 
@@ -67,7 +68,11 @@ class Fault:
             raise FaultSpecError(f"{self.kind}: takes no value, got {self.value}")
 
     def active(self, t: float) -> bool:
-        return self.start <= t < self.start + self.duration
+        """start <= t < start + duration, each edge within EDGE_S: the bridge's t is steps x dt
+        (0.3 comes out 0.30000000000000004) and a start from a message was rounded elsewhere
+        (a stamp + 1.0), so a frame exactly on an edge fell either side: a 0.5 s blackout
+        withheld 50 or 51 frames of 100 Hz mocap (test_bridge_faults, 1 fresh-clone CI in ~10)."""
+        return self.start - EDGE_S <= t < self.start + self.duration - EDGE_S
 
 
 def parse_fault(spec: str) -> Fault:
@@ -192,8 +197,8 @@ class FaultSchedule:
         """The combined effect at sim time ``t`` [s]. The bridge's ``t`` only grows, so a fault
         that has ended is dropped here: a bridge that runs for hours with faults put on its key
         (the soak) keeps a short list instead of scanning every fault it ever had."""
-        if any(t >= f.start + f.duration for f in self.faults):
-            self.faults = [f for f in self.faults if t < f.start + f.duration]
+        if any(t >= f.start + f.duration - EDGE_S for f in self.faults):
+            self.faults = [f for f in self.faults if t < f.start + f.duration - EDGE_S]
         s = FaultState()
         for f in self.faults:
             if not f.active(t):

@@ -64,3 +64,22 @@ def test_that_ended_faults_are_dropped_and_the_effect_is_unchanged():
     got = [(s.thrust_scale, s.mocap_blackout) for s in (keep.at(t) for t in ts)]
     assert got == ref
     assert len(keep.faults) == 1 + sum(1 for f in faults[:-1] if f.start + f.duration > ts[-1])
+
+
+def test_that_a_fault_on_frame_edges_covers_exactly_its_duration_of_frames():
+    """The bridge's t is steps x 1 ms and 100 Hz mocap frames fall on every 10th step; a window
+    starting on a frame (a stamp + 1.0, or the loop's own "now") must withhold duration / 10 ms
+    frames, never one more or one less (a 0.5 s blackout withheld 51 frames in a CI run)."""
+    off = []
+    for k in range(1, 400):
+        for start in (k * 0.01 + 1.0, (10 * k) * 1e-3, round(k * 0.0137, 9)):
+            for duration in (0.3, 0.5, 0.01):
+                f = fault_from_message({"kind": "mocap_blackout", "start": start, "duration": duration}, 0.0)
+                sched = FaultSchedule([f])
+                steps = range(int(start * 1000) - 20, int((start + duration) * 1000) + 20)
+                frames = sum(sched.at(i * 1e-3).mocap_blackout for i in steps if i % 10 == 0)
+                on_grid = abs(start * 100 - round(start * 100)) < 1e-6
+                want = round(duration * 100) if on_grid else None
+                if want is not None and frames != want:
+                    off.append((start, duration, frames))
+    assert not off, off[:10]
