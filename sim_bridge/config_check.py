@@ -31,9 +31,13 @@ def check_bridge(cfg: Config) -> None:
             if not d.accepts(value):
                 raise ConfigError(_fmt(where, "bridge", f"params.{name}", d.expected(), repr(value)))
     if bridge.telemetry_rates:
-        from sim_bridge.autopilot.telemetry import DEFAULT_RATES
+        from sim_bridge.autopilot.telemetry import DEFAULT_RATES, MAX_STREAM_HZ
 
-        for name in bridge.telemetry_rates:
+        for name, hz in bridge.telemetry_rates.items():
+            if name in DEFAULT_RATES and hz > MAX_STREAM_HZ:
+                where = cfg.source_of("bridge", "telemetry_rates", name) or "<config>"
+                raise ConfigError(_fmt(where, "bridge", f"telemetry_rates.{name}",
+                                       f"a rate in [0, {MAX_STREAM_HZ:g}] Hz (the emulated autopilot's cap)", repr(hz)))
             if name not in DEFAULT_RATES:
                 where = cfg.source_of("bridge", "telemetry_rates", name) or "<config>"
                 raise ConfigError(

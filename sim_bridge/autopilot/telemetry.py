@@ -24,6 +24,9 @@ R_EARTH = 6378137.0               # [m] WGS-84 equatorial radius (flat-earth pro
 DEFAULT_RATES = {"HEARTBEAT": 1.0, "ATTITUDE": 50.0, "ATTITUDE_QUATERNION": 50.0,
                  "LOCAL_POSITION_NED": 30.0, "GLOBAL_POSITION_INT": 10.0, "SYS_STATUS": 2.0,
                  "BATTERY_STATUS": 2.0, "EXTENDED_SYS_STATE": 2.0, "HOME_POSITION": 0.5}
+MAX_STREAM_HZ = 250.0  # [Hz] per stream, as ArduPilot caps a requested interval at its loop rate (400
+#                        Hz on Copter) and PX4 at its link's budget: SET_MESSAGE_INTERVAL of 1 ms for
+#                        each of the 9 streams was 9,000 datagrams/s of telemetry (issue #13)
 # ArduPilot REQUEST_DATA_STREAM groups (MAV_DATA_STREAM) -> our streams
 DATA_STREAM_GROUPS = {2: ("SYS_STATUS", "EXTENDED_SYS_STATE"),
                       6: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
@@ -50,8 +53,8 @@ class Telemetry:
             raise ValueError(f"VehicleEndpoint.rates: unknown streams {sorted(unknown)} "
                              f"(known: {sorted(DEFAULT_RATES)})")
         for name, hz in rates.items():
-            if not (isinstance(hz, (int, float)) and math.isfinite(hz) and hz >= 0.0):
-                raise ValueError(f"VehicleEndpoint.rates[{name!r}]: expected a rate >= 0 Hz, "
+            if not (isinstance(hz, (int, float)) and math.isfinite(hz) and 0.0 <= hz <= MAX_STREAM_HZ):
+                raise ValueError(f"VehicleEndpoint.rates[{name!r}]: expected a rate in [0, {MAX_STREAM_HZ:g}] Hz, "
                                  f"got {hz!r}")
         self.d = dialect
         self.ap = autopilot
@@ -101,7 +104,7 @@ class Telemetry:
         elif interval_us < 0.0:
             self.interval[name] = 0.0
         else:
-            self.interval[name] = max(interval_us * 1e-6, 1e-3)
+            self.interval[name] = max(interval_us * 1e-6, 1.0 / MAX_STREAM_HZ)
         self.next_due[name] = 0.0
         self.next_any = 0.0
         return True

@@ -141,6 +141,7 @@ def test_that_command_line_flags_override_the_file(tmp_path):
                                         r"ardupilot personality"),
     ("params = { GUID_TIMEOUT = 9 }", r"bridge\.params\.GUID_TIMEOUT: expected a finite number in \[0\.1, 5\]"),
     ("telemetry_rates = { VFR_HUD = 4 }", r"bridge\.telemetry_rates\.VFR_HUD: expected one of the emulated"),
+    ("telemetry_rates = { ATTITUDE = 1000 }", r"bridge\.telemetry_rates\.ATTITUDE: expected a rate in \[0, 250\] Hz"),
     ("mavlink_remote = \"localhost\"", r"bridge\.mavlink_remote: expected a string, a UDP address"),
     ("persona = \"px4\"", r"unknown key bridge\.persona; did you mean 'personality'\?"),
 ])

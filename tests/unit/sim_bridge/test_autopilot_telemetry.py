@@ -45,6 +45,20 @@ def test_that_streams_run_at_their_rates_and_can_be_changed_and_disabled():
         Telemetry(mav, v.ap, {"ATTITUDE": -1.0})
 
 
+def test_that_a_requested_interval_is_capped_at_250_hz_per_stream():
+    """SET_MESSAGE_INTERVAL of 1 µs for every stream was 1 kHz each (9,000 datagrams/s of
+    telemetry to anyone who asked); the cap is MAX_STREAM_HZ, the config's rates likewise."""
+    v = SimVehicle("px4", network=False, airborne=True)
+    tel = Telemetry(mav, v.ap, None)
+    for name in tel.ids:
+        assert tel.set_interval(tel.ids[name], 1)
+    sent = _run(v, tel, 1.0)
+    assert max(sent.values()) <= 251 and min(sent.values()) >= 249, sent
+    assert sum(sent.values()) <= 9 * 251
+    with pytest.raises(ValueError, match=r"rates\['ATTITUDE'\]: expected a rate in \[0, 250\] Hz"):
+        Telemetry(mav, v.ap, {"ATTITUDE": 1000.0})
+
+
 def test_that_contents_follow_the_true_state_and_the_flat_earth_origin():
     v = SimVehicle("ardupilot", network=False, airborne=True, start_alt=2.0)
     tel = Telemetry(mav, v.ap, None)
