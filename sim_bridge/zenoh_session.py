@@ -218,13 +218,17 @@ def _finite_float(text: str) -> float:
     return v
 
 
-def _parse_fault(payload: bytes) -> dict:
+def _json_object(payload: bytes, *, empty_ok: bool = False) -> dict:
+    """A control payload as a JSON object (size, UTF-8, JSON without NaN/inf, an object; empty
+    text is ``{}`` if ``empty_ok``); raises `MalformedFaultError` with the reason."""
     if len(payload) > FAULT_MAX_BYTES:
         raise MalformedFaultError("too_large", f"{len(payload)} bytes > {FAULT_MAX_BYTES}")
     try:
         text = payload.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise MalformedFaultError("utf8", str(exc)) from exc
+    if empty_ok and not text.strip():
+        return {}
     try:
         obj = json.loads(text, parse_constant=_no_constants, parse_float=_finite_float)
     except MalformedFaultError:
@@ -233,6 +237,11 @@ def _parse_fault(payload: bytes) -> dict:
         raise MalformedFaultError("json", str(exc) or type(exc).__name__) from exc
     if not isinstance(obj, dict):
         raise MalformedFaultError("not_object", f"expected a JSON object, got {type(obj).__name__}")
+    return obj
+
+
+def _parse_fault(payload: bytes) -> dict:
+    obj = _json_object(payload)
     kind = obj.get("kind")
     if not isinstance(kind, str) or not kind.strip():
         raise MalformedFaultError("kind", f"expected 'kind' a non-empty string, got {kind!r}")
@@ -244,7 +253,7 @@ def _parse_fault(payload: bytes) -> dict:
     return obj
 
 
-SWAP_REJECT_REASONS = ("too_large", "utf8", "json", "not_object", "key", "vehicle")
+SWAP_REJECT_REASONS = ("too_large", "utf8", "json", "non_finite", "not_object", "key", "vehicle")
 
 
 def battery_swap_key(namespace: str = "mocap") -> str:
@@ -256,22 +265,7 @@ def parse_battery_swap(payload: bytes, vehicles: int) -> int | None:
     """The payload of ``<ns>/sim/battery_swap``: empty or a JSON object with at most a
     ``vehicle`` index in [0, vehicles); returns it (None: every vehicle). Raises
     `MalformedFaultError` with a reason in `SWAP_REJECT_REASONS`."""
-    if len(payload) > FAULT_MAX_BYTES:
-        raise MalformedFaultError("too_large", f"{len(payload)} bytes > {FAULT_MAX_BYTES}")
-    try:
-        text = payload.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise MalformedFaultError("utf8", str(exc)) from exc
-    if not text.strip():
-        return None
-    try:
-        obj = json.loads(text, parse_constant=_no_constants, parse_float=_finite_float)
-    except MalformedFaultError as exc:
-        raise MalformedFaultError("json", str(exc)) from exc
-    except (ValueError, RecursionError) as exc:
-        raise MalformedFaultError("json", str(exc) or type(exc).__name__) from exc
-    if not isinstance(obj, dict):
-        raise MalformedFaultError("not_object", f"expected a JSON object, got {type(obj).__name__}")
+    obj = _json_object(payload, empty_ok=True)
     extra = sorted(set(obj) - {"vehicle"})
     if extra:
         raise MalformedFaultError("key", f"unknown key(s) {extra}: only 'vehicle'")

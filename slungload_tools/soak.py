@@ -1,10 +1,17 @@
 """`dev.py soak` (issue #13 item 6): mission after mission through ONE long-lived `sim-bridge`
 process and ONE long-lived companion (this process), with random faults, watching for leaks.
 
-    python -m slungload_tools.soak [--minutes 60] [--speed S] [--seed N] [--out out/soak]
-                                   [--profile paper-lab] [--track-s 26] [--json]
+    python -m slungload_tools.soak [--minutes 60] [--mission-minutes M] [--speed S] [--seed N]
+                                   [--out out/soak] [--profile paper-lab] [--track-s 26] [--json]
 
-The bridge (``sim-bridge run --start landed --speed S``, its own ports on 127.0.0.1, started
+Length: ``--minutes`` of wall time (default 60: at the default 10x about 10 h of missions), or
+with ``--mission-minutes M`` until the missions have flown M minutes of sim time (whichever
+comes first): issue #13's "1 h of missions at 10x" is ``--mission-minutes 60`` (6 wall minutes),
+its CI slice ``--mission-minutes 2`` (tests/sitl/test_soak_slice.py).
+
+The bridge (``sim-bridge run --start landed --speed S --params-file configs/px4-offboard.params``:
+the vehicle set up as the README's "Flying in your lab" sets up a real one, COM_OF_LOSS_T 0.5 s
+among them; its own ports on 127.0.0.1, started
 by slungload_tools.sitl's ``BridgeProcess``/``bridge_args`` as `companion sitl` does, pinned to
 the first core, this process to the others) runs the whole soak; the companion flies
 ``companion.runtime.app.fly`` again and again on the bridge's sim clock (``SimClock`` on one
@@ -204,11 +211,12 @@ class TruthTail:
 @dataclass
 class Soak:
     out: Path
-    minutes: float
+    minutes: float  # [min wall] the longest the soak runs
     speed: float
     seed: int
     profile: str
     track_s: float
+    mission_minutes: float | None = None  # [min sim] stop once the missions have flown this long
     mavlink_port: int = 15940
     zenoh_port: int = 17947
     session: Any = None  # the zenoh session of the sim clock and the fault key
@@ -224,7 +232,7 @@ class Soak:
 
     # -- set up -------------------------------------------------------------------------------
     def run(self) -> dict:
-        from slungload_core.config import load_config, profile_path, trajectory_path
+        from slungload_core.config import CONFIG_DIR, load_config, profile_path, trajectory_path
         from slungload_tools.sitl import SitlOptions
 
         self.out.mkdir(parents=True, exist_ok=True)
@@ -235,7 +243,8 @@ class Soak:
         self.cfg = load_config([profile_path(self.profile), *extra], {"sim": {"seed": self.seed}})
         opts = SitlOptions(config_paths=extra, profile=self.profile, speed=self.speed, out_dir=self.out,
                            mavlink_remote_port=self.mavlink_port, mavlink_bind_port=self.mavlink_port + 40,
-                           zenoh_port=self.zenoh_port, seed=self.seed)
+                           zenoh_port=self.zenoh_port, seed=self.seed,
+                           bridge_args=("--params-file", str(CONFIG_DIR / "px4-offboard.params")))
         self._opts = opts
         self._cpus = sorted(os.sched_getaffinity(0))
         self._split = len(self._cpus) >= 2
@@ -343,6 +352,8 @@ class Soak:
                 f"{row['self_threads']} thr  bridge {row['bridge_anon_mb']:.0f} MB/{row['bridge_fds']}/"
                 f"{row['bridge_threads']}  load {row['loadavg']:.1f}")
             if row["exit_kind"] == "hung":
+                break
+            if self.mission_minutes is not None and self.sim_total() >= self.mission_minutes * 60.0:
                 break
             k += 1
             if needs_fresh_bridge(self.rows):
@@ -597,7 +608,7 @@ class Soak:
                 "crashes": kinds.get("crashed", 0), "hangs": kinds.get("hung", 0), "tracebacks": kinds.get("traceback", 0),
                 "faults_injected": faults, "duration_s": round(getattr(self, "duration_s", 0.0), 2),
                 "speed": self.speed, "achieved_speed": round(sim_span / wall_span, 3) if wall_span > 0 else None,
-                "sim_s": round(sim_span, 2), "seed": self.seed, "profile": self.profile, "track_s": self.track_s,
+                "sim_s": round(sim_span, 2), "mission_minutes": self.mission_minutes, "seed": self.seed, "profile": self.profile, "track_s": self.track_s,
                 "warmup_missions": warm, "bridge_restarts": self.bridge_restarts, "bridge_stops": self.bridge_stops,
                 "metrics": metrics,
                 "growth_rule": "slope over the second half of the missions x duration > 3 x its standard error "
@@ -702,6 +713,8 @@ def main(argv=None) -> int:
     runs only on a quiet machine (BENCHMARKS.md "The soak")."""
     p = argparse.ArgumentParser(prog="python -m slungload_tools.soak", description=__doc__.split("\n\n")[0])
     p.add_argument("--minutes", type=float, default=60.0, help="wall minutes of missions (default 60)")
+    p.add_argument("--mission-minutes", type=float, default=None, metavar="M",
+                   help="stop once the missions have flown M minutes of sim time (e.g. 60: '1 h of missions')")
     p.add_argument("--speed", type=float, default=DEFAULT_SPEED, help=f"times real time (default {DEFAULT_SPEED:g})")
     p.add_argument("--seed", type=int, default=0, help="faults and the bridge's impairments (default 0)")
     p.add_argument("--out", type=Path, default=Path("out/soak"), help="output directory (default out/soak)")
@@ -715,11 +728,15 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     if not (a.minutes > 0 and math.isfinite(a.minutes)):
         p.error(f"--minutes: expected a positive number, got {a.minutes}")
+    if a.mission_minutes is not None and not (a.mission_minutes > 0 and math.isfinite(a.mission_minutes)):
+        p.error(f"--mission-minutes: expected a positive number, got {a.mission_minutes}")
     if not (0 < a.speed <= 20):
         p.error(f"--speed: expected 0 < speed <= 20, got {a.speed}")
     soak = Soak(out=a.out, minutes=a.minutes, speed=a.speed, seed=a.seed, profile=a.profile, track_s=a.track_s,
+                mission_minutes=a.mission_minutes,
                 mavlink_port=a.mavlink_port, zenoh_port=a.zenoh_port, objects=a.objects)
-    say(f"{a.minutes:g} min of missions at {a.speed:g}x ({a.profile}, {a.track_s:g} s circle, seed {a.seed}); "
+    limit = "" if a.mission_minutes is None else f" or {a.mission_minutes:g} min of missions (sim)"
+    say(f"{a.minutes:g} min{limit} of missions at {a.speed:g}x ({a.profile}, {a.track_s:g} s circle, seed {a.seed}); "
         f"output in {a.out}")
     s = soak.run()
     say(f"{s['missions']} missions in {s['duration_s'] / 60:.1f} min at {s['achieved_speed']}x; exits {s['exits']}; "
