@@ -58,6 +58,9 @@ KNOT_SPACING_S = 0.5
 MAX_SEGMENTS = 300
 """Most polynomial segments of a fit (bounds the dense KKT system, ~4500 unknowns)."""
 FIT_TOL_M = 0.02
+MIN_DT_S = 1e-4
+"""[s] the closest two rows' times may be (a 10 kHz file): closer, the fit's knot spacing h gave
+h^7 = 0 and a 0/0 in the penalty (numpy warnings in the trajectory_files fuzz run)."""
 """[m] largest allowed distance of the fitted path from a sample."""
 CHECK_STEP_S = 0.01
 """[s] grid of the speed / acceleration check."""
@@ -107,6 +110,11 @@ def parse_csv(text: str, name: str = _KEY) -> tuple[np.ndarray, np.ndarray, np.n
         i = int(bad[0]) + 1
         raise ValueError(f"{name} line {rows[i][0]}: t = {float(t[i])!r} s does not increase "
                          f"(previous row t = {float(t[i - 1])!r} s); rows must be sorted by time")
+    close = np.nonzero(np.diff(t) < MIN_DT_S)[0]
+    if len(close):
+        i = int(close[0]) + 1
+        raise ValueError(f"{name} line {rows[i][0]}: t = {float(t[i])!r} s is within {MIN_DT_S:g} s of the "
+                         f"previous row (t = {float(t[i - 1])!r} s); rows must be at least {MIN_DT_S:g} s apart")
     xyz = data[:, [col["x"], col["y"], col["z"]]]
     yaw = data[:, col["yaw"]] if "yaw" in col else None
     return t, xyz, yaw
@@ -142,6 +150,8 @@ def make_csv_trajectory(
         raise ValueError(f"{name}: expected at least {MIN_ROWS} rows of t, x, y, z, got {len(ts)}")
     if not (np.isfinite(ts).all() and np.isfinite(p_in).all()) or np.any(np.diff(ts) <= 0.0):
         raise ValueError(f"{name}: expected finite values and strictly increasing t")
+    if np.any(np.diff(ts) < MIN_DT_S):
+        raise ValueError(f"{name}: expected rows at least {MIN_DT_S:g} s apart in t")
     check_coordinates(name, p_in)
     tb = float(blend_time)
     span = float(ts[-1] - ts[0])

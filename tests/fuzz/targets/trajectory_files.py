@@ -198,6 +198,7 @@ _CATEGORIES = [
     ("empty file", "empty file"),
     (r"at least \d+ (data )?rows", "too few rows"),
     ("does not increase|strictly increasing", "time order"),
+    (r"within [0-9.e-]+ s of the previous row|s apart in t", "rows too close in t"),
     ("misses row", "too sharp for the fit"),
     ("expected every coordinate within", "beyond the arena"),
     ("cannot be followed", "speed or acceleration limit"),

@@ -193,3 +193,18 @@ def test_that_coordinates_beyond_any_arena_are_refused_before_the_fit_without_nu
         warnings.simplefilter("error")
         with pytest.raises(ValueError, match=r"row 8 .* within ±10000 m"):
             _traj(t, xyz)
+
+
+def test_that_rows_closer_than_a_tenth_of_a_millisecond_are_refused_naming_the_line():
+    """t spacing 1e-60 s gave h^7 = 0 in the fit's penalty and numpy's 0/0 warnings (fuzz)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=r"line 4: t = .* within 0.0001 s of the previous row"):
+            parse_csv("t,x,y,z\n0,0,0,-1\n1,0,0,-1\n1.00000001,0,0,-1\n2,0,0,-1\n3,0,0,-1\n", "f.csv")
+        t, xyz = _helix()
+        t = t.copy()
+        t[5] = t[4] + 1e-6
+        with pytest.raises(ValueError, match="at least 0.0001 s apart"):
+            _traj(t, xyz)
