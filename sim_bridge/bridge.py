@@ -145,12 +145,10 @@ class Bridge:
         from sim_bridge.zenoh_session import FaultListener
 
         self._fault_listener = FaultListener(self.session, opts.namespace)
-        self.swaps = {"received": 0, "applied": 0, "refused": 0, "malformed": 0}
-        self.swap_rejects: dict[str, int] = {}
-        self._swap_q: list[int | None] = []  # vehicle index or None (all), from zenoh's thread
-        from sim_bridge.zenoh_session import battery_swap_key
+        from sim_bridge.zenoh_session import battery_swap_listener
 
-        self._swap_sub = self.session.declare_subscriber(battery_swap_key(opts.namespace), self._on_swap)
+        self._swap_listener = battery_swap_listener(self.session, opts.namespace, opts.vehicles)
+        self._swap_done = {"applied": 0, "refused": 0}
         import zenoh
 
         # the simulation clock, as ROS's /clock: `companion sitl` runs its clock on it, so a
@@ -246,7 +244,7 @@ class Bridge:
         """One loop iteration (dt of sim time, no pacing): faults from zenoh, every vehicle;
         True if a mocap frame went out."""
         self._poll_faults()
-        if self._swap_q:
+        if self.steps % 20 == 0:  # both control keys every 20 ms
             self._poll_swaps()
         frame_out = False
         for v in self.vehicles:
@@ -343,39 +341,33 @@ class Bridge:
                     if v.truth is not None:
                         v.truth.event(self.t, "fault", f"{fault.kind} {fault.value} from {fault.start} for {fault.duration}")
 
-    def _on_swap(self, sample) -> None:
-        """zenoh's thread: queue a battery swap (`zenoh_session.parse_battery_swap`); a bad
-        payload is counted ``malformed`` (and by reason in ``swap_rejects``)."""
-        from sim_bridge.zenoh_session import MalformedFaultError, parse_battery_swap
+    @property
+    def swaps(self) -> dict[str, int]:
+        """Battery swaps on ``<ns>/sim/battery_swap``: ``received`` payloads, ``malformed`` (the
+        listener's rejects, by reason in ``swap_rejects``), ``applied`` and ``refused`` (armed or
+        in the air)."""
+        sl = self._swap_listener
+        return {"received": sl.received, "malformed": sum(sl.rejected.values()), **self._swap_done}
 
-        self.swaps["received"] += 1
-        try:
-            idx = parse_battery_swap(bytes(sample.payload.to_bytes()), len(self.vehicles))
-        except MalformedFaultError as exc:
-            self.swaps["malformed"] += 1
-            self.swap_rejects[exc.reason] = self.swap_rejects.get(exc.reason, 0) + 1
-            return
-        if len(self._swap_q) >= 16:  # the loop drains it every step; a flood is dropped, counted
-            self.swaps["malformed"] += 1
-            self.swap_rejects["overflow"] = self.swap_rejects.get("overflow", 0) + 1
-            return
-        self._swap_q.append(idx)
+    @property
+    def swap_rejects(self) -> dict[str, int]:
+        return {k: n for k, n in self._swap_listener.rejected.items() if n}
 
     def _poll_swaps(self) -> None:
-        while self._swap_q:
-            idx = self._swap_q.pop(0)
+        for msg in self._swap_listener.drain():
+            idx = msg["vehicle"]
             for v in self.vehicles:
                 if idx is not None and idx != v.index:
                     continue
                 ap = v.autopilot
                 if ap.armed or not v.plant.quad_landed:
-                    self.swaps["refused"] += 1
+                    self._swap_done["refused"] += 1
                     log.warning("battery swap refused for vehicle %d: %s", v.index,
                                 "armed" if ap.armed else "not on the ground")
                     continue
                 ap.battery = Battery(ap.battery.n_cells, ap.battery.capacity_mah)
                 v.plant.fresh_pack()
-                self.swaps["applied"] += 1
+                self._swap_done["applied"] += 1
                 if v.truth is not None:
                     v.truth.event(self.t, "battery_swap", "a charged pack")
 
@@ -419,10 +411,7 @@ class Bridge:
             self._clock_pub.undeclare()
         except Exception:
             log.exception("closing the clock publisher")
-        try:
-            self._swap_sub.undeclare()
-        except Exception:
-            log.exception("closing the battery swap subscriber")
+        self._swap_listener.close()
         if self._fault_listener is not None and hasattr(self._fault_listener, "close"):
             self._fault_listener.close()
         try:

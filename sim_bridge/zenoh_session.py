@@ -136,6 +136,9 @@ class FaultListener:
     Thread model: zenoh calls `_on_sample` on its own thread; the bridge loop calls `drain`
     (non-blocking, cheap when empty: one ``queue.Queue.empty`` check).
 
+    ``key`` / ``parse`` / ``reasons`` make it the listener of another control key of the same
+    kind (`battery_swap_listener`): ``parse(payload) -> dict`` raising `MalformedFaultError`.
+
     Attributes:
         received: payloads seen; accepted: dicts queued.
         rejected: {reason: count} for reasons in `FAULT_REJECT_REASONS` ("overflow" = parsed
@@ -144,13 +147,15 @@ class FaultListener:
     """
 
     def __init__(self, session: zenoh.Session, namespace: str = "mocap", *,
-                 maxsize: int = FAULT_QUEUE_SIZE) -> None:
-        self.key = fault_key(namespace)
+                 maxsize: int = FAULT_QUEUE_SIZE, key: str | None = None, parse=None,
+                 reasons: tuple[str, ...] = FAULT_REJECT_REASONS) -> None:
+        self.key = fault_key(namespace) if key is None else key
+        self._parse = _parse_fault if parse is None else parse
         self._q: queue.Queue[dict] = queue.Queue(maxsize=maxsize)
         self._lock = threading.Lock()
         self.received = 0
         self.accepted = 0
-        self._rejected = {r: 0 for r in FAULT_REJECT_REASONS}
+        self._rejected = {r: 0 for r in (*reasons, "overflow")}
         self.last_error: str | None = None
         self._sub: zenoh.Subscriber[None] | None = session.declare_subscriber(self.key, self._on_sample)
 
@@ -183,7 +188,7 @@ class FaultListener:
         with self._lock:
             self.received += 1
         try:
-            fault = _parse_fault(sample.payload.to_bytes())
+            fault = self._parse(sample.payload.to_bytes())
             self._q.put_nowait(fault)
         except MalformedFaultError as exc:
             self._reject(exc.reason, str(exc))
@@ -273,3 +278,9 @@ def parse_battery_swap(payload: bytes, vehicles: int) -> int | None:
     if idx is not None and not (type(idx) is int and 0 <= idx < vehicles):
         raise MalformedFaultError("vehicle", f"expected 'vehicle' an index 0..{vehicles - 1}, got {idx!r}")
     return idx
+
+
+def battery_swap_listener(session: zenoh.Session, namespace: str, vehicles: int) -> FaultListener:
+    """The listener of ``<namespace>/sim/battery_swap``: queues ``{"vehicle": i or None}``."""
+    return FaultListener(session, namespace, key=battery_swap_key(namespace), reasons=SWAP_REJECT_REASONS,
+                         parse=lambda payload: {"vehicle": parse_battery_swap(payload, vehicles)})
