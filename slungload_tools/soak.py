@@ -42,12 +42,23 @@ missions of the second half of the run (warm-up excluded) times the run's durati
 beyond noise" when it exceeds both 3 x its standard error (times the duration) and an absolute
 floor (``FLOORS``: 5 MB RSS, 2 fds, 1 thread). Exit 0 when no mission crashed, hung or raised
 and nothing grew; else 1, naming what did (on stderr and in ``summary.json``'s ``verdict``).
+
+Memory, this process (the companion): ``self_anon_mb`` is the anonymous RSS after each mission,
+measured after ``malloc_trim(0)`` has given glibc's free pages back (``self_anon_pre_trim_mb``
+before it), with glibc's mmap threshold pinned at 128 kB (`fix_malloc_thresholds`): without
+both, RSS also counts the heap that glibc keeps after freeing (it swung 106-155 MB from mission
+to mission, and its floor rose as the heap fragmented). What is in use is judged on its own:
+``malloc_used_mb`` (malloc's bytes in use over all arenas: numpy, the native libraries, big
+Python buffers) and ``pymalloc_used_mb`` (Python's small-object blocks), each with a 5 MB floor
+(``HEAP_FLOORS``); ``malloc_free_mb`` and ``pymalloc_arenas`` are the allocators' own keep.
+``gc_max_ms`` is the longest collection during the mission, ``loop_stalls`` the loop stalls.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import ctypes
 import faulthandler
 import gc
 import json
@@ -86,14 +97,17 @@ SOAK_OVERLAY = """[trajectory]
 duration = {track_s!r}
 """
 FLOORS = {"anon_mb": 5.0, "fds": 2.0, "threads": 1.0}  # [MB], [-], [-] over the whole run
+HEAP_FLOORS = {"malloc_used_mb": 5.0, "pymalloc_used_mb": 5.0}  # [MB] this process's bytes in use (heap_stats)
 BAD_EXITS = ("crashed", "diverged", "hung", "traceback", "left armed")
 DEFAULT_SPEED = 10.0  # issue #13's speed; flies on a quiet 2-core machine (BENCHMARKS.md "The soak")
 SAMPLE_EVERY_S = 10.0  # [s wall]
+BIG_CONTAINER_B = 256 * 1024  # [B] --objects: the Python containers this big are listed
 RESTART_TILT_DEG = 15.0  # [deg] a vehicle left lying this tilted (a 27 deg one: every later take-off failed)
 MISSION_COLUMNS = ("mission", "bridge", "wall_s", "sim_s", "mission_wall_s", "exit", "exit_kind", "fault", "load_rmse_m",
                    "step_p50_ms", "step_p99_ms", "arrival_sent_p99_ms", "period_p99_ms", "lag_s", "mission_lag_s",
                    "self_rss_mb", "self_anon_mb", "self_fds", "self_threads", "bridge_rss_mb", "bridge_anon_mb", "bridge_fds",
-                   "bridge_threads", "tilt_deg", "loadavg", "py_threads")
+                   "bridge_threads", "self_anon_pre_trim_mb", "py_blocks", "pymalloc_arenas", "pymalloc_used_mb", "malloc_used_mb", "malloc_free_mb", "gc_max_ms",
+                   "gc_full", "loop_stalls", "tilt_deg", "loadavg", "py_threads")
 SAMPLE_COLUMNS = ("wall_s", "sim_s", "lag_s", "self_rss_mb", "self_anon_mb", "self_fds", "self_threads",
                   "bridge_rss_mb", "bridge_anon_mb", "bridge_fds", "bridge_threads", "loadavg")
 
@@ -116,6 +130,107 @@ def proc_stats(pid: int | str = "self") -> tuple[float, int, int, float]:
         return rss_kb / 1024.0, len(os.listdir(f"/proc/{pid}/fd")), threads, anon_kb / 1024.0
     except OSError:
         return math.nan, -1, -1, math.nan
+
+
+class _Mallinfo2(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks",
+                                                 "fsmblks", "uordblks", "fordblks", "keepcost")]
+
+
+def heap_stats() -> tuple[int, float, float]:
+    """Where this process's heap is: (Python's allocated blocks ``sys.getallocatedblocks()``,
+    glibc malloc's bytes in use and bytes free but kept [MB], summed over all arenas by
+    ``mallinfo2``; NaN where there is no glibc >= 2.33). Growth in "in use" is a leak of
+    someone's allocations (Python's or a native library's); growth in "free" with "in use" flat
+    is the allocator keeping freed memory (fragmentation), not a leak."""
+    used = free = math.nan
+    try:
+        libc = ctypes.CDLL(None)
+        fn = libc.mallinfo2
+        fn.restype = _Mallinfo2
+        m = fn()
+        used, free = (m.uordblks + m.hblkhd) / 2**20, m.fordblks / 2**20
+    except (OSError, AttributeError):
+        pass
+    return sys.getallocatedblocks(), used, free
+
+
+def pymalloc_stats() -> tuple[int, float]:
+    """(pymalloc's arenas now allocated, the bytes in its allocated blocks [MB]) from
+    ``sys._debugmallocstats`` (CPython; printed to fd 2, read back through a temporary file);
+    (-1, NaN) if unavailable. Arenas (1 MiB mmaps, outside malloc) return to the OS only when
+    every block in them is free: arenas up with blocks flat is fragmentation."""
+    import tempfile
+
+    fn = getattr(sys, "_debugmallocstats", None)
+    if fn is None:
+        return -1, math.nan
+    with tempfile.TemporaryFile() as tmp:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        try:
+            os.dup2(tmp.fileno(), 2)
+            fn()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        text = tmp.read().decode("ascii", "replace")
+    arenas, used = -1, math.nan
+    for line in text.splitlines():
+        key, _, val = line.partition("=")
+        if key.strip() == "# arenas allocated current":
+            arenas = int(val.replace(",", ""))
+        elif key.strip().startswith("# bytes in allocated blocks"):
+            used = int(val.replace(",", "")) / 2**20
+    return arenas, used
+
+
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameters (malloc.h)
+MMAP_THRESHOLD_B = 128 * 1024  # [B] glibc's initial value, made fixed (no dynamic raise)
+
+
+def fix_malloc_thresholds() -> bool:
+    """Pin glibc's mmap threshold at its initial 128 kB (and the trim threshold with it). By
+    default glibc raises the threshold to the size of every mmapped chunk freed, up to 32 MB:
+    after the first freed flight-log chunk or truth read, blocks of that size come from the heap
+    and their freed space stays in the process (seen: malloc's free-but-kept bytes 17 -> 55 MB in
+    10 minutes, anonymous RSS with them, in-use bytes flat). False where there is no glibc."""
+    try:
+        libc = ctypes.CDLL(None)
+        return bool(libc.mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_B)) and bool(
+            libc.mallopt(M_TRIM_THRESHOLD, 2 * MMAP_THRESHOLD_B))
+    except (OSError, AttributeError):
+        return False
+
+
+def malloc_trim() -> bool:
+    """Give glibc's free heap pages back to the OS (``malloc_trim(0)``); False where there is none."""
+    try:
+        return bool(ctypes.CDLL(None).malloc_trim(0))
+    except (OSError, AttributeError):
+        return False
+
+
+class GcWatch:
+    """The cyclic collector's pauses while installed (``gc.callbacks``): the longest [ms] and
+    the number of full (generation 2) collections since the last `take`."""
+
+    def __init__(self) -> None:
+        self._t0 = 0.0
+        self.max_s, self.full = 0.0, 0
+
+    def __call__(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self._t0 = time.perf_counter()
+        else:
+            self.max_s = max(self.max_s, time.perf_counter() - self._t0)
+            self.full += info.get("generation") == 2
+
+    def take(self) -> tuple[float, int]:
+        out = (self.max_s * 1e3, self.full)
+        self.max_s, self.full = 0.0, 0
+        return out
 
 
 def exit_kind(exit_text: str) -> str:
@@ -251,12 +366,16 @@ class Soak:
         self.wall0 = time.monotonic()
         self.bridge_restarts, self.sim_done, self.lag_base = 0, 0.0, 0.0
         self.bridge_stops: list[dict] = []
+        self.malloc_fixed = fix_malloc_thresholds()
+        self.gcw = GcWatch()
+        gc.callbacks.append(self.gcw)
         try:
             self._start_bridge()
             sampler = threading.Thread(target=self._sampler, name="soak-sampler", daemon=True)
             sampler.start()
             self._missions()
         finally:
+            gc.callbacks.remove(self.gcw)
             self.stop.set()
             self.duration_s = time.monotonic() - self.wall0
             self._stop_bridge()
@@ -415,6 +534,7 @@ class Soak:
         finally:
             watchdog.cancel()
         res = app.result if app is not None else None
+        gc_max_ms, gc_full = self.gcw.take()  # the mission's own collections, before the soak's
         gc.collect()
         time.sleep(0.3)  # threads that were told to stop finish (the link's, zenoh's callbacks)
         if self.objects:
@@ -432,7 +552,14 @@ class Soak:
         lag = self.lag()
         s_rss, s_fds, s_thr, s_anon = proc_stats()
         b_rss, b_fds, b_thr, b_anon = proc_stats(self.bridge.proc.pid)
-        if exit_kind(exit_text) in BAD_EXITS:
+        py_blocks, m_used, m_free = heap_stats()
+        arenas, pm_used = pymalloc_stats()
+        s_anon_pre = s_anon
+        if malloc_trim():  # the allocator's free pages go back, as between a service's jobs: module docstring
+            s_anon = proc_stats()[3]
+        self.gcw.take()
+        stalls = sum(1 for e in (res.events if res is not None else ()) if e[1] == "loop_stall")
+        if exit_kind(exit_text) in BAD_EXITS or exit_kind(exit_text) == "vehicle lost":
             self.keep_logs.add(k)
         if k >= 3:  # keep the first, the last three and every bad mission's flight log
             old = self.out / "logs" / f"mission{k - 3:04d}.mcap"
@@ -450,6 +577,9 @@ class Soak:
                 "self_rss_mb": round(s_rss, 2), "self_fds": s_fds, "self_threads": s_thr,
                 "bridge_rss_mb": round(b_rss, 2), "bridge_fds": b_fds, "bridge_threads": b_thr,
                 "self_anon_mb": round(s_anon, 2), "bridge_anon_mb": round(b_anon, 2),
+                "self_anon_pre_trim_mb": round(s_anon_pre, 2), "gc_max_ms": round(gc_max_ms, 2), "gc_full": gc_full,
+                "loop_stalls": stalls, "py_blocks": py_blocks, "pymalloc_arenas": arenas,
+                "pymalloc_used_mb": round(pm_used, 3), "malloc_used_mb": round(m_used, 3), "malloc_free_mb": round(m_free, 3),
                 "bridge": self.bridge_restarts, "tilt_deg": round(tilt, 1), "loadavg": os.getloadavg()[0],
                 "py_threads": " ".join(sorted(t.name for t in threading.enumerate()))}
 
@@ -460,8 +590,14 @@ class Soak:
         ~0.5 s, between missions); the summary lists the types that grew most since the first
         mission after the warm-up (``objects_grown``)."""
         counts: dict[str, int] = {}
+        big = []
         for o in gc.get_objects():
             t = type(o)
+            if t in (dict, set, list, bytearray):
+                n = sys.getsizeof(o)
+                if n >= BIG_CONTAINER_B:
+                    sample = list(o)[:3] if not isinstance(o, bytearray) else []
+                    big.append((n, t.__name__, len(o), repr(sample)[:160]))
             name = f"{t.__dict__.get('__module__', getattr(t, '__module__', '?'))}.{t.__qualname__}"
             counts[name] = counts.get(name, 0) + 1
         if k == 3 or self.objects_base is None:
@@ -469,7 +605,11 @@ class Soak:
         base = self.objects_base
         grown = sorted(((n - base.get(t, 0), t) for t, n in counts.items()), reverse=True)[:15]
         self.objects_grown = {"since_mission": 3, "at_mission": k, "total": sum(counts.values()),
-                              "top": {t: d for d, t in grown if d > 0}}
+                              "top": {t: d for d, t in grown if d > 0},
+                              "big_containers": [f"{t} of {ln} ({n / 2**20:.2f} MB): {smp}" for n, t, ln, smp in sorted(big)[::-1][:8]]}
+        if big:
+            say(f"mission {k}: containers >= {BIG_CONTAINER_B // 1024} kB: " + "; ".join(
+                f"{t}[{ln}] {n / 2**20:.2f} MB {smp[:80]}" for n, t, ln, smp in sorted(big)[::-1][:4]))
 
     def _judge(self, res) -> tuple[float | None, bool, float]:
         """(true load RMSE over the metric window [m] or None, the vehicle left armed, its final
@@ -593,7 +733,19 @@ class Soak:
                 if st["grew"]:
                     grew.append(f"{key} +{st['growth']:.3g} over the run (slope {st['slope_per_h']:.3g}/h ± "
                                 f"{st['slope_se_per_h']:.3g}, floor {floor:g})")
-        for key in ("self_rss_mb", "bridge_rss_mb", "loadavg", "step_p99_ms", "arrival_sent_p99_ms", "period_p99_ms", "lag_s", "mission_lag_s", "load_rmse_m"):
+        for key, floor in HEAP_FLOORS.items():  # in use: a leak shows here even where RSS hides it
+            sel = [r for r in rows[warm:] if not _nan(r.get(key, math.nan))]
+            st = growth_stats([r["wall_s"] for r in sel], [r[key] for r in sel], dur_h)
+            st["floor"] = floor
+            st["grew"] = bool(st.get("growth") is not None and st["growth"] > floor
+                              and st["growth"] > 3.0 * st["growth_se"])
+            if sel:
+                st["first"], st["last"] = sel[0][key], sel[-1][key]
+            metrics[key] = st
+            if st["grew"]:
+                grew.append(f"{key} +{st['growth']:.3g} over the run (slope {st['slope_per_h']:.3g}/h ± "
+                            f"{st['slope_se_per_h']:.3g}, floor {floor:g})")
+        for key in ("self_rss_mb", "self_anon_pre_trim_mb", "bridge_rss_mb", "py_blocks", "pymalloc_arenas", "malloc_free_mb", "gc_max_ms", "loadavg", "step_p99_ms", "arrival_sent_p99_ms", "period_p99_ms", "lag_s", "mission_lag_s", "load_rmse_m"):
             sel = [r for r in rows[warm:] if r.get(key) is not None and not _nan(r[key])]
             metrics[key] = growth_stats([r["wall_s"] for r in sel], [r[key] for r in sel], dur_h)
         sim_span = self.sim_total()

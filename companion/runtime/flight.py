@@ -32,7 +32,8 @@ from the load's state and Δ̄ and the drag fit are held as after a coast, and o
 (their gap is longer than its ``reacquire_after_s``) and the slung-load law flies on, its rate
 feedforward gated by the attitude error (companion.control.slungload, ``FF_GATE_PSI``). Ctrl-C (`request_land`) lands; the loop ends
 when the director exits, or with `VehicleLost` when neither link nor mocap has been heard of
-for ``safety.vehicle_lost_s``.
+for ``safety.vehicle_lost_s`` while the loop was listening (counted from its start and from the
+end of a loop stall: a held-up loop heard nothing because it read nothing).
 """
 
 from __future__ import annotations
@@ -186,7 +187,7 @@ class Flight:
         self._last_frame_t: float | None = None
         self._last_pose_t: float | None = None  # [s] capture time of the newest vehicle pose (any frame)
         self._t_step: float | None = None  # [s] the previous control step
-        self._stall_grace_until = -math.inf  # [s] no vehicle-lost verdict before (just after a loop stall)
+        self._stall_grace_until = -math.inf  # [s] no vehicle-lost verdict before (the loop start, a stall)
         self.rejoin_s = mission.rejoin_s
         self._adapt_hold_until = -math.inf  # [s] until then the law's Δ̄ (14) is held (an outage)
         self._last_thrust = self.model.m_T * G
@@ -224,6 +225,10 @@ class Flight:
         d = self.director
         clock = self.clock
         late = 2.0 * self.dt_ctrl  # no pose for this long: step on the timer, each control period
+        # vehicle lost counts the silence from the loop's start: what arrived before it (during
+        # loop_gc's collection: 60-120 ms wall in a long-lived process, 1 s simulated at 10x) was
+        # not read yet, and a first step judged on those ages read "vehicle lost" on the ground
+        self._stall_grace_until = clock() + self.safety.vehicle_lost_s
         while d.exit is None:
             wait = self.dt_ctrl if self._pose_age(clock()) > late else late
             got = self.mocap.wait_frame(clock.wall(wait), vehicle_only=True)
@@ -330,7 +335,7 @@ class Flight:
             d.action_result(t, *res)
         if self._t_step is not None and t - self._t_step > STALL_FACTOR * self.safety.mocap_timeout_s:
             d.loop_stall(self._t_step, t)  # this loop was held up (stopped, starved): module docstring
-            self._stall_grace_until = t + self.safety.mocap_timeout_s  # the receivers catch up first
+            self._stall_grace_until = t + self.safety.vehicle_lost_s  # silence counts from when it listens again
             if self.observer_on:  # as after a coast: the drag fit restarts, Δ̄ (14) held over the re-join
                 if self.load_ff is not None:
                     self.load_ff.restart()
