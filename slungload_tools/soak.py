@@ -61,6 +61,7 @@ import csv
 import ctypes
 import faulthandler
 import gc
+import io
 import json
 import math
 import os
@@ -305,22 +306,41 @@ class TruthTail:
         if end < 0:
             return None
         self.pos += end + 1
-        lines = data[:end].decode("utf-8", errors="replace").splitlines()
-        rows = []
-        for line in lines:
-            if line.startswith("#"):
-                self.meta = json.loads(line[1:])
-            elif self.columns is None:
-                self.columns = line.split(",")
-            elif line:
-                rows.append(line.split(","))
-        if self.columns is None or not rows:
+        data = data[:end]
+        while self.columns is None and data:  # the file's first lines: '# {meta}', then the header
+            line, _, data = data.partition(b"\n")
+            text = line.decode("utf-8", errors="replace")
+            if text.startswith("#"):
+                self.meta = json.loads(text[1:])
+            elif text:
+                self.columns = text.split(",")
+        if self.columns is None or not data.strip():
             return None
-        cols: dict = {}
-        for i, name in enumerate(self.columns):
+        try:  # numpy's C parser: no Python object per field (168k a mission, and the heap they fragment)
+            return self._parse_fast(data)
+        except ValueError:  # a ragged row (a bridge killed mid-line): field by field
+            return self._parse_rows(data)
+
+    def _parse_fast(self, data: bytes) -> dict:
+        cols = self.columns
+        assert cols is not None
+        mode_i = cols.index("mode") if "mode" in cols else -1
+        num = [i for i in range(len(cols)) if i != mode_i]
+        arr = np.loadtxt(io.BytesIO(data), delimiter=",", usecols=num, ndmin=2, dtype=float)
+        out: dict = {cols[i]: arr[:, j] for j, i in enumerate(num)}
+        if mode_i >= 0:
+            out["mode"] = np.loadtxt(io.BytesIO(data), delimiter=",", usecols=[mode_i], dtype=str, ndmin=1)
+        return out
+
+    def _parse_rows(self, data: bytes) -> dict:
+        cols = self.columns
+        assert cols is not None
+        rows = [ln.split(",") for ln in data.decode("utf-8", errors="replace").splitlines() if ln]
+        out: dict = {}
+        for i, name in enumerate(cols):
             vals = [r[i] if i < len(r) else "nan" for r in rows]
-            cols[name] = np.array(vals) if name == "mode" else np.array(vals, dtype=float)
-        return cols
+            out[name] = np.array(vals) if name == "mode" else np.array(vals, dtype=float)
+        return out
 
 
 @dataclass
