@@ -45,8 +45,11 @@ def test_two_minute_soak_slice_flies_missions_without_crash_or_leak(tmp_path):
     rows = list(__import__("csv").DictReader((out / "soak.csv").open(encoding="utf-8")))
     flown = [r for r in rows if r.get("self_threads")]
     first, last = flown[0], flown[-1]
-    for key in ("self_threads", "self_fds", "bridge_threads", "bridge_fds"):
-        assert abs(int(last[key]) - int(first[key])) <= 1, (key, [r[key] for r in flown])
+    # the bridge's zenoh runtime starts and reaps worker threads on demand: 12-15 with no trend
+    # over the hour at 10x (587 missions, slope -0.49 +- 0.27 /h; BENCHMARKS.md), so 12 -> 14
+    # between two missions is its noise (one fresh-clone CI in two saw it), not a leak
+    for key, noise in (("self_threads", 1), ("self_fds", 1), ("bridge_threads", 3), ("bridge_fds", 1)):
+        assert abs(int(last[key]) - int(first[key])) <= noise, (key, [r[key] for r in flown])
     grew = float(last["self_anon_mb"]) - float(first["self_anon_mb"])
     assert grew < ANON_MB, [r["self_anon_mb"] for r in flown]
     assert (out / "figures" / "soak.png").stat().st_size > 10_000
