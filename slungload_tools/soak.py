@@ -740,21 +740,10 @@ class Soak:
         metrics: dict = {}
         grew: list[str] = []
         dur_h = getattr(self, "duration_s", 0.0) / 3600.0
-        for who in ("self", "bridge"):
-            for res, floor in FLOORS.items():
-                key = f"{who}_{res}"
-                st = growth_stats([r["wall_s"] for r in rows[warm:]], [r[key] for r in rows[warm:]], dur_h)
-                st["floor"] = floor
-                st["grew"] = bool(st.get("growth") is not None and st["growth"] > floor
-                                  and st["growth"] > 3.0 * st["growth_se"])
-                if rows[warm:]:
-                    st["first"], st["last"] = rows[warm][key], rows[-1][key]
-                metrics[key] = st
-                if st["grew"]:
-                    grew.append(f"{key} +{st['growth']:.3g} over the run (slope {st['slope_per_h']:.3g}/h ± "
-                                f"{st['slope_se_per_h']:.3g}, floor {floor:g})")
-        for key, floor in HEAP_FLOORS.items():  # in use: a leak shows here even where RSS hides it
-            sel = [r for r in rows[warm:] if not _nan(r.get(key, math.nan))]
+        judged = [(f"{who}_{res}", floor, rows[warm:]) for who in ("self", "bridge") for res, floor in FLOORS.items()]
+        judged += [(key, floor, [r for r in rows[warm:] if not _nan(r.get(key, math.nan))])  # in use: a leak shows
+                   for key, floor in HEAP_FLOORS.items()]                                # here even where RSS hides it
+        for key, floor, sel in judged:
             st = growth_stats([r["wall_s"] for r in sel], [r[key] for r in sel], dur_h)
             st["floor"] = floor
             st["grew"] = bool(st.get("growth") is not None and st["growth"] > floor
