@@ -65,7 +65,10 @@ def test_that_each_kind_of_bad_input_is_counted_and_the_sim_keeps_running(vehicl
     raw.sendto(_frame(wrong_cmd), dest)
 
     ep, ap = v.ep.counters, v.ap.counters
-    assert wait_for(lambda: ep.get("cmd_unsupported", 0) == 1, 2.0), ep
+    # the wrong-target arm is the last datagram: wait for it too (it can be read after the
+    # unknown command's count shows, and the check below then saw 1 of 2)
+    assert wait_for(lambda: ep.get("cmd_unsupported", 0) == 1
+                    and ep.get("rx_wrong_target", 0) >= 2, 2.0), ep
     for key in sends:
         assert ep.get(key, 0) >= 1, (key, ep)
     assert ep["rx_wrong_target"] == 2                          # the setpoint and the arm
