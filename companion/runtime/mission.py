@@ -124,6 +124,11 @@ AFTER_EXIT_RULES = frozenset(Phase) - BEFORE_EXIT_RULES
 # setpoints: the link's own PX4 check ("setpoints at >= 2 Hz for > 1 s") resets on a stream gap
 # (a host hiccup at speed 4 is 0.5 s of flight) and refused 1 in 3 short SITL flights under load.
 OFFBOARD_RETRIES = 2
+# The take-off hands over once the load is this fraction of ``takeoff_lift_m`` off its ground
+# (`MissionDirector._takeoff`). Not 1: the top of the climb is planned on the unstretched cable
+# from the CoMs, and the load hangs lower by the cable's stretch and the attachment offset
+# (1 + 1 cm in the default plant; 13-14 cm of a 15 cm lift when settled).
+LIFT_FRACTION = 2.0 / 3.0
 
 
 class FlightDirector:
@@ -395,15 +400,23 @@ class FlightDirector:
         return None
 
     def _takeoff(self, s: StepInput) -> Demand:
-        """Vehicle-only climb; at its top, the load off the ground (by half the lift) and taut for
-        ``liftoff_settle_s`` → hand-over; not within ``phase_timeout_s`` → land."""
+        """Vehicle-only climb; at its top, the load off the ground by ``LIFT_FRACTION`` of
+        ``takeoff_lift_m`` and the cable taut for ``liftoff_settle_s`` → hand-over; not within
+        ``phase_timeout_s`` → land, saying how high the load got.
+
+        The hold waits for the vehicle law's integral to make up a thrust deficit (the default
+        plant's 10 %). The rule was half the lift, which a vehicle 6.5 cm under its top (the
+        integral saturated at the old ``quad_only.i_max``) met by noise only: the soak's "load did
+        not lift off" in 51 of 587 missions, and hand-overs with the load 7 cm up."""
         t, est, c = s.t, s.state, self.cfg
         veh_end = self._refs.veh_plan.t_end
-        off_ground = est.p_L_ned[2] < self.site.ground_L_z - 0.5 * c.takeoff_lift_m
-        if t >= veh_end and self._clock.held("lift", off_ground and est.taut, t, c.liftoff_settle_s):
+        height = self.site.ground_L_z - float(est.p_L_ned[2])
+        need = LIFT_FRACTION * c.takeoff_lift_m
+        if t >= veh_end and self._clock.held("lift", height >= need and est.taut, t, c.liftoff_settle_s):
             return self._start_handover(s)
         if t > veh_end + c.phase_timeout_s:
-            self.request_land(t, "take-off: the load did not lift off")
+            self.request_land(t, f"take-off: the load did not lift off ({100 * height:.1f} cm above its ground, "
+                                 f"{100 * need:.1f} cm needed; cable {'taut' if est.taut else 'slack'})")
         return self._refs.fly_vehicle(est, s.dt)
 
     def _liftoff(self, s: StepInput) -> Demand:
