@@ -579,9 +579,9 @@ class Soak:
             s_anon = proc_stats()[3]
         self.gcw.take()
         stalls = sum(1 for e in (res.events if res is not None else ()) if e[1] == "loop_stall")
-        if exit_kind(exit_text) in BAD_EXITS or exit_kind(exit_text) in ("vehicle lost", "landed early"):
+        if exit_kind(exit_text) not in ("completed", "vehicle_failsafe"):
             self.keep_logs.add(k)
-        if k >= 3:  # keep the first, the last three, every bad and every early-landed mission's flight log
+        if k >= 3:  # keep the first, the last three and the flight log of every mission not completed
             old = self.out / "logs" / f"mission{k - 3:04d}.mcap"
             if k - 3 > 0 and k - 3 not in self.keep_logs and old.exists():
                 old.unlink()

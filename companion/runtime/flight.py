@@ -50,6 +50,8 @@ import numpy as np
 
 from companion.control.quad_only import QuadOnlyController
 from companion.control.slungload import SlungLoadController
+from companion.control.types import ControlState
+from companion.estimation.attitude_predictor import AttitudePredictor
 from companion.estimation.drag import LoadForceFeedforward
 from companion.estimation.estimator import StateEstimator
 from companion.estimation.observer import ModelObserver, ObserverParams
@@ -69,7 +71,7 @@ from companion.runtime.recorder import FlightRecorder
 from companion.runtime.timing import TimingStats
 from slungload_core.config import Config
 from slungload_core.geometry.so3 import R_to_quat
-from slungload_core.maths import G
+from slungload_core.maths import G, quat_to_R
 
 log = logging.getLogger("companion.flight")
 SWITCH_INTERVAL_S = 0.0005
@@ -177,6 +179,8 @@ class Flight:
         self._shadow: ModelObserver | None = None  # re-acquiring after a coast (see _on_frame)
         self.horizon_extra = pc.horizon_extra if pc.enabled else 0.0
         self.predict = pc.enabled
+        # the vehicle-only law's attitude over the same horizon (companion.estimation.attitude_predictor)
+        self.att_pred = AttitudePredictor(pc.tau_omega, pc.predict_substep) if pc.enabled else None
         self.link_latency = link_latency_s
         self.dt_ctrl = 1.0 / cfg.sim.control_rate
         self.actions = _Actions(link)
@@ -388,6 +392,8 @@ class Flight:
         if sent and self.observer_on:
             for obs in self._observers():
                 obs.command(t_eff, thrust_n, list(w), self.slung.delta_hat_frd.tolist())
+        if sent and self.att_pred is not None:
+            self.att_pred.command(t_eff, w)
         self._last_thrust = thrust_n
         compute = t_sent - t_start
         a2s = None if t_arrival is None else (self.clock() - t_arrival) / self.clock.scale  # wall s
@@ -426,7 +432,11 @@ class Flight:
         out_v = out_s = None
         if dem.mode in ("vehicle", "blend"):
             self.vctrl.mass_ff = dem.mass_ff
-            out_v = self.vctrl.update(estimate_control_state(est), dem.ref_vehicle.sample(t), self.dt_ctrl)
+            if self.att_pred is not None:
+                t_v = t_eff + self.horizon_extra
+                out_v = self.vctrl.update(self._vehicle_prediction(est, t_v), dem.ref_vehicle.sample(t_v), self.dt_ctrl)
+            else:
+                out_v = self.vctrl.update(estimate_control_state(est), dem.ref_vehicle.sample(t), self.dt_ctrl)
         if dem.mode in ("slungload", "blend"):
             t_ref = t_eff + self.horizon_extra
             ext = drag = None
@@ -451,6 +461,19 @@ class Flight:
             return w, (1 - b) * out_v.thrust_n + b * out_s.thrust_n, out_s
         out = out_v if out_v is not None else out_s
         return tuple(out.omega_cmd_frd.tolist()), out.thrust_n, out
+
+    def _vehicle_prediction(self, est: EstimatedState, t_ref: float) -> ControlState:
+        """The estimate carried from its capture stamp to ``t_ref`` [s] for the vehicle-only law:
+        the attitude and body rate by the rate commands sent (`AttitudePredictor`), the positions
+        by their velocities (companion.estimation.attitude_predictor, module docstring)."""
+        assert self.att_pred is not None
+        dt = max(0.0, t_ref - float(est.t))
+        quat, omega = self.att_pred.predict(float(est.t), R_to_quat(est.R_ned_frd), est.omega_frd.tolist(), t_ref)
+        R = quat_to_R(quat)
+        pL, vL, pQ, vQ = (a.tolist() for a in (est.p_L_ned, est.v_L_ned, est.p_Q_ned, est.v_Q_ned))
+        return ControlState.from_floats(t_ref, [pL[i] + vL[i] * dt for i in range(3)], vL, est.q_ned.tolist(),
+                                        est.omega_L_ned.tolist(), [list(r) for r in R], list(omega),
+                                        [pQ[i] + vQ[i] * dt for i in range(3)], vQ)
 
     def _level(self, t: float, dem) -> None:
         """Mocap lost: level attitude at the last heading, hover thrust for the carried mass

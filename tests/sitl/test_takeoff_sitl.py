@@ -36,6 +36,8 @@ pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 SPEED = 4.0
 AFTER_S = 1.5  # [s sim] flown after the hand-over's end (the move to the track's start begins)
 DIP_M = 0.03  # [m] the most the load may sink below its hand-over height, through it and AFTER_S
+WOBBLE_S = 1.5  # [s] the end of the take-off (the load hanging, the vehicle holding its top)
+WOBBLE_MAX = 0.8  # [rad/s] rms of the roll/pitch rate commands there (1.4-1.9 flying the estimate unpredicted)
 
 
 def _free_port(kind=socket.SOCK_DGRAM) -> int:
@@ -99,7 +101,14 @@ def test_the_take_off_lifts_the_load_to_its_hand_over_height_and_the_hand_over_h
     h_min = ground - float(np.max(z_L[later]))
     print(f"the load {100 * h0:.1f} cm up at the hand-over ({100 * lift:.0f} cm planned), "
           f"lowest after it {100 * h_min:.1f} cm; phases {[p for _, p in phases]}")  # pytest -rP
+    ctl = read_log(tmp_path / "flight.mcap")["/control"]
+    c_ph, w = np.array(ctl["phase"]), np.asarray(ctl["omega_cmd_frd"])
+    c_t = np.asarray(ctl["t"])
+    top = (c_ph == "takeoff") & (c_t >= c_t[c_ph == "takeoff"][-1] - WOBBLE_S)
+    wobble = float(np.sqrt(np.mean(np.sum(w[top, :2] ** 2, axis=1))))
+    print(f"body-rate commands in the last {WOBBLE_S:g} s of the take-off: |w_xy| rms {wobble:.2f} rad/s")
     assert h0 >= LIFT_FRACTION * lift, (h0, lift)
+    assert wobble <= WOBBLE_MAX, wobble
     assert h_min >= h0 - DIP_M, (h0, h_min)
     # the plant agrees: its load was as high at the hand-over (truth in the bridge's clock: its
     # own time axis, so the hand-over is found there as the load's height after the take-off's climb)
