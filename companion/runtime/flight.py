@@ -488,6 +488,8 @@ class Flight:
         thrust = dem.mass_ff * G + float(self.slung.delta_hat_frd[2] if self.observer_on else 0.0)
         thrust = min(self.safety.thrust_max_n, max(self.safety.thrust_min_n, thrust))
         sent = self.link.submit_attitude(t, q, thrust)
+        if sent and self.att_pred is not None:  # rates it does not know: the held ω, not a stale command
+            self.att_pred.clear()
         if sent and self.observer_on:  # the autopilot levels with rates we do not know: model 0
             for obs in self._observers():
                 obs.command(t + self.link_latency, thrust, [0.0, 0.0, 0.0], self.slung.delta_hat_frd.tolist())
