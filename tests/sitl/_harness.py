@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import socket
 import subprocess
 import threading
 import time
@@ -293,3 +294,60 @@ def stop_process_group(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
+
+
+def free_port(kind: int = socket.SOCK_DGRAM) -> int:
+    """A free loopback port of ``kind`` (UDP by default)."""
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def fly_against_bridge(tmp_path, cfg, cfg_paths, *, speed: float, on_phase, abort, split_cores: bool = False):
+    """`fly` in this process against a real sim-bridge at ``speed`` (paper-lab, landed, PX4's
+    params file), on the bridge's sim clock over zenoh; the flight log at ``tmp_path``/flight.mcap,
+    the bridge's truth under ``tmp_path``/truth. ``on_phase(t, phase)`` sees each phase,
+    ``abort(clock)`` returns a reason to stop or None. ``split_cores``: the bridge on the first
+    core and this process on the others while it flies (as `companion sitl` and the soak run).
+    Returns the app."""
+    from companion.mocap.zenoh_source import open_mocap_session
+    from companion.runtime.app import fly
+    from companion.runtime.clock import SimClock
+    from slungload_core.config import CONFIG_DIR
+    from slungload_tools.sitl import BridgeProcess, SitlOptions, bridge_args
+
+    mav, zport = free_port(), free_port(socket.SOCK_STREAM)
+    opts = SitlOptions(config_paths=tuple(cfg_paths), speed=speed, out_dir=tmp_path, mavlink_remote_port=mav,
+                       mavlink_bind_port=free_port(), zenoh_port=zport,
+                       bridge_args=("--params-file", str(CONFIG_DIR / "px4-offboard.params")))
+    cpus = sorted(os.sched_getaffinity(0))
+    split = split_cores and len(cpus) >= 2
+    bridge = BridgeProcess(bridge_args(opts, tmp_path / "truth"), tmp_path / "bridge.log",
+                           cpus={cpus[0]} if split else None)
+    session = clock = None
+    try:
+        if split:
+            os.sched_setaffinity(0, set(cpus[1:]))
+        bridge.wait_ready(30.0)
+        session = open_mocap_session(connect=(f"tcp/127.0.0.1:{zport}",))
+        clock = SimClock(session, speed=speed)
+        t_wait = time.monotonic() + 10.0
+        while clock.ticks == 0 and time.monotonic() < t_wait:
+            time.sleep(0.01)
+
+        def progress(msg: str) -> None:
+            pass
+
+        progress.on_phase = on_phase  # type: ignore[attr-defined]
+        sim_clock = clock
+        return fly(cfg, clock=clock, log_path=tmp_path / "flight.mcap", backend="pymavlink",
+                   url=f"udpin:127.0.0.1:{mav}", profile="paper-lab", connect=(f"tcp/127.0.0.1:{zport}",),
+                   on_progress=progress, abort=lambda: abort(sim_clock))
+    finally:
+        if clock is not None:
+            clock.close()
+        if session is not None:
+            session.close()
+        if split:
+            os.sched_setaffinity(0, set(cpus))
+        bridge.stop(10.0)

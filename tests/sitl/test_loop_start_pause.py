@@ -14,28 +14,17 @@ this test in 3 of 11 runs (in none of 10 unpinned); the soak is the measurement,
 from __future__ import annotations
 
 import gc
-import os
-import socket
 import time
 
 import pytest
 
-from companion.mocap.zenoh_source import open_mocap_session
-from companion.runtime.app import fly
-from companion.runtime.clock import SimClock
-from slungload_core.config import CONFIG_DIR, load_config, profile_path, trajectory_path
-from slungload_tools.sitl import BridgeProcess, SitlOptions, bridge_args
+from slungload_core.config import load_config, profile_path, trajectory_path
+from tests.sitl._harness import fly_against_bridge
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 SPEED = 10.0
 PAUSE_SIM_S = 1.5  # [s sim] the collection's length to reach, > vehicle_lost_s (1 s)
 FLY_SIM_S = 6.0  # [s sim] after the loop's start: arming and the take-off's first metres
-
-
-def _free_port(kind=socket.SOCK_DGRAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _collect_s() -> float:
@@ -53,49 +42,19 @@ def test_a_long_collection_at_the_loop_start_does_not_read_as_vehicle_lost(tmp_p
     assert pause_sim >= PAUSE_SIM_S, f"a full collection takes only {pause_sim:.2f} s sim here"
     cfg_paths = (trajectory_path("circle"),)
     cfg = load_config([profile_path("paper-lab"), *cfg_paths], {})
-    mav, zport = _free_port(), _free_port(socket.SOCK_STREAM)
-    opts = SitlOptions(config_paths=cfg_paths, speed=SPEED, out_dir=tmp_path, mavlink_remote_port=mav,
-                       mavlink_bind_port=_free_port(), zenoh_port=zport,
-                       bridge_args=("--params-file", str(CONFIG_DIR / "px4-offboard.params")))
-    cpus = sorted(os.sched_getaffinity(0))
-    split = len(cpus) >= 2  # as `companion sitl` and the soak run: the bridge on one core, this process on the others
-    bridge = BridgeProcess(bridge_args(opts, tmp_path / "truth"), tmp_path / "bridge.log",
-                           cpus={cpus[0]} if split else None)
-    session = clock = None
+    started: list[float] = []
+
+    def on_phase(t: float, phase) -> None:
+        if not started:
+            started.append(t)
+
+    def abort(clock) -> str | None:
+        return "test: flown long enough" if started and clock() - started[0] > FLY_SIM_S else None
+
     try:
-        if split:
-            os.sched_setaffinity(0, set(cpus[1:]))
-        bridge.wait_ready(30.0)
-        session = open_mocap_session(connect=(f"tcp/127.0.0.1:{zport}",))
-        clock = SimClock(session, speed=SPEED)
-        t_wait = time.monotonic() + 10.0
-        while clock.ticks == 0 and time.monotonic() < t_wait:
-            time.sleep(0.01)
-        started: list[float] = []
-
-        def progress(msg: str) -> None:
-            pass
-
-        def on_phase(t: float, phase) -> None:
-            if not started:
-                started.append(t)
-
-        progress.on_phase = on_phase  # type: ignore[attr-defined]
-
-        def abort() -> str | None:
-            return "test: flown long enough" if started and clock() - started[0] > FLY_SIM_S else None
-
-        app = fly(cfg, clock=clock, log_path=tmp_path / "flight.mcap", backend="pymavlink",
-                  url=f"udpin:127.0.0.1:{mav}", profile="paper-lab", connect=(f"tcp/127.0.0.1:{zport}",),
-                  on_progress=progress, abort=abort)
+        app = fly_against_bridge(tmp_path, cfg, cfg_paths, speed=SPEED, on_phase=on_phase, abort=abort,
+                                 split_cores=True)
     finally:
-        if clock is not None:
-            clock.close()
-        if session is not None:
-            session.close()
-        if split:
-            os.sched_setaffinity(0, set(cpus))
-        bridge.stop(10.0)
         del heap
     assert "vehicle lost" not in app.exit, f"collection {pause_sim:.2f} s sim: {app.exit}"
     res = app.result

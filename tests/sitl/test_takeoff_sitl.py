@@ -17,20 +17,14 @@ of 2 runs (9.8 cm), the second every run (the vehicle never lifted the load)."""
 
 from __future__ import annotations
 
-import socket
-import time
-
 import numpy as np
 import pytest
 
-from companion.mocap.zenoh_source import open_mocap_session
-from companion.runtime.app import fly
-from companion.runtime.clock import SimClock
 from companion.runtime.flightlog_read import read_log
 from companion.runtime.mission import LIFT_FRACTION
 from sim_bridge.truthlog import read_truth
-from slungload_core.config import CONFIG_DIR, load_config, profile_path, trajectory_path
-from slungload_tools.sitl import BridgeProcess, SitlOptions, bridge_args
+from slungload_core.config import load_config, profile_path, trajectory_path
+from tests.sitl._harness import fly_against_bridge
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 SPEED = 4.0
@@ -38,12 +32,6 @@ AFTER_S = 1.5  # [s sim] flown after the hand-over's end (the move to the track'
 DIP_M = 0.03  # [m] the most the load may sink below its hand-over height, through it and AFTER_S
 WOBBLE_S = 1.5  # [s] the end of the take-off (the load hanging, the vehicle holding its top)
 WOBBLE_MAX = 0.8  # [rad/s] rms of the roll/pitch rate commands there (1.4-1.9 flying the estimate unpredicted)
-
-
-def _free_port(kind=socket.SOCK_DGRAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.mark.timeout(150)
@@ -54,42 +42,16 @@ def test_the_take_off_lifts_the_load_to_its_hand_over_height_and_the_hand_over_h
     cfg_paths = (trajectory_path("circle"), overlay)
     cfg = load_config([profile_path("paper-lab"), *cfg_paths], {})
     lift = cfg.mission.takeoff_lift_m
-    mav, zport = _free_port(), _free_port(socket.SOCK_STREAM)
-    opts = SitlOptions(config_paths=cfg_paths, speed=SPEED, out_dir=tmp_path, mavlink_remote_port=mav,
-                       mavlink_bind_port=_free_port(), zenoh_port=zport,
-                       bridge_args=("--params-file", str(CONFIG_DIR / "px4-offboard.params")))
-    bridge = BridgeProcess(bridge_args(opts, tmp_path / "truth"), tmp_path / "bridge.log")
-    session = clock = None
     phases: list[tuple[float, str]] = []
-    try:
-        bridge.wait_ready(30.0)
-        session = open_mocap_session(connect=(f"tcp/127.0.0.1:{zport}",))
-        clock = SimClock(session, speed=SPEED)
-        t_wait = time.monotonic() + 10.0
-        while clock.ticks == 0 and time.monotonic() < t_wait:
-            time.sleep(0.01)
 
-        def progress(msg: str) -> None:
-            pass
+    def on_phase(t: float, phase) -> None:
+        phases.append((t, str(phase)))
 
-        def on_phase(t: float, phase) -> None:
-            phases.append((t, str(phase)))
+    def abort(clock) -> str | None:
+        after = [t for t, ph in phases if ph not in ("preflight", "arming", "takeoff", "handover")]
+        return "test: past the hand-over" if after and clock() - after[0] > AFTER_S else None
 
-        progress.on_phase = on_phase  # type: ignore[attr-defined]
-
-        def abort() -> str | None:
-            after = [t for t, ph in phases if ph not in ("preflight", "arming", "takeoff", "handover")]
-            return "test: past the hand-over" if after and clock() - after[0] > AFTER_S else None
-
-        app = fly(cfg, clock=clock, log_path=tmp_path / "flight.mcap", backend="pymavlink",
-                  url=f"udpin:127.0.0.1:{mav}", profile="paper-lab", connect=(f"tcp/127.0.0.1:{zport}",),
-                  on_progress=progress, abort=abort)
-    finally:
-        if clock is not None:
-            clock.close()
-        if session is not None:
-            session.close()
-        bridge.stop(10.0)
+    app = fly_against_bridge(tmp_path, cfg, cfg_paths, speed=SPEED, on_phase=on_phase, abort=abort)
     assert app.exit.startswith("test: past the hand-over"), (app.exit, phases)
     st = read_log(tmp_path / "flight.mcap")["/state"]
     t, ph, z_L = np.asarray(st["t"]), st["phase"], np.asarray(st["p_L_ned"])[:, 2]
